@@ -1,0 +1,389 @@
+use crate::error::{GeomError, Result};
+use crate::{BevGrid, Point2, write_atomically};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Default limit on the memory of one raster: 2 GiB.
+pub const DEFAULT_MAX_RASTER_BYTES: usize = 2 << 30;
+
+/// An owned, row-major 2-D grid of values with its place in the world.
+///
+/// `data[row * width + col]` is pixel `(col, row)` of [`Raster::grid`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Raster<T> {
+    grid: BevGrid,
+    data: Vec<T>,
+}
+
+/// The JSON sidecar written beside a raster PNG: where the image lies in the world.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RasterSidecar {
+    /// The grid of the image.
+    pub grid: BevGrid,
+    /// Coordinate reference system of the world frame, when known (for example `EPSG:32632`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crs: Option<String>,
+    /// What the pixel values mean (for example `lowest-return intensity, 0-255`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub values: Option<String>,
+}
+
+impl<T: Clone> Raster<T> {
+    /// A raster filled with `fill`, refused when larger than [`DEFAULT_MAX_RASTER_BYTES`].
+    pub fn new(grid: BevGrid, fill: T) -> Result<Self> {
+        Self::with_limit(grid, fill, DEFAULT_MAX_RASTER_BYTES)
+    }
+
+    /// A raster filled with `fill`, refused when larger than `limit_bytes`.
+    pub fn with_limit(grid: BevGrid, fill: T, limit_bytes: usize) -> Result<Self> {
+        let bytes_per_cell = std::mem::size_of::<T>().max(1);
+        let too_large = || GeomError::TooLarge {
+            width: grid.width,
+            height: grid.height,
+            bytes_per_cell,
+            limit_bytes,
+        };
+        let bytes = grid
+            .width
+            .checked_mul(grid.height)
+            .and_then(|n| n.checked_mul(bytes_per_cell))
+            .ok_or_else(too_large)?;
+        if bytes > limit_bytes {
+            return Err(too_large());
+        }
+        Ok(Self {
+            grid,
+            data: vec![fill; grid.num_cells()],
+        })
+    }
+}
+
+impl<T> Raster<T> {
+    /// Wrap a row-major buffer; its length must be `width * height`.
+    pub fn from_vec(grid: BevGrid, data: Vec<T>) -> Result<Self> {
+        if data.len() != grid.num_cells() {
+            return Err(GeomError::SizeMismatch {
+                width: grid.width,
+                height: grid.height,
+                found: data.len(),
+            });
+        }
+        Ok(Self { grid, data })
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &BevGrid {
+        &self.grid
+    }
+
+    /// Columns.
+    pub fn width(&self) -> usize {
+        self.grid.width
+    }
+
+    /// Rows.
+    pub fn height(&self) -> usize {
+        self.grid.height
+    }
+
+    /// The row-major cells.
+    pub fn data(&self) -> &[T] {
+        &self.data
+    }
+
+    /// The row-major cells, mutable.
+    pub fn data_mut(&mut self) -> &mut [T] {
+        &mut self.data
+    }
+
+    /// Consume into the row-major cells.
+    pub fn into_vec(self) -> Vec<T> {
+        self.data
+    }
+
+    /// The cell at `(col, row)`, if inside.
+    pub fn get(&self, col: usize, row: usize) -> Option<&T> {
+        (col < self.grid.width && row < self.grid.height)
+            .then(|| &self.data[row * self.grid.width + col])
+    }
+
+    /// The cell at `(col, row)`, mutable, if inside.
+    pub fn get_mut(&mut self, col: usize, row: usize) -> Option<&mut T> {
+        (col < self.grid.width && row < self.grid.height)
+            .then(|| &mut self.data[row * self.grid.width + col])
+    }
+
+    /// One row.
+    pub fn row(&self, row: usize) -> &[T] {
+        let w = self.grid.width;
+        &self.data[row * w..(row + 1) * w]
+    }
+
+    /// A new raster on the same grid with `f` applied to each cell.
+    pub fn map<U>(&self, f: impl Fn(&T) -> U) -> Raster<U> {
+        Raster {
+            grid: self.grid,
+            data: self.data.iter().map(f).collect(),
+        }
+    }
+}
+
+impl<T> std::ops::Index<(usize, usize)> for Raster<T> {
+    type Output = T;
+    /// Index by `(col, row)`; panics outside the grid like slice indexing.
+    fn index(&self, (col, row): (usize, usize)) -> &T {
+        assert!(col < self.grid.width && row < self.grid.height, "pixel ({col}, {row}) outside raster");
+        &self.data[row * self.grid.width + col]
+    }
+}
+
+impl<T> std::ops::IndexMut<(usize, usize)> for Raster<T> {
+    fn index_mut(&mut self, (col, row): (usize, usize)) -> &mut T {
+        assert!(col < self.grid.width && row < self.grid.height, "pixel ({col}, {row}) outside raster");
+        &mut self.data[row * self.grid.width + col]
+    }
+}
+
+impl Raster<f32> {
+    /// Bilinear sample at continuous pixel coordinates, treating the outside as zero.
+    ///
+    /// Cell values sit at pixel centres, so `sample_bilinear((c + 0.5, r + 0.5))` is cell `(c, r)`.
+    pub fn sample_bilinear(&self, p_in_pixel: Point2) -> f32 {
+        let x = p_in_pixel.x - 0.5;
+        let y = p_in_pixel.y - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
+        let at = |c: f64, r: f64| -> f32 {
+            if c < 0.0 || r < 0.0 {
+                return 0.0;
+            }
+            self.get(c as usize, r as usize).copied().unwrap_or(0.0)
+        };
+        let (a, b) = (at(x0, y0), at(x0 + 1.0, y0));
+        let (c, d) = (at(x0, y0 + 1.0), at(x0 + 1.0, y0 + 1.0));
+        (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy
+    }
+
+    /// Resample onto another grid (an oriented crop, a coarser grid) by bilinear interpolation.
+    pub fn resample_to(&self, target: &BevGrid) -> Result<Raster<f32>> {
+        let mut out = Raster::new(*target, 0.0f32)?;
+        let w = target.width;
+        for (i, v) in out.data.iter_mut().enumerate() {
+            let world = target.world_from_pixel_centre(i % w, i / w);
+            *v = self.sample_bilinear(self.grid.pixel_from_world(world));
+        }
+        Ok(out)
+    }
+
+    /// Linearly map `[lo, hi]` to `0..=255`, clamping.
+    pub fn to_u8_scaled(&self, lo: f32, hi: f32) -> Raster<u8> {
+        let span = (hi - lo).max(f32::MIN_POSITIVE);
+        self.map(|&v| (((v - lo) / span).clamp(0.0, 1.0) * 255.0).round() as u8)
+    }
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> GeomError + '_ {
+    move |source| GeomError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn image_err(path: &Path) -> impl FnOnce(image::ImageError) -> GeomError + '_ {
+    move |source| GeomError::Image {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn write_png_bytes(
+    path: &Path,
+    bytes: &[u8],
+    width: usize,
+    height: usize,
+    color: image::ExtendedColorType,
+) -> Result<()> {
+    use image::ImageEncoder;
+    let (w, h) = (width as u32, height as u32);
+    let mut encoded = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut encoded)
+        .write_image(bytes, w, h, color)
+        .map_err(image_err(path))?;
+    write_atomically(path, |f| std::io::Write::write_all(f, &encoded)).map_err(io_err(path))
+}
+
+fn check_size(path: &Path, grid: &BevGrid, w: u32, h: u32) -> Result<()> {
+    if w as usize != grid.width || h as usize != grid.height {
+        return Err(GeomError::ImageSize {
+            path: path.to_path_buf(),
+            width: grid.width,
+            height: grid.height,
+            found_width: w as usize,
+            found_height: h as usize,
+        });
+    }
+    Ok(())
+}
+
+fn open_image(path: &Path) -> Result<image::DynamicImage> {
+    image::ImageReader::open(path)
+        .map_err(io_err(path))?
+        .with_guessed_format()
+        .map_err(io_err(path))?
+        .decode()
+        .map_err(image_err(path))
+}
+
+/// The path of a raster's sidecar: `bev.png` -> `bev.png.json`.
+fn sidecar_path(png: &Path) -> PathBuf {
+    let mut s = png.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+impl RasterSidecar {
+    /// Write the sidecar of `png` (at `png` + `.json`), atomically.
+    pub fn write_for(&self, png: &Path) -> Result<()> {
+        let path = sidecar_path(png);
+        let json = serde_json::to_vec_pretty(self).map_err(|source| GeomError::Sidecar {
+            path: path.clone(),
+            line: 0,
+            column: 0,
+            source,
+        })?;
+        write_atomically(&path, |f| std::io::Write::write_all(f, &json)).map_err(io_err(&path))
+    }
+
+    /// Read the sidecar of `png`.
+    pub fn read_for(png: &Path) -> Result<Self> {
+        let path = sidecar_path(png);
+        let text = std::fs::read(&path).map_err(io_err(&path))?;
+        serde_json::from_slice(&text).map_err(|source| GeomError::Sidecar {
+            line: source.line(),
+            column: source.column(),
+            path,
+            source,
+        })
+    }
+}
+
+impl Raster<u8> {
+    /// Write as an 8-bit grayscale PNG (atomically).
+    pub fn write_png(&self, path: &Path) -> Result<()> {
+        write_png_bytes(path, &self.data, self.width(), self.height(), image::ExtendedColorType::L8)
+    }
+
+    /// Read an 8-bit grayscale PNG onto `grid` (its size must match).
+    pub fn read_png(path: &Path, grid: BevGrid) -> Result<Self> {
+        let img = open_image(path)?;
+        let img = match img {
+            image::DynamicImage::ImageLuma8(i) => i,
+            other => {
+                return Err(GeomError::PixelFormat {
+                    path: path.to_path_buf(),
+                    expected: "8-bit grayscale",
+                    found: format!("{:?}", other.color()),
+                });
+            }
+        };
+        check_size(path, &grid, img.width(), img.height())?;
+        Self::from_vec(grid, img.into_raw())
+    }
+}
+
+impl Raster<u16> {
+    /// Write as a 16-bit grayscale PNG (atomically).
+    pub fn write_png(&self, path: &Path) -> Result<()> {
+        let bytes: Vec<u8> = self.data.iter().flat_map(|v| v.to_ne_bytes()).collect();
+        write_png_bytes(path, &bytes, self.width(), self.height(), image::ExtendedColorType::L16)
+    }
+
+    /// Read a 16-bit grayscale PNG onto `grid` (its size must match).
+    pub fn read_png(path: &Path, grid: BevGrid) -> Result<Self> {
+        let img = open_image(path)?;
+        let img = match img {
+            image::DynamicImage::ImageLuma16(i) => i,
+            other => {
+                return Err(GeomError::PixelFormat {
+                    path: path.to_path_buf(),
+                    expected: "16-bit grayscale",
+                    found: format!("{:?}", other.color()),
+                });
+            }
+        };
+        check_size(path, &grid, img.width(), img.height())?;
+        Self::from_vec(grid, img.into_raw())
+    }
+}
+
+impl Raster<[u8; 3]> {
+    /// Write as an RGB PNG (atomically): overlays.
+    pub fn write_png(&self, path: &Path) -> Result<()> {
+        let bytes: Vec<u8> = self.data.iter().flatten().copied().collect();
+        write_png_bytes(path, &bytes, self.width(), self.height(), image::ExtendedColorType::Rgb8)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(w: usize, h: usize) -> BevGrid {
+        BevGrid::new(Point2::new(5.0, 7.0), 0.05, w, h).expect("grid")
+    }
+
+    #[test]
+    fn png_round_trips_8_and_16_bit_with_sidecar() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let g = grid(7, 3);
+        let r8 = Raster::from_vec(g, (0..21u8).collect()).expect("raster");
+        let p8 = dir.path().join("a.png");
+        r8.write_png(&p8).expect("write");
+        RasterSidecar { grid: g, crs: None, values: Some("test".into()) }
+            .write_for(&p8)
+            .expect("sidecar");
+        let side = RasterSidecar::read_for(&p8).expect("sidecar");
+        assert_eq!(side.grid, g);
+        assert_eq!(Raster::<u8>::read_png(&p8, side.grid).expect("read"), r8);
+
+        let r16 = Raster::from_vec(g, (0..21u16).map(|v| v * 3000).collect()).expect("raster");
+        let p16 = dir.path().join("b.png");
+        r16.write_png(&p16).expect("write");
+        assert_eq!(Raster::<u16>::read_png(&p16, g).expect("read"), r16);
+        // Wrong bit depth and wrong size are typed errors.
+        assert!(matches!(Raster::<u8>::read_png(&p16, g), Err(GeomError::PixelFormat { .. })));
+        assert!(matches!(Raster::<u8>::read_png(&p8, grid(3, 3)), Err(GeomError::ImageSize { .. })));
+    }
+
+    #[test]
+    fn corrupt_png_is_an_error_naming_the_file() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join("bad.png");
+        std::fs::write(&p, b"\x89PNG\r\n\x1a\nnot really").expect("write");
+        let err = Raster::<u8>::read_png(&p, grid(1, 1)).expect_err("corrupt");
+        assert!(err.to_string().contains("bad.png"), "{err}");
+    }
+
+    #[test]
+    fn size_limit_and_mismatch() {
+        let g = grid(1000, 1000);
+        assert!(matches!(Raster::with_limit(g, 0u32, 1000), Err(GeomError::TooLarge { .. })));
+        let huge = BevGrid { width: usize::MAX, height: 2, ..g };
+        assert!(matches!(Raster::new(huge, 0u8), Err(GeomError::TooLarge { .. })));
+        assert!(matches!(Raster::from_vec(grid(2, 2), vec![0u8; 3]), Err(GeomError::SizeMismatch { .. })));
+    }
+
+    #[test]
+    fn bilinear_and_resample() {
+        let g = grid(2, 1);
+        let r = Raster::from_vec(g, vec![0.0f32, 10.0]).expect("raster");
+        assert_eq!(r.sample_bilinear(Point2::new(0.5, 0.5)), 0.0);
+        assert_eq!(r.sample_bilinear(Point2::new(1.0, 0.5)), 5.0);
+        assert_eq!(r.sample_bilinear(Point2::new(1.5, 0.5)), 10.0);
+        // Resampling onto the same grid is the identity.
+        let same = r.resample_to(&g).expect("resample");
+        for (a, b) in same.data().iter().zip(r.data()) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+}
