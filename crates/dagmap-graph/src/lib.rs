@@ -1,1 +1,36 @@
-//! x
+//! # dagmap-graph
+//!
+//! The lane-boundary DAG of DAGMapper (Homayounfar et al., ICCV 2019, section "Problem
+//! Formulation and DAG Extraction") and the greedy decoder that discovers it (Algorithm 1).
+//!
+//! This crate owns:
+//! - [`LaneGraph`]: vertices `v_i = (x_i, theta_i, s_i)` with states [`VertexState`] `Normal`,
+//!   `Fork`, `Terminate`, parent-to-child edges, and per-boundary metadata ([`BoundaryMeta`]:
+//!   id, marking, parent boundary, merge target), with its invariants checked on every
+//!   construction ([`LaneGraph::validate`]);
+//! - conversions between the DAG and lane-boundary polylines ([`LaneBoundary`],
+//!   [`LaneGraph::from_boundaries`], [`LaneGraph::to_boundaries`], [`infer_topology`]);
+//! - serde JSON of the graph, and GeoJSON FeatureCollection export and import;
+//! - [`decode`], Algorithm 1, generic over any [`VertexPredictor`], and
+//!   [`GroundTruthPredictor`], which follows a known graph.
+//!
+//! It does not own map formats beyond GeoJSON (CommonRoad, Argoverse 2, Lanelet2 have their own
+//! module tree, see ARCHITECTURE.md), metrics (`dagmap-metrics`) or networks (`dagmap-nn`).
+//! Coordinates are metres in a world frame; images enter only through a
+//! [`dagmap_geom::BevGrid`] that bounds decoding.
+
+mod boundary;
+mod decoder;
+mod error;
+mod follow;
+mod geojson_io;
+mod graph;
+
+pub use boundary::{AttachOptions, LaneBoundary, infer_topology};
+pub use decoder::{
+    DecodeStats, Decoded, DecoderConfig, Prediction, Step, TraceEnd, TraceStart, VertexPredictor, decode,
+};
+pub use error::{GraphError, Result};
+pub use follow::{FollowError, GroundTruthPredictor};
+pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojson};
+pub use graph::{BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState};

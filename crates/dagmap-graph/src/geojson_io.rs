@@ -1,0 +1,213 @@
+//! GeoJSON FeatureCollection export and import of lane graphs.
+
+use crate::error::{GraphError, Result};
+use crate::{AttachOptions, BoundaryId, LaneBoundary, LaneGraph, Marking};
+use dagmap_geom::{Point2, Polyline, write_atomically};
+use geojson::{Feature, FeatureCollection, Geometry, GeometryValue, JsonObject, JsonValue};
+use std::path::Path;
+
+/// `properties.kind` of a lane-boundary LineString feature.
+pub const KIND_BOUNDARY: &str = "lane_boundary";
+/// `properties.kind` of a fork event Point feature.
+pub const KIND_FORK: &str = "fork";
+/// `properties.kind` of a merge event Point feature.
+pub const KIND_MERGE: &str = "merge";
+
+impl LaneGraph {
+    /// Export as a GeoJSON FeatureCollection in the graph's local metric frame.
+    ///
+    /// One LineString per boundary with properties `kind` (`lane_boundary`), `id`, `parent`,
+    /// `merges_into`, `marking`, and per point `states` and `confidence`; one Point per fork and
+    /// merge vertex (`kind` `fork` / `merge`, `boundary`, `vertex`, `confidence`). The collection
+    /// carries a foreign member `"dagmap": {"frame": "local_metric", "units": "m"}`: coordinates
+    /// are metres in a local frame, not RFC 7946 longitude/latitude.
+    pub fn to_geojson(&self) -> FeatureCollection {
+        let mut features = Vec::new();
+        for b in self.to_boundaries() {
+            let ids = self.boundary_vertices(b.id).unwrap_or_default();
+            let mut props = JsonObject::new();
+            props.insert("kind".into(), KIND_BOUNDARY.into());
+            props.insert("id".into(), b.id.0.into());
+            props.insert("parent".into(), b.parent.map(|p| p.0).into());
+            props.insert("merges_into".into(), b.merges_into.map(|p| p.0).into());
+            props.insert("marking".into(), b.marking.name().into());
+            if ids.len() == b.polyline.num_points() {
+                let states: Vec<JsonValue> =
+                    ids.iter().map(|&v| self.vertex(v).state.name().into()).collect();
+                let conf: Vec<JsonValue> = ids
+                    .iter()
+                    .map(|&v| JsonValue::from(f64::from(self.vertex(v).confidence)))
+                    .collect();
+                props.insert("states".into(), states.into());
+                props.insert("confidence".into(), conf.into());
+            }
+            features.push(Feature {
+                bbox: None,
+                geometry: Some(Geometry::new_line_string(
+                    b.polyline.points().iter().map(|p| [p.x, p.y]),
+                )),
+                id: None,
+                properties: Some(props),
+                foreign_members: None,
+            });
+        }
+        for (v, kind) in self
+            .forks()
+            .map(|v| (v, KIND_FORK))
+            .chain(self.merges().map(|v| (v, KIND_MERGE)))
+        {
+            let vx = self.vertex(v);
+            let mut props = JsonObject::new();
+            props.insert("kind".into(), kind.into());
+            props.insert("boundary".into(), self.boundary_of(v).id.0.into());
+            props.insert("vertex".into(), v.into());
+            props.insert("confidence".into(), f64::from(vx.confidence).into());
+            features.push(Feature {
+                bbox: None,
+                geometry: Some(Geometry::new_point([vx.position.x, vx.position.y])),
+                id: None,
+                properties: Some(props),
+                foreign_members: None,
+            });
+        }
+        let mut fc = FeatureCollection::new(features);
+        let mut dagmap = JsonObject::new();
+        dagmap.insert("frame".into(), "local_metric".into());
+        dagmap.insert("units".into(), "m".into());
+        let mut fm = JsonObject::new();
+        fm.insert("dagmap".into(), dagmap.into());
+        fc.foreign_members = Some(fm);
+        fc
+    }
+
+    /// Import lane boundaries from a GeoJSON FeatureCollection.
+    ///
+    /// Takes every LineString feature whose `kind` is `lane_boundary` or absent; skips `fork` and
+    /// `merge` Points (they are derived). `id` defaults to the feature's index; `parent`,
+    /// `merges_into` and `marking` are optional. `context` (a file name) prefixes errors, which
+    /// also name the feature index.
+    pub fn from_geojson(fc: &FeatureCollection, context: &str, options: &AttachOptions) -> Result<Self> {
+        let boundaries = boundaries_from_geojson(fc, context)?;
+        LaneGraph::from_boundaries(&boundaries, options).map_err(|e| match e {
+            GraphError::Geometry { .. } | GraphError::Json { .. } | GraphError::GeoJson { .. } => e,
+            other => GraphError::GeoJson {
+                context: context.to_owned(),
+                reason: other.to_string(),
+            },
+        })
+    }
+
+    /// Parse GeoJSON text (see [`LaneGraph::from_geojson`]).
+    pub fn from_geojson_str(text: &str, context: &str, options: &AttachOptions) -> Result<Self> {
+        let value: JsonValue = serde_json::from_str(text).map_err(|source| GraphError::Json {
+            context: context.to_owned(),
+            line: source.line(),
+            column: source.column(),
+            source,
+        })?;
+        let fc = match serde_json::from_value::<geojson::GeoJson>(value) {
+            Ok(geojson::GeoJson::FeatureCollection(fc)) => fc,
+            Ok(_) => {
+                return Err(GraphError::GeoJson {
+                    context: context.to_owned(),
+                    reason: "expected a FeatureCollection".into(),
+                });
+            }
+            Err(e) => {
+                return Err(GraphError::GeoJson {
+                    context: context.to_owned(),
+                    reason: e.to_string(),
+                });
+            }
+        };
+        Self::from_geojson(&fc, context, options)
+    }
+
+    /// Read a GeoJSON file.
+    pub fn read_geojson(path: &Path, options: &AttachOptions) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| GraphError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_geojson_str(&text, &path.display().to_string(), options)
+    }
+
+    /// Write a GeoJSON file atomically (temporary file, then rename).
+    pub fn write_geojson(&self, path: &Path) -> Result<()> {
+        let fc = self.to_geojson();
+        write_atomically(path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &fc).map_err(std::io::Error::other)
+        })
+        .map_err(|source| GraphError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
+/// The lane boundaries of a GeoJSON FeatureCollection, without building the graph.
+pub fn boundaries_from_geojson(fc: &FeatureCollection, context: &str) -> Result<Vec<LaneBoundary>> {
+    let mut out = Vec::new();
+    for (i, f) in fc.features.iter().enumerate() {
+        let err = |reason: String| GraphError::GeoJson {
+            context: format!("{context}: feature {i}"),
+            reason,
+        };
+        let props = f.properties.as_ref();
+        let get = |k: &str| props.and_then(|p| p.get(k)).filter(|v| !v.is_null());
+        let kind = match get("kind") {
+            None => KIND_BOUNDARY,
+            Some(JsonValue::String(s)) => s.as_str(),
+            Some(other) => return Err(err(format!("`kind` must be a string, found {other}"))),
+        };
+        if kind == KIND_FORK || kind == KIND_MERGE {
+            continue;
+        }
+        if kind != KIND_BOUNDARY {
+            return Err(err(format!("unknown kind `{kind}`")));
+        }
+        let coords = match f.geometry.as_ref().map(|g| &g.value) {
+            Some(GeometryValue::LineString { coordinates }) => coordinates,
+            Some(other) => {
+                return Err(err(format!(
+                    "a lane boundary must be a LineString, found {}",
+                    other.type_name()
+                )));
+            }
+            None => return Err(err("a lane boundary has no geometry".into())),
+        };
+        let mut pts = Vec::with_capacity(coords.len());
+        for (k, c) in coords.iter().enumerate() {
+            let s = c.as_slice();
+            if s.len() < 2 {
+                return Err(err(format!("position {k} has {} coordinates", s.len())));
+            }
+            pts.push(Point2::new(s[0], s[1]));
+        }
+        let id_of = |key: &str| -> Result<Option<BoundaryId>> {
+            match get(key) {
+                None => Ok(None),
+                Some(v) => v
+                    .as_u64()
+                    .and_then(|n| u32::try_from(n).ok())
+                    .map(|n| Some(BoundaryId(n)))
+                    .ok_or_else(|| err(format!("`{key}` must be a non-negative integer, found {v}"))),
+            }
+        };
+        let id = id_of("id")?.unwrap_or(BoundaryId(i as u32));
+        let polyline = Polyline::new(pts).map_err(|e| err(format!("boundary {id}: {e}")))?;
+        let marking = match get("marking") {
+            None => Marking::Unknown,
+            Some(v) => serde_json::from_value(v.clone())
+                .map_err(|_| err(format!("`marking` must be solid, dashed, none or unknown, found {v}")))?,
+        };
+        out.push(LaneBoundary {
+            id,
+            polyline,
+            marking,
+            parent: id_of("parent")?,
+            merges_into: id_of("merges_into")?,
+        });
+    }
+    Ok(out)
+}

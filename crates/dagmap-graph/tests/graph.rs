@@ -1,0 +1,162 @@
+//! Public-API tests of the lane graph: invariants, conversions, serde, GeoJSON.
+
+mod common;
+
+use common::{fork_and_merge, line};
+use dagmap_geom::Point2;
+use dagmap_graph::*;
+
+/// Data-driven: build a graph from boundaries and check (boundaries, forks, merges, roots).
+fn check(boundaries: Vec<LaneBoundary>, expect: (usize, usize, usize, usize)) {
+    let g = LaneGraph::from_boundaries(&boundaries, &AttachOptions::default()).expect("valid graph");
+    let got = (
+        g.to_boundaries().len(),
+        g.forks().count(),
+        g.merges().count(),
+        g.roots().count(),
+    );
+    assert_eq!(got, expect, "(boundaries, forks, merges, roots)");
+    // Round trip through polylines keeps the structure and the geometry.
+    let again = LaneGraph::from_boundaries(&g.to_boundaries(), &AttachOptions::default()).expect("round trip");
+    assert_eq!(again, g);
+}
+
+#[test]
+fn topology_cases() {
+    let straight = vec![LaneBoundary::new(7, line(&[(0.0, 0.0), (10.0, 0.0)]))];
+    check(straight, (1, 0, 0, 1));
+    check(fork_and_merge(), (4, 1, 1, 3));
+
+    let mut two_forks = fork_and_merge();
+    two_forks.truncate(3);
+    let mut second = LaneBoundary::new(9, line(&[(150.0, 0.0), (200.0, -4.0)]));
+    second.parent = Some(BoundaryId(1));
+    two_forks.push(second);
+    check(two_forks, (4, 2, 0, 2));
+
+    let mut nested = fork_and_merge();
+    nested.truncate(3);
+    let mut grandchild = LaneBoundary::new(4, line(&[(130.0, -5.0), (160.0, -6.0)]));
+    grandchild.parent = Some(BoundaryId(2));
+    nested.push(grandchild);
+    check(nested, (4, 2, 0, 2));
+}
+
+#[test]
+fn fork_vertex_is_inserted_on_the_parent_with_continuation_first() {
+    let g = LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
+    let fork = g.forks().next().expect("one fork");
+    assert_eq!(g.vertex(fork).position, Point2::new(60.0, 0.0));
+    assert_eq!(g.boundary_of(fork).id, BoundaryId(1));
+    let kids = g.children(fork);
+    assert_eq!(g.boundary_of(kids[0]).id, BoundaryId(1));
+    assert_eq!(g.boundary_of(kids[1]).id, BoundaryId(2));
+    let merge = g.merges().next().expect("one merge");
+    assert_eq!(g.boundary_of(merge).id, BoundaryId(3));
+    assert!(g.children(merge).is_empty());
+    // Directions are headings of the incoming step.
+    let b3 = g.boundary_vertices(BoundaryId(3)).expect("boundary 3");
+    let v = g.vertex(b3[1]);
+    assert!((v.direction - (5.0f64).atan2(30.0)).abs() < 1e-12);
+}
+
+#[test]
+fn serde_json_round_trip_validates() {
+    let g = LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
+    let json = serde_json::to_string(&g).expect("serialize");
+    let back: LaneGraph = serde_json::from_str(&json).expect("deserialize");
+    assert_eq!(back, g);
+    // Tamper: make the fork a Normal vertex with two children.
+    let tampered = json.replacen("\"fork\"", "\"normal\"", 1);
+    let err = serde_json::from_str::<LaneGraph>(&tampered).expect_err("invalid");
+    assert!(err.to_string().contains("at most one child"), "{err}");
+}
+
+#[test]
+fn geojson_round_trip_keeps_ids_topology_and_marking() {
+    let g = LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
+    let text = serde_json::to_string(&g.to_geojson()).expect("serialize");
+    assert!(text.contains("\"local_metric\""));
+    let back = LaneGraph::from_geojson_str(&text, "mem", &AttachOptions::default()).expect("parse");
+    assert_eq!(back.to_boundaries(), g.to_boundaries());
+    assert_eq!(back.forks().count(), 1);
+    assert_eq!(back.merges().count(), 1);
+}
+
+#[test]
+fn bad_input_gets_typed_errors() {
+    let opts = AttachOptions::default();
+    // A cycle: 0 -> 1 -> 0.
+    let mut b = GraphBuilder::new();
+    let bi = b.add_boundary(BoundaryMeta { id: BoundaryId(0), marking: Marking::Unknown, parent: None, merges_into: None });
+    let v0 = b.add_vertex(Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Normal), bi);
+    let v1 = b.add_vertex(Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal), bi);
+    b.add_edge(v0, v1);
+    b.add_edge(v1, v0);
+    assert!(matches!(b.build(), Err(GraphError::Cycle { .. })));
+    // A fork with one child.
+    let mut b = GraphBuilder::new();
+    let bi = b.add_boundary(BoundaryMeta { id: BoundaryId(0), marking: Marking::Unknown, parent: None, merges_into: None });
+    let v0 = b.add_vertex(Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Fork), bi);
+    let v1 = b.add_vertex(Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal), bi);
+    b.add_edge(v0, v1);
+    assert!(matches!(b.build(), Err(GraphError::StateChildren { children: 1, .. })));
+    // An edge to nowhere, NaN positions.
+    let mut b = GraphBuilder::new();
+    let bi = b.add_boundary(BoundaryMeta { id: BoundaryId(0), marking: Marking::Unknown, parent: None, merges_into: None });
+    let v0 = b.add_vertex(Vertex::new(Point2::new(f64::NAN, 0.0), 0.0, VertexState::Normal), bi);
+    b.add_edge(v0, 5);
+    assert!(matches!(b.build(), Err(GraphError::MissingVertex { .. })));
+    // Fork far from its parent; parent missing; duplicate id; fork at the parent's end.
+    let mut bs = fork_and_merge();
+    bs[2].polyline = line(&[(60.0, -3.0), (100.0, -5.0)]);
+    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::ForkOffParent { .. })));
+    let mut bs = fork_and_merge();
+    bs[2].parent = Some(BoundaryId(42));
+    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::MissingBoundary { .. })));
+    let mut bs = fork_and_merge();
+    bs[3].id = BoundaryId(0);
+    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::DuplicateBoundary { .. })));
+    let mut bs = fork_and_merge();
+    bs[2].polyline = line(&[(300.0, 0.0), (320.0, -5.0)]);
+    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::ForkAtEnd { .. })));
+    let mut bs = fork_and_merge();
+    bs[1].parent = Some(BoundaryId(2));
+    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::ParentCycle { .. })));
+}
+
+#[test]
+fn malformed_geojson_names_the_place() {
+    let opts = AttachOptions::default();
+    let e = LaneGraph::from_geojson_str("{\"type\": \"FeatureCollection\",", "a.geojson", &opts).expect_err("syntax");
+    assert!(matches!(e, GraphError::Json { line: 1, .. }), "{e}");
+    let e = LaneGraph::from_geojson_str("{\"type\": \"Point\", \"coordinates\": [1, 2]}", "a.geojson", &opts)
+        .expect_err("not a collection");
+    assert!(e.to_string().contains("FeatureCollection"), "{e}");
+    let one_point = r#"{"type":"FeatureCollection","features":[
+        {"type":"Feature","properties":{},"geometry":{"type":"LineString","coordinates":[[0,0],[1,1]]}},
+        {"type":"Feature","properties":{"id":3},"geometry":{"type":"LineString","coordinates":[[0,0]]}}]}"#;
+    let e = LaneGraph::from_geojson_str(one_point, "b.geojson", &opts).expect_err("one point");
+    let msg = e.to_string();
+    assert!(msg.contains("b.geojson: feature 1") && msg.contains("at least 2"), "{msg}");
+    let polygon = r#"{"type":"FeatureCollection","features":[
+        {"type":"Feature","properties":null,"geometry":{"type":"Polygon","coordinates":[[[0,0],[1,0],[1,1],[0,0]]]}}]}"#;
+    let e = LaneGraph::from_geojson_str(polygon, "c.geojson", &opts).expect_err("polygon");
+    assert!(e.to_string().contains("LineString"), "{e}");
+    let bad_marking = r#"{"type":"FeatureCollection","features":[
+        {"type":"Feature","properties":{"marking":"zigzag"},"geometry":{"type":"LineString","coordinates":[[0,0],[1,1]]}}]}"#;
+    assert!(LaneGraph::from_geojson_str(bad_marking, "d", &opts).is_err());
+}
+
+#[test]
+fn infer_topology_finds_forks_and_merges_from_geometry() {
+    let mut bs = fork_and_merge();
+    for b in &mut bs {
+        b.parent = None;
+        b.merges_into = None;
+    }
+    infer_topology(&mut bs, 0.1);
+    assert_eq!(bs[2].parent, Some(BoundaryId(1)));
+    assert_eq!(bs[3].merges_into, Some(BoundaryId(1)));
+    assert_eq!((bs[0].parent, bs[0].merges_into, bs[1].parent), (None, None, None));
+}
