@@ -1,0 +1,281 @@
+use crate::error::{MetricsError, Result};
+use crate::events::{EventCounts, match_events};
+use crate::index::SegmentIndex;
+use crate::report::Report;
+use dagmap_geom::Polyline;
+use dagmap_graph::LaneGraph;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the metrics. Distances are in pixels of the evaluated raster; the resolution
+/// turns them into metres (the graphs are in metres).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct MetricsConfig {
+    /// Thresholds `tau` in pixels (paper: 2, 3, 5, 10 px).
+    pub thresholds_px: Vec<f64>,
+    /// Metres per pixel (paper: 0.05).
+    pub metres_per_pixel: f64,
+    /// Longest densified piece in pixels (paper: 1 px).
+    pub densify_px: f64,
+    /// Radius of the topology assignment in pixels (paper: 20 px).
+    pub topology_radius_px: f64,
+    /// Radius for matching fork and merge events in pixels (ours: 40 px = 2 m at 5 cm/px, since
+    /// a fork or merge point is only defined to about a metre along the road).
+    pub event_radius_px: f64,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        Self {
+            thresholds_px: vec![2.0, 3.0, 5.0, 10.0],
+            metres_per_pixel: dagmap_geom::DEFAULT_METRES_PER_PIXEL,
+            densify_px: 1.0,
+            topology_radius_px: 20.0,
+            event_radius_px: 40.0,
+        }
+    }
+}
+
+impl MetricsConfig {
+    /// Check every setting.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |what: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(MetricsError::InvalidConfig { what, value: v }) }
+        };
+        pos("metres_per_pixel", self.metres_per_pixel)?;
+        pos("densify_px", self.densify_px)?;
+        pos("topology_radius_px", self.topology_radius_px)?;
+        pos("event_radius_px", self.event_radius_px)?;
+        if self.thresholds_px.is_empty() {
+            return Err(MetricsError::InvalidConfig { what: "thresholds_px (empty)", value: 0.0 });
+        }
+        for &t in &self.thresholds_px {
+            pos("thresholds_px", t)?;
+        }
+        Ok(())
+    }
+}
+
+/// Lengths (metres) behind precision and recall at one threshold.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ThresholdCounts {
+    /// The threshold in pixels.
+    pub threshold_px: f64,
+    /// Predicted length within the threshold of the ground truth.
+    pub pred_matched_m: f64,
+    /// Ground-truth length within the threshold of the prediction.
+    pub gt_matched_m: f64,
+}
+
+/// Additive counts of one or more image pairs: sum them over a test set, then score once
+/// (pooled, as the paper does).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counts {
+    /// Number of image pairs summed.
+    pub images: usize,
+    /// Total predicted length (metres).
+    pub pred_length_m: f64,
+    /// Total ground-truth length (metres).
+    pub gt_length_m: f64,
+    /// Matched lengths per threshold.
+    pub thresholds: Vec<ThresholdCounts>,
+    /// Ground-truth boundaries considered for topology.
+    pub gt_boundaries: usize,
+    /// Of those, the ones with exactly one predicted polyline assigned.
+    pub gt_topology_correct: usize,
+    /// Predicted polylines assigned to no ground-truth boundary.
+    pub pred_unassigned: usize,
+    /// Fork events.
+    pub forks: EventCounts,
+    /// Merge events.
+    pub merges: EventCounts,
+}
+
+impl Counts {
+    /// Add another image's counts (same thresholds).
+    pub fn add(&mut self, other: &Counts) -> Result<()> {
+        if self.images == 0 && self.thresholds.is_empty() {
+            *self = other.clone();
+            return Ok(());
+        }
+        let same = self.thresholds.len() == other.thresholds.len()
+            && self.thresholds.iter().zip(&other.thresholds).all(|(a, b)| a.threshold_px == b.threshold_px);
+        if !same {
+            return Err(MetricsError::ThresholdMismatch {
+                left: self.thresholds.iter().map(|t| t.threshold_px).collect(),
+                right: other.thresholds.iter().map(|t| t.threshold_px).collect(),
+            });
+        }
+        self.images += other.images;
+        self.pred_length_m += other.pred_length_m;
+        self.gt_length_m += other.gt_length_m;
+        for (a, b) in self.thresholds.iter_mut().zip(&other.thresholds) {
+            a.pred_matched_m += b.pred_matched_m;
+            a.gt_matched_m += b.gt_matched_m;
+        }
+        self.gt_boundaries += other.gt_boundaries;
+        self.gt_topology_correct += other.gt_topology_correct;
+        self.pred_unassigned += other.pred_unassigned;
+        self.forks.add(&other.forks);
+        self.merges.add(&other.merges);
+        Ok(())
+    }
+}
+
+/// For every densified piece of `from`: its length, its distance to the nearest line of
+/// `to` (infinite beyond `radius`), and the per-line distances within `radius`.
+struct Sweep {
+    /// Total length of `from`.
+    total: f64,
+    /// Length within each threshold.
+    matched: Vec<f64>,
+    /// overlap[i][j]: length of line i of `from` within the topology radius of line j of `to`.
+    overlap: Vec<Vec<f64>>,
+}
+
+fn sweep(from: &[&Polyline], to: &SegmentIndex, n_to: usize, thresholds_m: &[f64], topo_m: Option<f64>, piece_m: f64, radius_m: f64) -> Sweep {
+    let mut total = 0.0;
+    let mut matched = vec![0.0; thresholds_m.len()];
+    let mut overlap = vec![vec![0.0; if topo_m.is_some() { n_to } else { 0 }]; from.len()];
+    let mut near: Vec<f64> = vec![f64::INFINITY; n_to];
+    let mut touched: Vec<u32> = Vec::new();
+    for (li, line) in from.iter().enumerate() {
+        for (a, b) in line.segments() {
+            let n = ((b - a).norm() / piece_m).ceil().max(1.0) as usize;
+            let len = (b - a).norm() / n as f64;
+            for k in 0..n {
+                let mid = a + (b - a) * ((k as f64 + 0.5) / n as f64);
+                let mut best = f64::INFINITY;
+                to.query(mid, radius_m, |l, d| {
+                    best = best.min(d);
+                    let slot = &mut near[l as usize];
+                    if slot.is_infinite() {
+                        touched.push(l);
+                    }
+                    *slot = slot.min(d);
+                });
+                total += len;
+                for (m, &t) in matched.iter_mut().zip(thresholds_m) {
+                    if best <= t {
+                        *m += len;
+                    }
+                }
+                for &l in &touched {
+                    if let Some(r) = topo_m {
+                        if near[l as usize] <= r {
+                            overlap[li][l as usize] += len;
+                        }
+                    }
+                    near[l as usize] = f64::INFINITY;
+                }
+                touched.clear();
+            }
+        }
+    }
+    Sweep { total, matched, overlap }
+}
+
+/// Score predicted against ground-truth polylines (no events): precision/recall lengths and
+/// topology. Both sets are in metres.
+pub fn score_polylines(pred: &[&Polyline], gt: &[&Polyline], config: &MetricsConfig) -> Result<Counts> {
+    config.validate()?;
+    let mpp = config.metres_per_pixel;
+    let thresholds_m: Vec<f64> = config.thresholds_px.iter().map(|t| t * mpp).collect();
+    let topo_m = config.topology_radius_px * mpp;
+    let max_t = thresholds_m.iter().copied().fold(0.0, f64::max);
+    let radius = max_t.max(topo_m);
+    let piece = config.densify_px * mpp;
+    let gt_index = SegmentIndex::new(gt, radius);
+    let pred_index = SegmentIndex::new(pred, max_t);
+    let p = sweep(pred, &gt_index, gt.len(), &thresholds_m, Some(topo_m), piece, radius);
+    let r = sweep(gt, &pred_index, pred.len(), &thresholds_m, None, piece, max_t);
+    // Topology: each predicted polyline goes to the GT boundary it overlaps most.
+    let mut assigned = vec![0usize; gt.len()];
+    let mut unassigned = 0;
+    for row in &p.overlap {
+        let best = row.iter().enumerate().filter(|(_, v)| **v > 0.0).max_by(|a, b| a.1.total_cmp(b.1));
+        match best {
+            Some((j, _)) => assigned[j] += 1,
+            None => unassigned += 1,
+        }
+    }
+    Ok(Counts {
+        images: 1,
+        pred_length_m: p.total,
+        gt_length_m: r.total,
+        thresholds: config
+            .thresholds_px
+            .iter()
+            .zip(p.matched.iter().zip(&r.matched))
+            .map(|(&t, (&pm, &gm))| ThresholdCounts { threshold_px: t, pred_matched_m: pm, gt_matched_m: gm })
+            .collect(),
+        gt_boundaries: gt.len(),
+        gt_topology_correct: assigned.iter().filter(|&&a| a == 1).count(),
+        pred_unassigned: unassigned,
+        forks: EventCounts::default(),
+        merges: EventCounts::default(),
+    })
+}
+
+/// Score one predicted lane graph against its ground truth: lengths, topology and events.
+///
+/// The polylines are the graphs' boundaries ([`LaneGraph::to_boundaries`]): a forked boundary
+/// starts at its fork vertex, so a fork is one polyline per branch, as the paper counts them.
+pub fn score_pair(pred: &LaneGraph, gt: &LaneGraph, config: &MetricsConfig) -> Result<Counts> {
+    let pred_b = pred.to_boundaries();
+    let gt_b = gt.to_boundaries();
+    let pl: Vec<&Polyline> = pred_b.iter().map(|b| &b.polyline).collect();
+    let gl: Vec<&Polyline> = gt_b.iter().map(|b| &b.polyline).collect();
+    let mut counts = score_polylines(&pl, &gl, config)?;
+    let r = config.event_radius_px * config.metres_per_pixel;
+    let pos = |g: &LaneGraph, it: &mut dyn Iterator<Item = usize>| it.map(|v| g.vertex(v).position).collect::<Vec<_>>();
+    counts.forks = match_events(&pos(pred, &mut pred.forks()), &pos(gt, &mut gt.forks()), r);
+    counts.merges = match_events(&pos(pred, &mut pred.merges()), &pos(gt, &mut gt.merges()), r);
+    Ok(counts)
+}
+
+/// Pools counts over a test set and reports once.
+#[derive(Clone, Debug, Default)]
+pub struct Evaluator {
+    config: MetricsConfig,
+    total: Counts,
+    per_image: Vec<Counts>,
+}
+
+impl Evaluator {
+    /// A new evaluator.
+    pub fn new(config: MetricsConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(Self { config, ..Self::default() })
+    }
+
+    /// Score one image pair and add it.
+    pub fn add(&mut self, pred: &LaneGraph, gt: &LaneGraph) -> Result<&Counts> {
+        let c = score_pair(pred, gt, &self.config)?;
+        self.total.add(&c)?;
+        self.per_image.push(c);
+        Ok(&self.per_image[self.per_image.len() - 1])
+    }
+
+    /// The pooled counts.
+    pub fn counts(&self) -> &Counts {
+        &self.total
+    }
+
+    /// The counts of each image, in the order added.
+    pub fn per_image(&self) -> &[Counts] {
+        &self.per_image
+    }
+
+    /// The pooled report (the paper's way).
+    pub fn report(&self) -> Report {
+        Report::from_counts(&self.total, self.config.metres_per_pixel)
+    }
+
+    /// Precision, recall and F1 averaged over images instead of pooled (not the paper's way;
+    /// for comparison). Images without any predicted (or GT) length are left out of the
+    /// precision (or recall) mean.
+    pub fn report_per_image_mean(&self) -> Report {
+        Report::mean_of(&self.per_image, self.config.metres_per_pixel)
+    }
+}
