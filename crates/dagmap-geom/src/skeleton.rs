@@ -14,13 +14,32 @@ fn ring(mask: &Raster<bool>, c: usize, r: usize) -> [bool; 8] {
     out
 }
 
-/// Yokoi's 8-connectivity number: 1 iff removing the pixel keeps its neighbours 8-connected.
-fn connectivity_number_8(n: &[bool; 8]) -> u32 {
-    let x = |k: usize| u32::from(!n[k % 8]);
-    [0, 2, 4, 6]
-        .iter()
-        .map(|&k| x(k) - x(k) * x(k + 1) * x(k + 2))
-        .sum()
+/// Number of 8-connected components formed by the set neighbours among themselves (within the
+/// ring: consecutive ring cells touch, and so do 4-neighbours two steps apart, like E and N).
+fn neighbour_components(n: &[bool; 8]) -> usize {
+    let mut label = [usize::MAX; 8];
+    let mut count = 0;
+    for start in 0..8 {
+        if !n[start] || label[start] != usize::MAX {
+            continue;
+        }
+        let mut stack = vec![start];
+        label[start] = count;
+        while let Some(k) = stack.pop() {
+            let mut adj = vec![(k + 1) % 8, (k + 7) % 8];
+            if k % 2 == 0 {
+                adj.extend([(k + 2) % 8, (k + 6) % 8]);
+            }
+            for j in adj {
+                if n[j] && label[j] == usize::MAX {
+                    label[j] = count;
+                    stack.push(j);
+                }
+            }
+        }
+        count += 1;
+    }
+    count
 }
 
 /// Morphological skeleton of a binary mask: Zhang-Suen thinning, then a pass that removes the
@@ -74,16 +93,26 @@ pub fn skeletonize(mask: &Raster<bool>) -> Raster<bool> {
             break;
         }
     }
-    // Staircase clean-up: drop simple, non-end pixels (removal keeps 8-connectivity).
-    for &(c, r) in &candidates {
-        let n = ring(&img, c, r);
-        let b = n.iter().filter(|&&v| v).count();
-        if b >= 2 && connectivity_number_8(&n) == 1 {
-            // Only drop 4-corners: two 4-neighbours that are 8-adjacent to each other.
-            let corner = (n[0] && n[2]) || (n[2] && n[4]) || (n[4] && n[6]) || (n[6] && n[0]);
-            if corner {
-                img[(c, r)] = false;
+    // Clean-up of what Zhang-Suen leaves two pixels thick (staircases, 2 x 2 blocks at
+    // junctions): drop 4-corner pixels whose neighbours stay 8-connected without them, until
+    // none is left. End pixels (one neighbour) are never touched.
+    loop {
+        let mut changed = false;
+        for &(c, r) in &candidates {
+            if !img[(c, r)] {
+                continue;
             }
+            let n = ring(&img, c, r);
+            let b = n.iter().filter(|&&v| v).count();
+            let corner = (n[0] && n[2]) || (n[2] && n[4]) || (n[4] && n[6]) || (n[6] && n[0]);
+            if b >= 2 && corner && neighbour_components(&n) == 1 {
+                img[(c, r)] = false;
+                changed = true;
+            }
+        }
+        candidates.retain(|&(c, r)| img[(c, r)]);
+        if !changed {
+            break;
         }
     }
     img
