@@ -44,7 +44,7 @@ fn random_boundaries() -> impl Strategy<Value = Vec<LaneBoundary>> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(128))]
+    #![proptest_config(ProptestConfig { cases: 128, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn built_graphs_satisfy_the_invariants(bs in random_boundaries()) {

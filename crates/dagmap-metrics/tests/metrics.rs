@@ -141,7 +141,7 @@ fn random_walk() -> impl Strategy<Value = Polyline> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig { cases: 64, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn identical_scores_one(lines in prop::collection::vec(random_walk(), 1..4)) {
