@@ -1,1 +1,19 @@
-//! x
+//! # dagmap
+//!
+//! The driver: it wires the library crates into the `dagmap` command-line tool.
+//!
+//! This crate owns command-line flags, run directories and the user-facing output (progress,
+//! tables, pictures). The algorithms live below it:
+//! `dagmap-geom` (geometry, rasters, distance transforms, skeletons), `dagmap-graph` (the lane
+//! DAG and Algorithm 1) and `dagmap-metrics` (precision/recall/topology). Nothing here is needed
+//! to use those crates from your own code.
+//!
+//! Subcommands (each a module with an `Args` struct and a `run` function):
+//! - `dagmap score`: the paper's metrics between two GeoJSON lane graphs ([`score`]).
+
+pub mod overlay;
+pub mod score;
+
+pub use dagmap_geom as geom;
+pub use dagmap_graph as graph;
+pub use dagmap_metrics as metrics;

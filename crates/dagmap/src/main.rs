@@ -1,1 +1,41 @@
-fn main(){}
+//! The `dagmap` command-line tool.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// dagmap: lane-boundary DAGs (forks and merges included) from aggregated BEV LiDAR.
+#[derive(Debug, Parser)]
+#[command(name = "dagmap", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Precision/recall/F1 at 2, 3, 5, 10 px, topology and fork/merge events between two
+    /// GeoJSON lane graphs (DAGMapper, section "Experimental Evaluation").
+    Score(dagmap::score::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Score(args) => dagmap::score::run(&args).map(|_| ()),
+    }
+}
