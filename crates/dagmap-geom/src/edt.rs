@@ -218,7 +218,7 @@ mod tests {
         let data: Vec<bool> = (0..w * h)
             .map(|_| {
                 state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                (state >> 33) % 29 == 0
+                (state >> 33).is_multiple_of(29)
             })
             .collect();
         let mask = Raster::from_vec(grid(w, h), data).expect("raster");

@@ -46,6 +46,7 @@ fn neighbour_components(n: &[bool; 8]) -> usize {
 /// remaining corner pixels of staircases, so the result is a one-pixel-wide, 8-connected
 /// centre line that keeps the mask's connectivity. Ends are kept (lines shorten by at most a
 /// pixel or two).
+#[allow(clippy::nonminimal_bool)] // the conditions as Zhang & Suen (1984) state them
 pub fn skeletonize(mask: &Raster<bool>) -> Raster<bool> {
     let mut img = mask.clone();
     let (w, h) = (img.width(), img.height());

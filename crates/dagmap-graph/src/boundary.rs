@@ -81,15 +81,14 @@ impl LaneGraph {
         }
         for b in boundaries {
             for (role, r) in [("parent", b.parent), ("merges_into", b.merges_into)] {
-                if let Some(r) = r {
-                    if !index.contains_key(&r) || r == b.id {
+                if let Some(r) = r
+                    && (!index.contains_key(&r) || r == b.id) {
                         return Err(GraphError::MissingBoundary {
                             boundary: b.id,
                             missing: r,
                             role,
                         });
                     }
-                }
             }
         }
         // Parent links must not cycle.

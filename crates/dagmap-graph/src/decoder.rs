@@ -308,11 +308,10 @@ pub fn decode<P: VertexPredictor>(
             }
         }
         // A Fork as the last vertex has no continuation.
-        if let Some(last) = own.last_mut() {
-            if last.state == VertexState::Fork {
+        if let Some(last) = own.last_mut()
+            && last.state == VertexState::Fork {
                 last.state = VertexState::Normal;
             }
-        }
         // A root trace needs its start and one vertex; a branch one vertex after its fork.
         let too_short = own.is_empty();
         // Hand the scratch marks to the committed trace (or forget them).
@@ -323,11 +322,10 @@ pub fn decode<P: VertexPredictor>(
         }
         if too_short {
             stats.dropped_traces += 1;
-            if let Some((f, _)) = job.fork {
-                if let Some(fv) = builder.vertex_mut(f) {
+            if let Some((f, _)) = job.fork
+                && let Some(fv) = builder.vertex_mut(f) {
                     fv.state = VertexState::Normal;
                 }
-            }
             continue;
         }
         *stats.ends.entry(end).or_default() += 1;

@@ -456,15 +456,14 @@ impl LaneGraph {
                 reason,
             };
             for (role, r) in [("parent", m.parent), ("merges_into", m.merges_into)] {
-                if let Some(r) = r {
-                    if !ids.contains_key(&r) || r == m.id {
+                if let Some(r) = r
+                    && (!ids.contains_key(&r) || r == m.id) {
                         return Err(GraphError::MissingBoundary {
                             boundary: m.id,
                             missing: r,
                             role,
                         });
                     }
-                }
             }
             let chain = self.chain(bi, heads[bi]);
             if chain.is_empty() {

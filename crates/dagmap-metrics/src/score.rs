@@ -161,11 +161,10 @@ fn sweep(from: &[&Polyline], to: &SegmentIndex, n_to: usize, thresholds_m: &[f64
                     }
                 }
                 for &l in &touched {
-                    if let Some(r) = topo_m {
-                        if near[l as usize] <= r {
+                    if let Some(r) = topo_m
+                        && near[l as usize] <= r {
                             overlap[li][l as usize] += len;
                         }
-                    }
                     near[l as usize] = f64::INFINITY;
                 }
                 touched.clear();
