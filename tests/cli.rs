@@ -7,11 +7,16 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fixtures")
+        .join(name)
 }
 
 fn dagmap(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dagmap")).args(args).output().expect("run dagmap")
+    Command::new(env!("CARGO_BIN_EXE_dagmap"))
+        .args(args)
+        .output()
+        .expect("run dagmap")
 }
 
 fn text(b: &[u8]) -> String {
@@ -39,8 +44,12 @@ fn score_prints_table_1_and_writes_json_and_overlay() {
     assert!(out.status.success(), "stderr: {}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("P @ 2 px (10 cm)"), "{stdout}");
-    assert!(stdout.contains("3 of 4 ground-truth boundaries correct"), "{stdout}");
-    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).expect("json written")).expect("valid json");
+    assert!(
+        stdout.contains("3 of 4 ground-truth boundaries correct"),
+        "{stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&json).expect("json written")).expect("valid json");
     let t = &report["thresholds"];
     // The entry ramp (about 80 m of 770 m) is 20 cm off: outside 2 and 3 px, inside 5 and 10 px.
     let p2 = t[0]["precision"].as_f64().expect("p@2");
@@ -60,9 +69,22 @@ fn identical_graphs_score_one_at_other_resolutions() {
     let g = gt.to_str().expect("utf-8");
     let dir = tempfile::tempdir().expect("tempdir");
     let json = dir.path().join("r.json");
-    let out = dagmap(&["score", "--pred", g, "--gt", g, "--res", "0.1", "--thresholds", "1,4", "--json", json.to_str().expect("utf-8")]);
+    let out = dagmap(&[
+        "score",
+        "--pred",
+        g,
+        "--gt",
+        g,
+        "--res",
+        "0.1",
+        "--thresholds",
+        "1,4",
+        "--json",
+        json.to_str().expect("utf-8"),
+    ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).expect("json")).expect("valid");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&json).expect("json")).expect("valid");
     assert_eq!(report["thresholds"].as_array().map(Vec::len), Some(2));
     assert_eq!(report["thresholds"][0]["threshold_cm"].as_f64(), Some(10.0));
     for t in report["thresholds"].as_array().expect("array") {
@@ -88,14 +110,34 @@ fn malformed_input_fails_with_the_file_and_feature_and_writes_nothing() {
     ]);
     assert!(!out.status.success());
     let err = text(&out.stderr);
-    assert!(err.contains("malformed.geojson: feature 1") && err.contains("at least 2"), "{err}");
+    assert!(
+        err.contains("malformed.geojson: feature 1") && err.contains("at least 2"),
+        "{err}"
+    );
     assert!(!json.exists());
 
-    let out = dagmap(&["score", "--pred", "/no/such/file.geojson", "--gt", gt.to_str().expect("utf-8")]);
+    let out = dagmap(&[
+        "score",
+        "--pred",
+        "/no/such/file.geojson",
+        "--gt",
+        gt.to_str().expect("utf-8"),
+    ]);
     assert!(!out.status.success());
     assert!(text(&out.stderr).contains("/no/such/file.geojson"));
 
-    let out = dagmap(&["score", "--pred", gt.to_str().expect("utf-8"), "--gt", gt.to_str().expect("utf-8"), "--res=-1"]);
+    let out = dagmap(&[
+        "score",
+        "--pred",
+        gt.to_str().expect("utf-8"),
+        "--gt",
+        gt.to_str().expect("utf-8"),
+        "--res=-1",
+    ]);
     assert!(!out.status.success());
-    assert!(text(&out.stderr).contains("metres_per_pixel"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("metres_per_pixel"),
+        "{}",
+        text(&out.stderr)
+    );
 }

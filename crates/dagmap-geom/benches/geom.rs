@@ -33,31 +33,49 @@ fn benches(c: &mut Criterion) {
     }
     let mut g = c.benchmark_group("edt_8000x1200");
     g.sample_size(20);
-    g.bench_function("distance_transform/2_threads", |b| b.iter(|| distance_transform(black_box(&mask))));
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    g.bench_function("distance_transform/2_threads", |b| {
+        b.iter(|| distance_transform(black_box(&mask)))
+    });
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
     g.bench_function("distance_transform/1_thread", |b| {
         b.iter(|| one.install(|| distance_transform(black_box(&mask))))
     });
     g.bench_function("lane_boundary_dt_target/2_threads", |b| {
-        b.iter(|| lane_boundary_dt_target(black_box(&grid), black_box(&lines), &InverseDtConfig::default()))
+        b.iter(|| {
+            lane_boundary_dt_target(
+                black_box(&grid),
+                black_box(&lines),
+                &InverseDtConfig::default(),
+            )
+        })
     });
     g.finish();
 
     // Skeleton of the binarized DT at the DT header's H/4 resolution (2000 x 300).
     let quarter = grid.downsampled(4);
-    let target = lane_boundary_dt_target(&quarter, &lines, &InverseDtConfig::default()).expect("target");
+    let target =
+        lane_boundary_dt_target(&quarter, &lines, &InverseDtConfig::default()).expect("target");
     let band = target.map(|&v| v > 4.0);
     let mut g = c.benchmark_group("skeleton_2000x300");
     g.sample_size(20);
     g.bench_function("skeletonize", |b| b.iter(|| skeletonize(black_box(&band))));
     let skel = skeletonize(&band);
-    g.bench_function("trace_skeleton", |b| b.iter(|| trace_skeleton(black_box(&skel), 10.0)));
+    g.bench_function("trace_skeleton", |b| {
+        b.iter(|| trace_skeleton(black_box(&skel), 10.0))
+    });
     g.finish();
 
     let mut g = c.benchmark_group("polyline");
-    g.bench_function("densify_400m_at_5cm", |b| b.iter(|| black_box(&lines[0]).densify(0.05)));
+    g.bench_function("densify_400m_at_5cm", |b| {
+        b.iter(|| black_box(&lines[0]).densify(0.05))
+    });
     let dense = lines[0].densify(0.05).expect("dense");
-    g.bench_function("simplify_8000_points", |b| b.iter(|| black_box(&dense).simplify(0.01)));
+    g.bench_function("simplify_8000_points", |b| {
+        b.iter(|| black_box(&dense).simplify(0.01))
+    });
     g.finish();
 }
 

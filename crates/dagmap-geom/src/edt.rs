@@ -98,66 +98,175 @@ fn sdt_1d(f: &[f64], d: &mut [f64], v: &mut Vec<usize>, z: &mut Vec<f64>) {
     }
 }
 
+/// Width of the column strips processed in parallel by the first pass.
+const STRIP: usize = 256;
+
 /// Exact Euclidean distance transform: for every pixel the distance, in pixels, to the nearest
 /// `true` pixel (infinity if there is none).
 ///
-/// Linear time: a per-column distance scan (two passes over the rows, vectorised across columns)
-/// followed by the Felzenszwalb-Huttenlocher lower envelope along every row, rows in parallel.
+/// Linear time, after Meijster, Roerdink & Hesselink (2002), which computes the same lower
+/// envelope of parabolas as Felzenszwalb & Huttenlocher ([`squared_distance_transform_1d`]) in
+/// integer arithmetic: a per-column distance scan (column strips in parallel), then the envelope
+/// along every row (rows in parallel). Rasters up to about 30 000 px on a side use 32-bit
+/// arithmetic, larger ones 64-bit.
 pub fn distance_transform(features: &Raster<bool>) -> Raster<f32> {
     let (w, h) = (features.width(), features.height());
+    let none = (w + h + 1) as u64;
+    // Largest value the envelope computes: (w - 1)^2 + none^2, and Sep's numerator.
+    let fits_i32 = 2 * (none * none + (w as u64) * (w as u64)) < i32::MAX as u64;
+    if fits_i32 {
+        edt_with::<i32>(features, none as i32)
+    } else {
+        edt_with::<i64>(features, none as i64)
+    }
+}
+
+/// The integer type of the envelope computation.
+trait EnvInt:
+    Copy
+    + Ord
+    + Send
+    + Sync
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+{
+    const ZERO: Self;
+    const ONE: Self;
+    fn from_usize(v: usize) -> Self;
+    fn to_f32(self) -> f32;
+}
+
+macro_rules! env_int {
+    ($t:ty) => {
+        impl EnvInt for $t {
+            const ZERO: Self = 0;
+            const ONE: Self = 1;
+            fn from_usize(v: usize) -> Self {
+                v as $t
+            }
+            fn to_f32(self) -> f32 {
+                self as f32
+            }
+        }
+    };
+}
+env_int!(i32);
+env_int!(i64);
+
+fn edt_with<T: EnvInt>(features: &Raster<bool>, none: T) -> Raster<f32> {
+    let (w, h) = (features.width(), features.height());
     let mask = features.data();
-    // Column pass: vertical distance to the nearest feature in the same column.
-    let mut g = vec![f32::INFINITY; w * h];
-    for r in 0..h {
-        let (above, rest) = g.split_at_mut(r * w);
-        let row = &mut rest[..w];
-        let m = &mask[r * w..(r + 1) * w];
-        if r == 0 {
-            for (gv, &f) in row.iter_mut().zip(m) {
-                *gv = if f { 0.0 } else { f32::INFINITY };
+    // Phase 1: vertical distance to the nearest feature in each column, per strip of columns.
+    let strips: Vec<Vec<T>> = (0..w.div_ceil(STRIP))
+        .into_par_iter()
+        .map(|s| {
+            let c0 = s * STRIP;
+            let sw = STRIP.min(w - c0);
+            let mut g = vec![none; sw * h];
+            for r in 0..h {
+                let m = &mask[r * w + c0..r * w + c0 + sw];
+                if r == 0 {
+                    for (gv, &f) in g[..sw].iter_mut().zip(m) {
+                        *gv = if f { T::ZERO } else { none };
+                    }
+                } else {
+                    let (above, row) = g.split_at_mut(r * sw);
+                    let prev = &above[(r - 1) * sw..];
+                    for ((gv, &f), &p) in row[..sw].iter_mut().zip(m).zip(prev) {
+                        *gv = if f { T::ZERO } else { (p + T::ONE).min(none) };
+                    }
+                }
             }
-        } else {
-            let prev = &above[(r - 1) * w..];
-            for ((gv, &f), &p) in row.iter_mut().zip(m).zip(prev) {
-                *gv = if f { 0.0 } else { p + 1.0 };
+            for r in (0..h.saturating_sub(1)).rev() {
+                let (head, below) = g.split_at_mut((r + 1) * sw);
+                for (gv, &b) in head[r * sw..].iter_mut().zip(&below[..sw]) {
+                    *gv = (*gv).min(b + T::ONE);
+                }
             }
-        }
-    }
-    for r in (0..h.saturating_sub(1)).rev() {
-        let (head, below) = g.split_at_mut((r + 1) * w);
-        let row = &mut head[r * w..];
-        for (gv, &b) in row.iter_mut().zip(&below[..w]) {
-            *gv = gv.min(b + 1.0);
-        }
-    }
-    // Row pass: exact 1-D transform of the squared column distances.
+            g
+        })
+        .collect();
+    // Phase 2: the lower envelope along every row.
     let mut out = vec![0.0f32; w * h];
     if w > 0 {
-        out.par_chunks_mut(w)
-            .zip(g.par_chunks(w))
-            .for_each_init(
-                || (vec![0.0f64; w], vec![0.0f64; w], Vec::new(), Vec::new()),
-                |(f, d, v, z), (out_row, g_row)| {
-                    for (fi, &gi) in f.iter_mut().zip(g_row) {
-                        *fi = if gi.is_finite() {
-                            let gi = gi as f64;
-                            gi * gi
-                        } else {
-                            f64::INFINITY
-                        };
-                    }
-                    sdt_1d(f, d, v, z);
-                    for (o, &di) in out_row.iter_mut().zip(d.iter()) {
-                        *o = di.sqrt() as f32;
-                    }
-                },
-            );
+        out.par_chunks_mut(w).enumerate().for_each_init(
+            || (vec![T::ZERO; w], vec![0u32; w], vec![T::ZERO; w]),
+            |(g, s, t), (r, out_row)| {
+                for (k, strip) in strips.iter().enumerate() {
+                    let sw = strip.len() / h;
+                    g[k * STRIP..k * STRIP + sw].copy_from_slice(&strip[r * sw..(r + 1) * sw]);
+                }
+                meijster_row(g, s, t, out_row, none);
+            },
+        );
     }
     Raster::from_vec(*features.grid(), out).expect("same grid, same size")
 }
 
+/// Phase 2 of Meijster et al. on one row: `g` are the column distances (`none` for no site),
+/// `s`, `t` scratch of the same length; writes Euclidean distances to `out`.
+fn meijster_row<T: EnvInt>(g: &[T], s: &mut [u32], t: &mut [T], out: &mut [f32], none: T) {
+    let m = g.len();
+    let f = |x: T, i: usize| -> T {
+        let d = x - T::from_usize(i);
+        d * d + g[i] * g[i]
+    };
+    // First column from which parabola u (> i) is lower than parabola i, minus one. The
+    // numerator is non-negative whenever it matters (u > i and ties go to the right), so
+    // truncating division is floor division here.
+    let sep = |i: usize, u: usize| -> T {
+        let (ii, uu) = (T::from_usize(i), T::from_usize(u));
+        let num = uu * uu - ii * ii + g[u] * g[u] - g[i] * g[i];
+        let den = (uu - ii) + (uu - ii);
+        if num < T::ZERO {
+            // Floor division for a negative numerator.
+            (num - den + T::ONE) / den
+        } else {
+            num / den
+        }
+    };
+    let mut q: isize = 0;
+    s[0] = 0;
+    t[0] = T::ZERO;
+    let m_t = T::from_usize(m);
+    for u in 1..m {
+        while q >= 0 && f(t[q as usize], s[q as usize] as usize) > f(t[q as usize], u) {
+            q -= 1;
+        }
+        if q < 0 {
+            q = 0;
+            s[0] = u as u32;
+        } else {
+            let w = T::ONE + sep(s[q as usize] as usize, u);
+            if w < m_t {
+                q += 1;
+                s[q as usize] = u as u32;
+                t[q as usize] = w;
+            }
+        }
+    }
+    for u in (0..m).rev() {
+        let qi = q as usize;
+        let sq = s[qi] as usize;
+        let ut = T::from_usize(u);
+        out[u] = if g[sq] >= none {
+            f32::INFINITY
+        } else {
+            f(ut, sq).to_f32().sqrt()
+        };
+        if ut == t[qi] {
+            q -= 1;
+        }
+    }
+}
+
 /// `peak * max(0, 1 - d / threshold_px)` of a distance raster (pixels).
-pub fn inverse_thresholded_dt(distance_px: &Raster<f32>, config: &InverseDtConfig) -> Result<Raster<f32>> {
+pub fn inverse_thresholded_dt(
+    distance_px: &Raster<f32>,
+    config: &InverseDtConfig,
+) -> Result<Raster<f32>> {
     if !(config.threshold_px.is_finite() && config.threshold_px > 0.0) {
         return Err(GeomError::InvalidParameter {
             what: "threshold_px",
@@ -217,7 +326,9 @@ mod tests {
         let mut state = 12345u64;
         let data: Vec<bool> = (0..w * h)
             .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (state >> 33).is_multiple_of(29)
             })
             .collect();
@@ -242,14 +353,24 @@ mod tests {
         // A vertical boundary in column 10: 8 on it, 7 one pixel away, 0 from 8 px away.
         let g = grid(30, 5);
         let line = Polyline::from_xy(&[(10.5, 0.0), (10.5, -5.0)]).expect("line");
-        let target = lane_boundary_dt_target(&g, &[line], &InverseDtConfig::default()).expect("target");
+        let target =
+            lane_boundary_dt_target(&g, &[line], &InverseDtConfig::default()).expect("target");
         let row = target.row(2);
         assert_eq!(row[10], 8.0);
         assert_eq!(row[11], 7.0);
         assert_eq!(row[3], 1.0);
         assert_eq!(row[2], 0.0);
         assert_eq!(row[25], 0.0);
-        assert!(inverse_thresholded_dt(&target, &InverseDtConfig { peak: 8.0, threshold_px: 0.0 }).is_err());
+        assert!(
+            inverse_thresholded_dt(
+                &target,
+                &InverseDtConfig {
+                    peak: 8.0,
+                    threshold_px: 0.0
+                }
+            )
+            .is_err()
+        );
     }
 
     #[test]

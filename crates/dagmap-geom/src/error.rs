@@ -39,7 +39,9 @@ pub enum GeomError {
         found: usize,
     },
     /// A raster would exceed the configured memory limit.
-    #[error("a {width} x {height} raster of {bytes_per_cell}-byte cells exceeds the limit of {limit_bytes} bytes")]
+    #[error(
+        "a {width} x {height} raster of {bytes_per_cell}-byte cells exceeds the limit of {limit_bytes} bytes"
+    )]
     TooLarge {
         /// Width in pixels.
         width: usize,

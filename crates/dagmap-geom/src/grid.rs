@@ -152,7 +152,8 @@ impl BevGrid {
 
     /// Whether a world point falls inside the grid.
     pub fn contains_world(&self, p_in_world: Point2) -> bool {
-        self.cell_of_pixel(self.pixel_from_world(p_in_world)).is_some()
+        self.cell_of_pixel(self.pixel_from_world(p_in_world))
+            .is_some()
     }
 
     /// Number of cells.

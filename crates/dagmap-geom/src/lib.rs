@@ -45,7 +45,9 @@ pub use error::{GeomError, Result};
 pub use grid::{BevGrid, DEFAULT_METRES_PER_PIXEL};
 pub use polyline::{Nearest, Polyline, segment_distance};
 pub use raster::{DEFAULT_MAX_RASTER_BYTES, Raster, RasterSidecar};
-pub use skeleton::{NodeKind, SkeletonEndpoint, SkeletonPath, skeleton_endpoints, skeletonize, trace_skeleton};
+pub use skeleton::{
+    NodeKind, SkeletonEndpoint, SkeletonPath, skeleton_endpoints, skeletonize, trace_skeleton,
+};
 
 /// A point in a 2-D metric or pixel frame (f64).
 pub type Point2 = nalgebra::Point2<f64>;

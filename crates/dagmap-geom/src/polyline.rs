@@ -26,6 +26,7 @@ pub struct Nearest {
 }
 
 /// Distance from `p` to the segment `a..b` and the parameter `t` in `[0, 1]` of the nearest point.
+#[inline]
 pub fn segment_distance(p: Point2, a: Point2, b: Point2) -> (f64, f64) {
     let ab = b - a;
     let len2 = ab.norm_squared();
@@ -384,9 +385,17 @@ mod tests {
 
     #[test]
     fn simplify_drops_collinear_points() {
-        let p = Polyline::from_xy(&[(0.0, 0.0), (1.0, 0.01), (2.0, 0.0), (3.0, 2.0)]).expect("valid");
+        let p =
+            Polyline::from_xy(&[(0.0, 0.0), (1.0, 0.01), (2.0, 0.0), (3.0, 2.0)]).expect("valid");
         let s = p.simplify(0.1).expect("simplify");
-        assert_eq!(s.points(), &[Point2::new(0.0, 0.0), Point2::new(2.0, 0.0), Point2::new(3.0, 2.0)]);
+        assert_eq!(
+            s.points(),
+            &[
+                Point2::new(0.0, 0.0),
+                Point2::new(2.0, 0.0),
+                Point2::new(3.0, 2.0)
+            ]
+        );
     }
 
     #[test]
@@ -395,7 +404,11 @@ mod tests {
         let s = p.slice(5.0, 12.0).expect("non-empty");
         assert_eq!(
             s.points(),
-            &[Point2::new(5.0, 0.0), Point2::new(10.0, 0.0), Point2::new(10.0, 2.0)]
+            &[
+                Point2::new(5.0, 0.0),
+                Point2::new(10.0, 0.0),
+                Point2::new(10.0, 2.0)
+            ]
         );
         assert!(p.slice(4.0, 4.0).is_none());
     }

@@ -132,14 +132,20 @@ impl<T> std::ops::Index<(usize, usize)> for Raster<T> {
     type Output = T;
     /// Index by `(col, row)`; panics outside the grid like slice indexing.
     fn index(&self, (col, row): (usize, usize)) -> &T {
-        assert!(col < self.grid.width && row < self.grid.height, "pixel ({col}, {row}) outside raster");
+        assert!(
+            col < self.grid.width && row < self.grid.height,
+            "pixel ({col}, {row}) outside raster"
+        );
         &self.data[row * self.grid.width + col]
     }
 }
 
 impl<T> std::ops::IndexMut<(usize, usize)> for Raster<T> {
     fn index_mut(&mut self, (col, row): (usize, usize)) -> &mut T {
-        assert!(col < self.grid.width && row < self.grid.height, "pixel ({col}, {row}) outside raster");
+        assert!(
+            col < self.grid.width && row < self.grid.height,
+            "pixel ({col}, {row}) outside raster"
+        );
         &mut self.data[row * self.grid.width + col]
     }
 }
@@ -270,7 +276,13 @@ impl RasterSidecar {
 impl Raster<u8> {
     /// Write as an 8-bit grayscale PNG (atomically).
     pub fn write_png(&self, path: &Path) -> Result<()> {
-        write_png_bytes(path, &self.data, self.width(), self.height(), image::ExtendedColorType::L8)
+        write_png_bytes(
+            path,
+            &self.data,
+            self.width(),
+            self.height(),
+            image::ExtendedColorType::L8,
+        )
     }
 
     /// Read an 8-bit grayscale PNG onto `grid` (its size must match).
@@ -295,7 +307,13 @@ impl Raster<u16> {
     /// Write as a 16-bit grayscale PNG (atomically).
     pub fn write_png(&self, path: &Path) -> Result<()> {
         let bytes: Vec<u8> = self.data.iter().flat_map(|v| v.to_ne_bytes()).collect();
-        write_png_bytes(path, &bytes, self.width(), self.height(), image::ExtendedColorType::L16)
+        write_png_bytes(
+            path,
+            &bytes,
+            self.width(),
+            self.height(),
+            image::ExtendedColorType::L16,
+        )
     }
 
     /// Read a 16-bit grayscale PNG onto `grid` (its size must match).
@@ -320,7 +338,13 @@ impl Raster<[u8; 3]> {
     /// Write as an RGB PNG (atomically): overlays.
     pub fn write_png(&self, path: &Path) -> Result<()> {
         let bytes: Vec<u8> = self.data.iter().flatten().copied().collect();
-        write_png_bytes(path, &bytes, self.width(), self.height(), image::ExtendedColorType::Rgb8)
+        write_png_bytes(
+            path,
+            &bytes,
+            self.width(),
+            self.height(),
+            image::ExtendedColorType::Rgb8,
+        )
     }
 }
 
@@ -339,9 +363,13 @@ mod tests {
         let r8 = Raster::from_vec(g, (0..21u8).collect()).expect("raster");
         let p8 = dir.path().join("a.png");
         r8.write_png(&p8).expect("write");
-        RasterSidecar { grid: g, crs: None, values: Some("test".into()) }
-            .write_for(&p8)
-            .expect("sidecar");
+        RasterSidecar {
+            grid: g,
+            crs: None,
+            values: Some("test".into()),
+        }
+        .write_for(&p8)
+        .expect("sidecar");
         let side = RasterSidecar::read_for(&p8).expect("sidecar");
         assert_eq!(side.grid, g);
         assert_eq!(Raster::<u8>::read_png(&p8, side.grid).expect("read"), r8);
@@ -351,8 +379,14 @@ mod tests {
         r16.write_png(&p16).expect("write");
         assert_eq!(Raster::<u16>::read_png(&p16, g).expect("read"), r16);
         // Wrong bit depth and wrong size are typed errors.
-        assert!(matches!(Raster::<u8>::read_png(&p16, g), Err(GeomError::PixelFormat { .. })));
-        assert!(matches!(Raster::<u8>::read_png(&p8, grid(3, 3)), Err(GeomError::ImageSize { .. })));
+        assert!(matches!(
+            Raster::<u8>::read_png(&p16, g),
+            Err(GeomError::PixelFormat { .. })
+        ));
+        assert!(matches!(
+            Raster::<u8>::read_png(&p8, grid(3, 3)),
+            Err(GeomError::ImageSize { .. })
+        ));
     }
 
     #[test]
@@ -367,10 +401,23 @@ mod tests {
     #[test]
     fn size_limit_and_mismatch() {
         let g = grid(1000, 1000);
-        assert!(matches!(Raster::with_limit(g, 0u32, 1000), Err(GeomError::TooLarge { .. })));
-        let huge = BevGrid { width: usize::MAX, height: 2, ..g };
-        assert!(matches!(Raster::new(huge, 0u8), Err(GeomError::TooLarge { .. })));
-        assert!(matches!(Raster::from_vec(grid(2, 2), vec![0u8; 3]), Err(GeomError::SizeMismatch { .. })));
+        assert!(matches!(
+            Raster::with_limit(g, 0u32, 1000),
+            Err(GeomError::TooLarge { .. })
+        ));
+        let huge = BevGrid {
+            width: usize::MAX,
+            height: 2,
+            ..g
+        };
+        assert!(matches!(
+            Raster::new(huge, 0u8),
+            Err(GeomError::TooLarge { .. })
+        ));
+        assert!(matches!(
+            Raster::from_vec(grid(2, 2), vec![0u8; 3]),
+            Err(GeomError::SizeMismatch { .. })
+        ));
     }
 
     #[test]

@@ -3,7 +3,16 @@ use crate::{BevGrid, Point2, Polyline, Raster, heading_of};
 
 /// 8-neighbour offsets counter-clockwise from east, in pixel `(dx, dy)` (rows grow downwards,
 /// so "north" is `dy = -1`).
-const RING: [(i64, i64); 8] = [(1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1)];
+const RING: [(i64, i64); 8] = [
+    (1, 0),
+    (1, -1),
+    (0, -1),
+    (-1, -1),
+    (-1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
 
 fn ring(mask: &Raster<bool>, c: usize, r: usize) -> [bool; 8] {
     let mut out = [false; 8];
@@ -65,7 +74,8 @@ pub fn skeletonize(mask: &Raster<bool>) -> Raster<bool> {
                 }
                 let n = ring(&img, c, r);
                 // Zhang-Suen names: P2 = N, P3 = NE, P4 = E, P5 = SE, P6 = S, P7 = SW, P8 = W, P9 = NW.
-                let (p2, p3, p4, p5, p6, p7, p8, p9) = (n[2], n[1], n[0], n[7], n[6], n[5], n[4], n[3]);
+                let (p2, p3, p4, p5, p6, p7, p8, p9) =
+                    (n[2], n[1], n[0], n[7], n[6], n[5], n[4], n[3]);
                 let b = n.iter().filter(|&&v| v).count();
                 if !(2..=6).contains(&b) {
                     continue;
@@ -173,7 +183,12 @@ pub fn trace_skeleton(skeleton: &Raster<bool>, min_length_px: f64) -> Vec<Skelet
     let (w, h) = (skeleton.width(), skeleton.height());
     let idx = |c: usize, r: usize| r * w + c;
     let on = |c: i64, r: i64| -> bool {
-        c >= 0 && r >= 0 && skeleton.get(c as usize, r as usize).copied().unwrap_or(false)
+        c >= 0
+            && r >= 0
+            && skeleton
+                .get(c as usize, r as usize)
+                .copied()
+                .unwrap_or(false)
     };
     let neighbours = |c: usize, r: usize| -> Vec<(usize, usize)> {
         RING.iter()
@@ -212,7 +227,11 @@ pub fn trace_skeleton(skeleton: &Raster<bool>, min_length_px: f64) -> Vec<Skelet
     }
     let is_node = |c: usize, r: usize| degree[idx(c, r)] != 2;
     let kind = |c: usize, r: usize| {
-        if degree[idx(c, r)] >= 3 { NodeKind::Junction } else { NodeKind::End }
+        if degree[idx(c, r)] >= 3 {
+            NodeKind::Junction
+        } else {
+            NodeKind::End
+        }
     };
     let mut visited = vec![false; w * h];
     let mut paths = Vec::new();
@@ -255,7 +274,11 @@ pub fn trace_skeleton(skeleton: &Raster<bool>, min_length_px: f64) -> Vec<Skelet
             let last = path[path.len() - 1];
             paths.push(SkeletonPath {
                 start: kind(c, r),
-                end: if is_node(last.0, last.1) { kind(last.0, last.1) } else { NodeKind::End },
+                end: if is_node(last.0, last.1) {
+                    kind(last.0, last.1)
+                } else {
+                    NodeKind::End
+                },
                 pixels: path,
             });
         }
@@ -299,7 +322,11 @@ pub struct SkeletonEndpoint {
 /// The free ends of traced skeleton paths, each with the direction into its path measured over
 /// `lookahead_px` pixels. These are DAGMapper's initial vertices (section "Distance Transform
 /// Network", use 2).
-pub fn skeleton_endpoints(paths: &[SkeletonPath], grid: &BevGrid, lookahead_px: usize) -> Vec<SkeletonEndpoint> {
+pub fn skeleton_endpoints(
+    paths: &[SkeletonPath],
+    grid: &BevGrid,
+    lookahead_px: usize,
+) -> Vec<SkeletonEndpoint> {
     let mut out = Vec::new();
     let mut push = |end: (usize, usize), inner: (usize, usize)| {
         let a = grid.world_from_pixel_centre(end.0, end.1);
@@ -371,8 +398,20 @@ mod tests {
         let branch = Polyline::from_xy(&[(50.0, -30.0), (115.0, -5.0)]).expect("line");
         let skel = skeletonize(&band(g, &[main, branch], 2.0));
         let paths = trace_skeleton(&skel, 4.0);
-        assert_eq!(paths.len(), 3, "{:?}", paths.iter().map(|p| (p.start, p.end, p.pixels.len())).collect::<Vec<_>>());
-        assert!(paths.iter().all(|p| p.start == NodeKind::Junction || p.end == NodeKind::Junction));
+        assert_eq!(
+            paths.len(),
+            3,
+            "{:?}",
+            paths
+                .iter()
+                .map(|p| (p.start, p.end, p.pixels.len()))
+                .collect::<Vec<_>>()
+        );
+        assert!(
+            paths
+                .iter()
+                .all(|p| p.start == NodeKind::Junction || p.end == NodeKind::Junction)
+        );
         assert_eq!(skeleton_endpoints(&paths, &g, 5).len(), 3);
     }
 

@@ -4,7 +4,8 @@ use dagmap_geom::*;
 use proptest::prelude::*;
 
 fn walk() -> impl Strategy<Value = Polyline> {
-    prop::collection::vec((-100.0..100.0f64, -100.0..100.0f64), 2..20).prop_filter_map("distinct points", |xy| Polyline::from_xy(&xy).ok())
+    prop::collection::vec((-100.0..100.0f64, -100.0..100.0f64), 2..20)
+        .prop_filter_map("distinct points", |xy| Polyline::from_xy(&xy).ok())
 }
 
 proptest! {

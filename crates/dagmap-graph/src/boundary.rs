@@ -1,5 +1,7 @@
 use crate::error::{GraphError, Result};
-use crate::{BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState};
+use crate::{
+    BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
+};
 use dagmap_geom::{Point2, Polyline, heading_of};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -82,13 +84,14 @@ impl LaneGraph {
         for b in boundaries {
             for (role, r) in [("parent", b.parent), ("merges_into", b.merges_into)] {
                 if let Some(r) = r
-                    && (!index.contains_key(&r) || r == b.id) {
-                        return Err(GraphError::MissingBoundary {
-                            boundary: b.id,
-                            missing: r,
-                            role,
-                        });
-                    }
+                    && (!index.contains_key(&r) || r == b.id)
+                {
+                    return Err(GraphError::MissingBoundary {
+                        boundary: b.id,
+                        missing: r,
+                        role,
+                    });
+                }
             }
         }
         // Parent links must not cycle.
@@ -143,13 +146,18 @@ impl LaneGraph {
             let total = cum[cum.len() - 1];
             let first_own = usize::from(b.parent.is_some());
             // Own vertices with their arcs.
-            let mut items: Vec<(f64, Point2, Option<usize>)> =
-                (first_own..pts.len()).map(|k| (cum[k], pts[k], None)).collect();
+            let mut items: Vec<(f64, Point2, Option<usize>)> = (first_own..pts.len())
+                .map(|k| (cum[k], pts[k], None))
+                .collect();
             let mut requests = forks[bi].clone();
             requests.sort_by(|a, b| a.0.total_cmp(&b.0));
             let mut last_arc = f64::NEG_INFINITY;
             for (arc, child) in requests {
-                let mut arc = arc.max(if b.parent.is_some() { FORK_NUDGE_M } else { 0.0 });
+                let mut arc = arc.max(if b.parent.is_some() {
+                    FORK_NUDGE_M
+                } else {
+                    0.0
+                });
                 if arc < last_arc + FORK_NUDGE_M {
                     arc = last_arc + FORK_NUDGE_M;
                 }

@@ -1,7 +1,9 @@
 //! The greedy DAG discovery of Algorithm 1 ("Deep DAG Topology Discovery").
 
 use crate::error::{GraphError, Result};
-use crate::{BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState};
+use crate::{
+    BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
+};
 use dagmap_geom::{BevGrid, Point2, Polyline};
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, VecDeque};
@@ -226,11 +228,13 @@ pub fn decode<P: VertexPredictor>(
                 continue;
             }
         }
-        predictor.begin(&job.start, job.why).map_err(|e| GraphError::Predictor {
-            boundary: id,
-            step: 0,
-            message: e.to_string(),
-        })?;
+        predictor
+            .begin(&job.start, job.why)
+            .map_err(|e| GraphError::Predictor {
+                boundary: id,
+                step: 0,
+                message: e.to_string(),
+            })?;
         let mut own: Vec<Vertex> = Vec::new();
         let mut covered_run_m = 0.0;
         let mut run_start: Option<usize> = None;
@@ -255,7 +259,10 @@ pub fn decode<P: VertexPredictor>(
                 }
                 Step::Vertex(p) => p,
             };
-            if !(pred.position.x.is_finite() && pred.position.y.is_finite() && pred.direction.is_finite()) {
+            if !(pred.position.x.is_finite()
+                && pred.position.y.is_finite()
+                && pred.direction.is_finite())
+            {
                 return Err(GraphError::Predictor {
                     boundary: id,
                     step,
@@ -309,9 +316,10 @@ pub fn decode<P: VertexPredictor>(
         }
         // A Fork as the last vertex has no continuation.
         if let Some(last) = own.last_mut()
-            && last.state == VertexState::Fork {
-                last.state = VertexState::Normal;
-            }
+            && last.state == VertexState::Fork
+        {
+            last.state = VertexState::Normal;
+        }
         // A root trace needs its start and one vertex; a branch one vertex after its fork.
         let too_short = own.is_empty();
         // Hand the scratch marks to the committed trace (or forget them).
@@ -323,9 +331,10 @@ pub fn decode<P: VertexPredictor>(
         if too_short {
             stats.dropped_traces += 1;
             if let Some((f, _)) = job.fork
-                && let Some(fv) = builder.vertex_mut(f) {
-                    fv.state = VertexState::Normal;
-                }
+                && let Some(fv) = builder.vertex_mut(f)
+            {
+                fv.state = VertexState::Normal;
+            }
             continue;
         }
         *stats.ends.entry(end).or_default() += 1;
@@ -371,7 +380,10 @@ pub fn decode<P: VertexPredictor>(
         }
     }
     // A boundary that ends in Terminate merges into the nearest other boundary, if close.
-    let lines: Vec<Option<Polyline>> = trace_points.iter().map(|p| Polyline::new(p.clone()).ok()).collect();
+    let lines: Vec<Option<Polyline>> = trace_points
+        .iter()
+        .map(|p| Polyline::new(p.clone()).ok())
+        .collect();
     for (t, &tail) in trace_tail.iter().enumerate() {
         if builder.vertex(tail).state != VertexState::Terminate {
             continue;

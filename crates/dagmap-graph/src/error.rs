@@ -90,7 +90,9 @@ pub enum GraphError {
         boundary: BoundaryId,
     },
     /// A forking boundary does not start on its parent.
-    #[error("boundary {boundary} starts {distance:.3} m from its parent {parent} (tolerance {tolerance} m)")]
+    #[error(
+        "boundary {boundary} starts {distance:.3} m from its parent {parent} (tolerance {tolerance} m)"
+    )]
     ForkOffParent {
         /// The forking boundary.
         boundary: BoundaryId,
@@ -111,7 +113,9 @@ pub enum GraphError {
         parent: BoundaryId,
     },
     /// A merging boundary does not end on the boundary it merges into.
-    #[error("boundary {boundary} ends {distance:.3} m from {target}, which it merges into (tolerance {tolerance} m)")]
+    #[error(
+        "boundary {boundary} ends {distance:.3} m from {target}, which it merges into (tolerance {tolerance} m)"
+    )]
     MergeOffTarget {
         /// The merging boundary.
         boundary: BoundaryId,

@@ -68,12 +68,15 @@ impl GroundTruthPredictor {
             })
             .collect();
         for (bi, b) in lanes.iter().enumerate() {
-            let Some(ids) = graph.boundary_vertices(b.id) else { continue };
+            let Some(ids) = graph.boundary_vertices(b.id) else {
+                continue;
+            };
             let cum = b.polyline.cumulative_lengths();
             // Vertex k of the boundary is point k of its polyline (to_boundaries keeps all).
             if ids.len() == cum.len() {
                 for (k, &v) in ids.iter().enumerate() {
-                    let own_fork = graph.vertex(v).state == VertexState::Fork && !(k == 0 && b.parent.is_some());
+                    let own_fork = graph.vertex(v).state == VertexState::Fork
+                        && !(k == 0 && b.parent.is_some());
                     if own_fork {
                         boundaries[bi].fork_arcs.push(cum[k]);
                     }
@@ -116,11 +119,13 @@ impl VertexPredictor for GroundTruthPredictor {
 
     fn begin(&mut self, start: &Vertex, why: TraceStart) -> Result<(), FollowError> {
         let forked = why == TraceStart::ForkBranch;
-        let b = self.nearest_start(start.position, forked).ok_or(FollowError::NoBoundaryHere {
-            x: start.position.x,
-            y: start.position.y,
-            tolerance_m: START_TOLERANCE_M,
-        })?;
+        let b = self
+            .nearest_start(start.position, forked)
+            .ok_or(FollowError::NoBoundaryHere {
+                x: start.position.x,
+                y: start.position.y,
+                tolerance_m: START_TOLERANCE_M,
+            })?;
         if forked {
             self.unclaimed[b] = false;
         }
@@ -136,13 +141,21 @@ impl VertexPredictor for GroundTruthPredictor {
         }
         let mut next = s + self.step_m;
         let mut state = VertexState::Normal;
-        if let Some(&f) = b.fork_arcs.iter().find(|&&f| f > s + EPS && f <= next + EPS) {
+        if let Some(&f) = b
+            .fork_arcs
+            .iter()
+            .find(|&&f| f > s + EPS && f <= next + EPS)
+        {
             next = f;
             state = VertexState::Fork;
         }
         if next >= b.length - EPS {
             next = b.length;
-            state = if b.merges { VertexState::Terminate } else { VertexState::Normal };
+            state = if b.merges {
+                VertexState::Terminate
+            } else {
+                VertexState::Normal
+            };
         }
         let position = b.line.point_at(next);
         self.cursor = Some((bi, next));

@@ -32,8 +32,10 @@ impl LaneGraph {
             props.insert("merges_into".into(), b.merges_into.map(|p| p.0).into());
             props.insert("marking".into(), b.marking.name().into());
             if ids.len() == b.polyline.num_points() {
-                let states: Vec<JsonValue> =
-                    ids.iter().map(|&v| self.vertex(v).state.name().into()).collect();
+                let states: Vec<JsonValue> = ids
+                    .iter()
+                    .map(|&v| self.vertex(v).state.name().into())
+                    .collect();
                 let conf: Vec<JsonValue> = ids
                     .iter()
                     .map(|&v| JsonValue::from(f64::from(self.vertex(v).confidence)))
@@ -86,7 +88,11 @@ impl LaneGraph {
     /// `merge` Points (they are derived). `id` defaults to the feature's index; `parent`,
     /// `merges_into` and `marking` are optional. `context` (a file name) prefixes errors, which
     /// also name the feature index.
-    pub fn from_geojson(fc: &FeatureCollection, context: &str, options: &AttachOptions) -> Result<Self> {
+    pub fn from_geojson(
+        fc: &FeatureCollection,
+        context: &str,
+        options: &AttachOptions,
+    ) -> Result<Self> {
         let boundaries = boundaries_from_geojson(fc, context)?;
         LaneGraph::from_boundaries(&boundaries, options).map_err(|e| match e {
             GraphError::Geometry { .. } | GraphError::Json { .. } | GraphError::GeoJson { .. } => e,
@@ -191,15 +197,20 @@ pub fn boundaries_from_geojson(fc: &FeatureCollection, context: &str) -> Result<
                     .as_u64()
                     .and_then(|n| u32::try_from(n).ok())
                     .map(|n| Some(BoundaryId(n)))
-                    .ok_or_else(|| err(format!("`{key}` must be a non-negative integer, found {v}"))),
+                    .ok_or_else(|| {
+                        err(format!("`{key}` must be a non-negative integer, found {v}"))
+                    }),
             }
         };
         let id = id_of("id")?.unwrap_or(BoundaryId(i as u32));
         let polyline = Polyline::new(pts).map_err(|e| err(format!("boundary {id}: {e}")))?;
         let marking = match get("marking") {
             None => Marking::Unknown,
-            Some(v) => serde_json::from_value(v.clone())
-                .map_err(|_| err(format!("`marking` must be solid, dashed, none or unknown, found {v}")))?,
+            Some(v) => serde_json::from_value(v.clone()).map_err(|_| {
+                err(format!(
+                    "`marking` must be solid, dashed, none or unknown, found {v}"
+                ))
+            })?,
         };
         out.push(LaneBoundary {
             id,

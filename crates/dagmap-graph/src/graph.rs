@@ -31,7 +31,11 @@ pub enum VertexState {
 
 impl VertexState {
     /// All states in one-hot order.
-    pub const ALL: [VertexState; 3] = [VertexState::Normal, VertexState::Fork, VertexState::Terminate];
+    pub const ALL: [VertexState; 3] = [
+        VertexState::Normal,
+        VertexState::Fork,
+        VertexState::Terminate,
+    ];
 
     /// Position in the one-hot encoding (`Normal` 0, `Fork` 1, `Terminate` 2).
     pub fn index(self) -> usize {
@@ -180,10 +184,12 @@ impl TryFrom<RawLaneGraph> for LaneGraph {
             }
         }
         for (i, v) in raw.vertices.into_iter().enumerate() {
-            let bi = *index.get(&v.boundary).ok_or_else(|| GraphError::BoundaryStructure {
-                boundary: v.boundary,
-                reason: format!("vertex {i} names a boundary that is not listed"),
-            })?;
+            let bi = *index
+                .get(&v.boundary)
+                .ok_or_else(|| GraphError::BoundaryStructure {
+                    boundary: v.boundary,
+                    reason: format!("vertex {i} names a boundary that is not listed"),
+                })?;
             b.add_vertex(v.vertex, bi);
         }
         for [p, c] in raw.edges {
@@ -391,7 +397,10 @@ impl LaneGraph {
         let mut cur = head;
         while let Some(v) = cur {
             out.push(v);
-            cur = self.children[v].iter().copied().find(|&c| self.boundary_of[c] == b);
+            cur = self.children[v]
+                .iter()
+                .copied()
+                .find(|&c| self.boundary_of[c] == b);
         }
         out
     }
@@ -457,13 +466,14 @@ impl LaneGraph {
             };
             for (role, r) in [("parent", m.parent), ("merges_into", m.merges_into)] {
                 if let Some(r) = r
-                    && (!ids.contains_key(&r) || r == m.id) {
-                        return Err(GraphError::MissingBoundary {
-                            boundary: m.id,
-                            missing: r,
-                            role,
-                        });
-                    }
+                    && (!ids.contains_key(&r) || r == m.id)
+                {
+                    return Err(GraphError::MissingBoundary {
+                        boundary: m.id,
+                        missing: r,
+                        role,
+                    });
+                }
             }
             let chain = self.chain(bi, heads[bi]);
             if chain.is_empty() {
@@ -491,19 +501,27 @@ impl LaneGraph {
                         )));
                     }
                     if self.children[p].first() == Some(&head) {
-                        return Err(bad(format!("it is the first child of fork {p}; the continuation comes first")));
+                        return Err(bad(format!(
+                            "it is the first child of fork {p}; the continuation comes first"
+                        )));
                     }
                 }
                 (Some(p), None) => {
-                    return Err(bad(format!("its head hangs off vertex {p} but it names no parent")));
+                    return Err(bad(format!(
+                        "its head hangs off vertex {p} but it names no parent"
+                    )));
                 }
                 (None, Some(pid)) => {
-                    return Err(bad(format!("it names parent {pid} but its head has no parent vertex")));
+                    return Err(bad(format!(
+                        "it names parent {pid} but its head has no parent vertex"
+                    )));
                 }
             }
             let tail = chain[chain.len() - 1];
             if m.merges_into.is_some() && self.vertices[tail].state != VertexState::Terminate {
-                return Err(bad("it names merges_into but does not end in a Terminate vertex".into()));
+                return Err(bad(
+                    "it names merges_into but does not end in a Terminate vertex".into(),
+                ));
             }
         }
         for (f, cs) in self.children.iter().enumerate() {

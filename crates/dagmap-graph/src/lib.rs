@@ -28,9 +28,12 @@ mod graph;
 
 pub use boundary::{AttachOptions, LaneBoundary, infer_topology};
 pub use decoder::{
-    DecodeStats, Decoded, DecoderConfig, Prediction, Step, TraceEnd, TraceStart, VertexPredictor, decode,
+    DecodeStats, Decoded, DecoderConfig, Prediction, Step, TraceEnd, TraceStart, VertexPredictor,
+    decode,
 };
 pub use error::{GraphError, Result};
 pub use follow::{FollowError, GroundTruthPredictor};
 pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojson};
-pub use graph::{BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState};
+pub use graph::{
+    BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
+};

@@ -60,13 +60,22 @@ fn check(gt: Vec<LaneBoundary>, step_m: f64) {
     let mut sorted = matched.clone();
     sorted.sort_unstable();
     sorted.dedup();
-    assert_eq!(sorted.len(), want.len(), "one decoded boundary per GT boundary");
+    assert_eq!(
+        sorted.len(),
+        want.len(),
+        "one decoded boundary per GT boundary"
+    );
     // Topology links map onto the GT links.
     let gt_index = |id: BoundaryId| want.iter().position(|w| w.id == id);
     let dec_index = |id: BoundaryId| got.iter().position(|g| g.id == id);
     for (gi, g) in got.iter().enumerate() {
         let w = &want[matched[gi]];
-        assert_eq!(g.parent.and_then(dec_index).map(|i| matched[i]), w.parent.and_then(gt_index), "parent of {}", g.id);
+        assert_eq!(
+            g.parent.and_then(dec_index).map(|i| matched[i]),
+            w.parent.and_then(gt_index),
+            "parent of {}",
+            g.id
+        );
         assert_eq!(
             g.merges_into.and_then(dec_index).map(|i| matched[i]),
             w.merges_into.and_then(gt_index),
@@ -105,7 +114,10 @@ fn a_curved_merge_is_reproduced() {
         })
         .collect();
     let main = LaneBoundary::new(0, line(&pts));
-    let mut ramp = LaneBoundary::new(1, line(&[(60.0, -20.0), (100.0, 10.0), (pts[20].0, pts[20].1)]));
+    let mut ramp = LaneBoundary::new(
+        1,
+        line(&[(60.0, -20.0), (100.0, 10.0), (pts[20].0, pts[20].1)]),
+    );
     ramp.merges_into = Some(BoundaryId(0));
     let near = main.polyline.nearest(ramp.polyline.end());
     ramp.polyline = line(&[(60.0, -20.0), (100.0, 10.0), (near.point.x, near.point.y)]);
@@ -127,15 +139,33 @@ impl VertexPredictor for Circler {
     fn step(&mut self, _: &Vertex) -> Result<Step, Self::Error> {
         self.angle += 0.05;
         let p = self.centre + dagmap_geom::unit_from_heading(self.angle) * 10.0;
-        Ok(Step::Vertex(Prediction { direction: self.angle, position: p, state: VertexState::Normal, confidence: 0.5 }))
+        Ok(Step::Vertex(Prediction {
+            direction: self.angle,
+            position: p,
+            state: VertexState::Normal,
+            confidence: 0.5,
+        }))
     }
 }
 
 #[test]
 fn loop_guard_stops_a_circling_predictor() {
-    let grid = BevGrid::covering(Point2::new(-20.0, -20.0), Point2::new(20.0, 20.0), 0.05, 0.0).expect("grid");
-    let mut p = Circler { centre: Point2::origin(), angle: 0.0 };
-    let start = Vertex::new(Point2::new(10.0, 0.0), std::f64::consts::FRAC_PI_2, VertexState::Normal);
+    let grid = BevGrid::covering(
+        Point2::new(-20.0, -20.0),
+        Point2::new(20.0, 20.0),
+        0.05,
+        0.0,
+    )
+    .expect("grid");
+    let mut p = Circler {
+        centre: Point2::origin(),
+        angle: 0.0,
+    };
+    let start = Vertex::new(
+        Point2::new(10.0, 0.0),
+        std::f64::consts::FRAC_PI_2,
+        VertexState::Normal,
+    );
     let d = decode(&mut p, &grid, &[start], &DecoderConfig::default()).expect("decode");
     assert_eq!(d.stats.ends.get(&TraceEnd::Retrace), Some(&1));
     let b = d.graph.to_boundaries();
@@ -147,7 +177,8 @@ fn loop_guard_stops_a_circling_predictor() {
 
 #[test]
 fn step_limit_and_leaving_the_image_end_traces() {
-    let grid = BevGrid::covering(Point2::new(0.0, -1.0), Point2::new(50.0, 1.0), 0.05, 0.0).expect("grid");
+    let grid =
+        BevGrid::covering(Point2::new(0.0, -1.0), Point2::new(50.0, 1.0), 0.05, 0.0).expect("grid");
     struct Straight;
     impl VertexPredictor for Straight {
         type Error = String;
@@ -167,7 +198,10 @@ fn step_limit_and_leaving_the_image_end_traces() {
     let d = decode(&mut Straight, &grid, &[start], &DecoderConfig::default()).expect("decode");
     assert_eq!(d.stats.ends.get(&TraceEnd::LeftImage), Some(&1));
     assert_eq!(d.graph.num_vertices(), 50);
-    let cfg = DecoderConfig { max_steps: 7, ..DecoderConfig::default() };
+    let cfg = DecoderConfig {
+        max_steps: 7,
+        ..DecoderConfig::default()
+    };
     let d = decode(&mut Straight, &grid, &[start], &cfg).expect("decode");
     assert_eq!(d.stats.ends.get(&TraceEnd::StepLimit), Some(&1));
     assert_eq!(d.graph.num_vertices(), 8);
@@ -189,7 +223,8 @@ fn predictor_errors_name_the_boundary_and_step() {
             Err("tensor shape mismatch".into())
         }
     }
-    let grid = BevGrid::covering(Point2::new(0.0, 0.0), Point2::new(10.0, 10.0), 0.05, 0.0).expect("grid");
+    let grid =
+        BevGrid::covering(Point2::new(0.0, 0.0), Point2::new(10.0, 10.0), 0.05, 0.0).expect("grid");
     let start = Vertex::new(Point2::new(1.0, 1.0), 0.0, VertexState::Normal);
     let e = decode(&mut Failing, &grid, &[start], &DecoderConfig::default()).expect_err("fails");
     assert!(matches!(e, GraphError::Predictor { step: 1, .. }), "{e}");

@@ -8,7 +8,8 @@ use dagmap_graph::*;
 
 /// Data-driven: build a graph from boundaries and check (boundaries, forks, merges, roots).
 fn check(boundaries: Vec<LaneBoundary>, expect: (usize, usize, usize, usize)) {
-    let g = LaneGraph::from_boundaries(&boundaries, &AttachOptions::default()).expect("valid graph");
+    let g =
+        LaneGraph::from_boundaries(&boundaries, &AttachOptions::default()).expect("valid graph");
     let got = (
         g.to_boundaries().len(),
         g.forks().count(),
@@ -17,7 +18,8 @@ fn check(boundaries: Vec<LaneBoundary>, expect: (usize, usize, usize, usize)) {
     );
     assert_eq!(got, expect, "(boundaries, forks, merges, roots)");
     // Round trip through polylines keeps the structure and the geometry.
-    let again = LaneGraph::from_boundaries(&g.to_boundaries(), &AttachOptions::default()).expect("round trip");
+    let again = LaneGraph::from_boundaries(&g.to_boundaries(), &AttachOptions::default())
+        .expect("round trip");
     assert_eq!(again, g);
 }
 
@@ -44,7 +46,8 @@ fn topology_cases() {
 
 #[test]
 fn fork_vertex_is_inserted_on_the_parent_with_continuation_first() {
-    let g = LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
+    let g =
+        LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
     let fork = g.forks().next().expect("one fork");
     assert_eq!(g.vertex(fork).position, Point2::new(60.0, 0.0));
     assert_eq!(g.boundary_of(fork).id, BoundaryId(1));
@@ -62,7 +65,8 @@ fn fork_vertex_is_inserted_on_the_parent_with_continuation_first() {
 
 #[test]
 fn serde_json_round_trip_validates() {
-    let g = LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
+    let g =
+        LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
     let json = serde_json::to_string(&g).expect("serialize");
     let back: LaneGraph = serde_json::from_str(&json).expect("deserialize");
     assert_eq!(back, g);
@@ -74,7 +78,8 @@ fn serde_json_round_trip_validates() {
 
 #[test]
 fn geojson_round_trip_keeps_ids_topology_and_marking() {
-    let g = LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
+    let g =
+        LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
     let text = serde_json::to_string(&g.to_geojson()).expect("serialize");
     assert!(text.contains("\"local_metric\""));
     let back = LaneGraph::from_geojson_str(&text, "mem", &AttachOptions::default()).expect("parse");
@@ -88,57 +93,113 @@ fn bad_input_gets_typed_errors() {
     let opts = AttachOptions::default();
     // A cycle: 0 -> 1 -> 0.
     let mut b = GraphBuilder::new();
-    let bi = b.add_boundary(BoundaryMeta { id: BoundaryId(0), marking: Marking::Unknown, parent: None, merges_into: None });
-    let v0 = b.add_vertex(Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Normal), bi);
-    let v1 = b.add_vertex(Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal), bi);
+    let bi = b.add_boundary(BoundaryMeta {
+        id: BoundaryId(0),
+        marking: Marking::Unknown,
+        parent: None,
+        merges_into: None,
+    });
+    let v0 = b.add_vertex(
+        Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Normal),
+        bi,
+    );
+    let v1 = b.add_vertex(
+        Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal),
+        bi,
+    );
     b.add_edge(v0, v1);
     b.add_edge(v1, v0);
     assert!(matches!(b.build(), Err(GraphError::Cycle { .. })));
     // A fork with one child.
     let mut b = GraphBuilder::new();
-    let bi = b.add_boundary(BoundaryMeta { id: BoundaryId(0), marking: Marking::Unknown, parent: None, merges_into: None });
-    let v0 = b.add_vertex(Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Fork), bi);
-    let v1 = b.add_vertex(Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal), bi);
+    let bi = b.add_boundary(BoundaryMeta {
+        id: BoundaryId(0),
+        marking: Marking::Unknown,
+        parent: None,
+        merges_into: None,
+    });
+    let v0 = b.add_vertex(
+        Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Fork),
+        bi,
+    );
+    let v1 = b.add_vertex(
+        Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal),
+        bi,
+    );
     b.add_edge(v0, v1);
-    assert!(matches!(b.build(), Err(GraphError::StateChildren { children: 1, .. })));
+    assert!(matches!(
+        b.build(),
+        Err(GraphError::StateChildren { children: 1, .. })
+    ));
     // An edge to nowhere, NaN positions.
     let mut b = GraphBuilder::new();
-    let bi = b.add_boundary(BoundaryMeta { id: BoundaryId(0), marking: Marking::Unknown, parent: None, merges_into: None });
-    let v0 = b.add_vertex(Vertex::new(Point2::new(f64::NAN, 0.0), 0.0, VertexState::Normal), bi);
+    let bi = b.add_boundary(BoundaryMeta {
+        id: BoundaryId(0),
+        marking: Marking::Unknown,
+        parent: None,
+        merges_into: None,
+    });
+    let v0 = b.add_vertex(
+        Vertex::new(Point2::new(f64::NAN, 0.0), 0.0, VertexState::Normal),
+        bi,
+    );
     b.add_edge(v0, 5);
     assert!(matches!(b.build(), Err(GraphError::MissingVertex { .. })));
     // Fork far from its parent; parent missing; duplicate id; fork at the parent's end.
     let mut bs = fork_and_merge();
     bs[2].polyline = line(&[(60.0, -3.0), (100.0, -5.0)]);
-    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::ForkOffParent { .. })));
+    assert!(matches!(
+        LaneGraph::from_boundaries(&bs, &opts),
+        Err(GraphError::ForkOffParent { .. })
+    ));
     let mut bs = fork_and_merge();
     bs[2].parent = Some(BoundaryId(42));
-    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::MissingBoundary { .. })));
+    assert!(matches!(
+        LaneGraph::from_boundaries(&bs, &opts),
+        Err(GraphError::MissingBoundary { .. })
+    ));
     let mut bs = fork_and_merge();
     bs[3].id = BoundaryId(0);
-    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::DuplicateBoundary { .. })));
+    assert!(matches!(
+        LaneGraph::from_boundaries(&bs, &opts),
+        Err(GraphError::DuplicateBoundary { .. })
+    ));
     let mut bs = fork_and_merge();
     bs[2].polyline = line(&[(300.0, 0.0), (320.0, -5.0)]);
-    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::ForkAtEnd { .. })));
+    assert!(matches!(
+        LaneGraph::from_boundaries(&bs, &opts),
+        Err(GraphError::ForkAtEnd { .. })
+    ));
     let mut bs = fork_and_merge();
     bs[1].parent = Some(BoundaryId(2));
-    assert!(matches!(LaneGraph::from_boundaries(&bs, &opts), Err(GraphError::ParentCycle { .. })));
+    assert!(matches!(
+        LaneGraph::from_boundaries(&bs, &opts),
+        Err(GraphError::ParentCycle { .. })
+    ));
 }
 
 #[test]
 fn malformed_geojson_names_the_place() {
     let opts = AttachOptions::default();
-    let e = LaneGraph::from_geojson_str("{\"type\": \"FeatureCollection\",", "a.geojson", &opts).expect_err("syntax");
+    let e = LaneGraph::from_geojson_str("{\"type\": \"FeatureCollection\",", "a.geojson", &opts)
+        .expect_err("syntax");
     assert!(matches!(e, GraphError::Json { line: 1, .. }), "{e}");
-    let e = LaneGraph::from_geojson_str("{\"type\": \"Point\", \"coordinates\": [1, 2]}", "a.geojson", &opts)
-        .expect_err("not a collection");
+    let e = LaneGraph::from_geojson_str(
+        "{\"type\": \"Point\", \"coordinates\": [1, 2]}",
+        "a.geojson",
+        &opts,
+    )
+    .expect_err("not a collection");
     assert!(e.to_string().contains("FeatureCollection"), "{e}");
     let one_point = r#"{"type":"FeatureCollection","features":[
         {"type":"Feature","properties":{},"geometry":{"type":"LineString","coordinates":[[0,0],[1,1]]}},
         {"type":"Feature","properties":{"id":3},"geometry":{"type":"LineString","coordinates":[[0,0]]}}]}"#;
     let e = LaneGraph::from_geojson_str(one_point, "b.geojson", &opts).expect_err("one point");
     let msg = e.to_string();
-    assert!(msg.contains("b.geojson: feature 1") && msg.contains("at least 2"), "{msg}");
+    assert!(
+        msg.contains("b.geojson: feature 1") && msg.contains("at least 2"),
+        "{msg}"
+    );
     let polygon = r#"{"type":"FeatureCollection","features":[
         {"type":"Feature","properties":null,"geometry":{"type":"Polygon","coordinates":[[[0,0],[1,0],[1,1],[0,0]]]}}]}"#;
     let e = LaneGraph::from_geojson_str(polygon, "c.geojson", &opts).expect_err("polygon");
@@ -158,5 +219,8 @@ fn infer_topology_finds_forks_and_merges_from_geometry() {
     infer_topology(&mut bs, 0.1);
     assert_eq!(bs[2].parent, Some(BoundaryId(1)));
     assert_eq!(bs[3].merges_into, Some(BoundaryId(1)));
-    assert_eq!((bs[0].parent, bs[0].merges_into, bs[1].parent), (None, None, None));
+    assert_eq!(
+        (bs[0].parent, bs[0].merges_into, bs[1].parent),
+        (None, None, None)
+    );
 }

@@ -18,14 +18,20 @@ fn random_boundaries() -> impl Strategy<Value = Vec<LaneBoundary>> {
             let mut bs: Vec<LaneBoundary> = (0..lanes)
                 .map(|k| {
                     let y = k as f64 * 3.5;
-                    LaneBoundary::new(k as u32, Polyline::from_xy(&[(0.0, y), (100.0, y), (200.0, y)]).expect("line"))
+                    LaneBoundary::new(
+                        k as u32,
+                        Polyline::from_xy(&[(0.0, y), (100.0, y), (200.0, y)]).expect("line"),
+                    )
                 })
                 .collect();
             for slot in forks {
                 let p = &bs[0];
                 let start = p.polyline.point_at(10.0 + 30.0 * slot as f64);
                 let end = start + dagmap_geom::Vector2::new(30.0, -8.0);
-                let mut b = LaneBoundary::new(bs.len() as u32, Polyline::new(vec![start, end]).expect("branch"));
+                let mut b = LaneBoundary::new(
+                    bs.len() as u32,
+                    Polyline::new(vec![start, end]).expect("branch"),
+                );
                 b.parent = Some(p.id);
                 bs.push(b);
             }
@@ -35,7 +41,10 @@ fn random_boundaries() -> impl Strategy<Value = Vec<LaneBoundary>> {
                 let t = &bs[target];
                 let end = t.polyline.point_at(25.0 + 30.0 * slot as f64);
                 let start = end + dagmap_geom::Vector2::new(-30.0, 1.75);
-                let mut b = LaneBoundary::new(bs.len() as u32, Polyline::new(vec![start, end]).expect("ramp"));
+                let mut b = LaneBoundary::new(
+                    bs.len() as u32,
+                    Polyline::new(vec![start, end]).expect("ramp"),
+                );
                 b.merges_into = Some(t.id);
                 bs.push(b);
             }

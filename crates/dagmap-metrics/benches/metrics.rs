@@ -16,7 +16,10 @@ fn lines(offset: f64, wobble: f64, split: bool) -> LaneGraph {
         let pts: Vec<Point2> = (0..=400)
             .map(|i| {
                 let x = i as f64;
-                Point2::new(x, y0 + offset + 1.5 * (x / 120.0).sin() + wobble * (x * 0.7 + k as f64).sin())
+                Point2::new(
+                    x,
+                    y0 + offset + 1.5 * (x / 120.0).sin() + wobble * (x * 0.7 + k as f64).sin(),
+                )
             })
             .collect();
         let line = Polyline::new(pts).expect("line");
@@ -37,7 +40,9 @@ fn benches(c: &mut Criterion) {
     let config = MetricsConfig::default();
     let mut g = c.benchmark_group("metrics_8000x1200_10_boundaries");
     g.sample_size(30);
-    g.bench_function("score_pair", |b| b.iter(|| score_pair(black_box(&pred), black_box(&gt), &config)));
+    g.bench_function("score_pair", |b| {
+        b.iter(|| score_pair(black_box(&pred), black_box(&gt), &config))
+    });
     g.finish();
 }
 

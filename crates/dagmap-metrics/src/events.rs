@@ -53,7 +53,11 @@ pub fn match_events(pred: &[Point2], gt: &[Point2], radius: f64) -> EventCounts 
             matched += 1;
         }
     }
-    EventCounts { predicted: pred.len(), ground_truth: gt.len(), matched }
+    EventCounts {
+        predicted: pred.len(),
+        ground_truth: gt.len(),
+        matched,
+    }
 }
 
 #[cfg(test)]
@@ -62,11 +66,22 @@ mod tests {
 
     #[test]
     fn matching_is_one_to_one_and_closest_first() {
-        let pred = [Point2::new(0.0, 0.0), Point2::new(0.5, 0.0), Point2::new(10.0, 0.0)];
+        let pred = [
+            Point2::new(0.0, 0.0),
+            Point2::new(0.5, 0.0),
+            Point2::new(10.0, 0.0),
+        ];
         let gt = [Point2::new(0.4, 0.0), Point2::new(1.8, 0.0)];
         let c = match_events(&pred, &gt, 1.5);
         // (0.5 -> 0.4) first; then (0.0 -> 1.8) is 1.8 > 1.5, so one match only.
-        assert_eq!(c, EventCounts { predicted: 3, ground_truth: 2, matched: 1 });
+        assert_eq!(
+            c,
+            EventCounts {
+                predicted: 3,
+                ground_truth: 2,
+                matched: 1
+            }
+        );
         assert_eq!(c.precision(), Some(1.0 / 3.0));
         assert_eq!(c.recall(), Some(0.5));
         assert_eq!(match_events(&[], &[], 1.0).precision(), None);

@@ -21,7 +21,11 @@ impl Rates {
             (Some(_), Some(_)) => Some(0.0),
             _ => None,
         };
-        Self { precision, recall, f1 }
+        Self {
+            precision,
+            recall,
+            f1,
+        }
     }
 }
 
@@ -124,7 +128,10 @@ impl Report {
                 .map(|t| ThresholdScores {
                     threshold_px: t.threshold_px,
                     threshold_cm: t.threshold_px * metres_per_pixel * 100.0,
-                    rates: Rates::new(ratio(t.pred_matched_m, c.pred_length_m), ratio(t.gt_matched_m, c.gt_length_m)),
+                    rates: Rates::new(
+                        ratio(t.pred_matched_m, c.pred_length_m),
+                        ratio(t.gt_matched_m, c.gt_length_m),
+                    ),
                 })
                 .collect(),
             topology: TopologyScores {
@@ -147,11 +154,18 @@ impl Report {
             let _ = total.add(c);
         }
         let mut r = Self::from_counts(&total, metres_per_pixel);
-        let reports: Vec<Report> = per_image.iter().map(|c| Self::from_counts(c, metres_per_pixel)).collect();
+        let reports: Vec<Report> = per_image
+            .iter()
+            .map(|c| Self::from_counts(c, metres_per_pixel))
+            .collect();
         for (k, t) in r.thresholds.iter_mut().enumerate() {
             let p = mean(reports.iter().map(|x| x.thresholds[k].rates.precision));
             let rc = mean(reports.iter().map(|x| x.thresholds[k].rates.recall));
-            t.rates = Rates { precision: p, recall: rc, f1: mean(reports.iter().map(|x| x.thresholds[k].rates.f1)) };
+            t.rates = Rates {
+                precision: p,
+                recall: rc,
+                f1: mean(reports.iter().map(|x| x.thresholds[k].rates.f1)),
+            };
         }
         r.topology.share_correct = mean(reports.iter().map(|x| x.topology.share_correct));
         r.aggregation = "per_image_mean".into();
@@ -160,7 +174,10 @@ impl Report {
 
     /// The scores at a threshold (pixels), if it was evaluated.
     pub fn at(&self, threshold_px: f64) -> Option<&Rates> {
-        self.thresholds.iter().find(|t| t.threshold_px == threshold_px).map(|t| &t.rates)
+        self.thresholds
+            .iter()
+            .find(|t| t.threshold_px == threshold_px)
+            .map(|t| &t.rates)
     }
 
     /// A markdown summary: Table 1 layout for this one row, then topology and events.
@@ -190,7 +207,11 @@ impl Report {
         let _ = writeln!(
             s,
             "Images: {} ({}), predicted length {:.1} m, ground-truth length {:.1} m, {} m/px.",
-            self.images, self.aggregation, self.pred_length_m, self.gt_length_m, self.metres_per_pixel
+            self.images,
+            self.aggregation,
+            self.pred_length_m,
+            self.gt_length_m,
+            self.metres_per_pixel
         );
         s
     }
@@ -200,11 +221,19 @@ impl Report {
 /// threshold, the header giving pixels and centimetres. Rows must share thresholds.
 pub fn table1_markdown(rows: &[(&str, &Report)]) -> String {
     let mut s = String::new();
-    let Some((_, first)) = rows.first() else { return s };
+    let Some((_, first)) = rows.first() else {
+        return s;
+    };
     let heads: Vec<String> = first
         .thresholds
         .iter()
-        .map(|t| format!("{} px ({} cm)", t.threshold_px, (t.threshold_cm * 10.0).round() / 10.0))
+        .map(|t| {
+            format!(
+                "{} px ({} cm)",
+                t.threshold_px,
+                (t.threshold_cm * 10.0).round() / 10.0
+            )
+        })
         .collect();
     let _ = write!(s, "| Method |");
     for group in ["P", "R", "F1"] {

@@ -2,7 +2,7 @@ use crate::error::{MetricsError, Result};
 use crate::events::{EventCounts, match_events};
 use crate::index::SegmentIndex;
 use crate::report::Report;
-use dagmap_geom::Polyline;
+use dagmap_geom::{Point2, Polyline, Vector2};
 use dagmap_graph::LaneGraph;
 use serde::{Deserialize, Serialize};
 
@@ -40,14 +40,21 @@ impl MetricsConfig {
     /// Check every setting.
     pub fn validate(&self) -> Result<()> {
         let pos = |what: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(MetricsError::InvalidConfig { what, value: v }) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(MetricsError::InvalidConfig { what, value: v })
+            }
         };
         pos("metres_per_pixel", self.metres_per_pixel)?;
         pos("densify_px", self.densify_px)?;
         pos("topology_radius_px", self.topology_radius_px)?;
         pos("event_radius_px", self.event_radius_px)?;
         if self.thresholds_px.is_empty() {
-            return Err(MetricsError::InvalidConfig { what: "thresholds_px (empty)", value: 0.0 });
+            return Err(MetricsError::InvalidConfig {
+                what: "thresholds_px (empty)",
+                value: 0.0,
+            });
         }
         for &t in &self.thresholds_px {
             pos("thresholds_px", t)?;
@@ -99,7 +106,11 @@ impl Counts {
             return Ok(());
         }
         let same = self.thresholds.len() == other.thresholds.len()
-            && self.thresholds.iter().zip(&other.thresholds).all(|(a, b)| a.threshold_px == b.threshold_px);
+            && self
+                .thresholds
+                .iter()
+                .zip(&other.thresholds)
+                .all(|(a, b)| a.threshold_px == b.threshold_px);
         if !same {
             return Err(MetricsError::ThresholdMismatch {
                 left: self.thresholds.iter().map(|t| t.threshold_px).collect(),
@@ -133,50 +144,104 @@ struct Sweep {
     overlap: Vec<Vec<f64>>,
 }
 
-fn sweep(from: &[&Polyline], to: &SegmentIndex, n_to: usize, thresholds_m: &[f64], topo_m: Option<f64>, piece_m: f64, radius_m: f64) -> Sweep {
+/// Measure every densified piece of `from` against `to`: lengths within each threshold and,
+/// when `topo_m` is given, per-line overlaps within that radius.
+///
+/// Pieces are processed in chunks about two index cells long: the candidate segments of `to`
+/// near a chunk are gathered once, then each piece is measured against those few.
+fn sweep(
+    from: &[&Polyline],
+    to: &mut SegmentIndex,
+    n_to: usize,
+    thresholds_m: &[f64],
+    topo_m: Option<f64>,
+    piece_m: f64,
+    radius_m: f64,
+) -> Sweep {
     let mut total = 0.0;
     let mut matched = vec![0.0; thresholds_m.len()];
     let mut overlap = vec![vec![0.0; if topo_m.is_some() { n_to } else { 0 }]; from.len()];
-    let mut near: Vec<f64> = vec![f64::INFINITY; n_to];
-    let mut touched: Vec<u32> = Vec::new();
+    let mut cands = Vec::new();
+    let mut prepared = Vec::new();
+    let thresholds2: Vec<f64> = thresholds_m.iter().map(|t| t * t).collect();
+    let topo2 = topo_m.map(|r| r * r);
+    let mut query_id = 0u32;
+    let chunk_m = (to.cell * 2.0).max(piece_m);
     for (li, line) in from.iter().enumerate() {
         for (a, b) in line.segments() {
-            let n = ((b - a).norm() / piece_m).ceil().max(1.0) as usize;
-            let len = (b - a).norm() / n as f64;
-            for k in 0..n {
-                let mid = a + (b - a) * ((k as f64 + 0.5) / n as f64);
-                let mut best = f64::INFINITY;
-                to.query(mid, radius_m, |l, d| {
-                    best = best.min(d);
-                    let slot = &mut near[l as usize];
-                    if slot.is_infinite() {
-                        touched.push(l);
-                    }
-                    *slot = slot.min(d);
-                });
-                total += len;
-                for (m, &t) in matched.iter_mut().zip(thresholds_m) {
-                    if best <= t {
-                        *m += len;
-                    }
-                }
-                for &l in &touched {
-                    if let Some(r) = topo_m
-                        && near[l as usize] <= r {
-                            overlap[li][l as usize] += len;
+            let seg_len = (b - a).norm();
+            let n = (seg_len / piece_m).ceil().max(1.0) as usize;
+            let len = seg_len / n as f64;
+            let step = (b - a) / n as f64;
+            let per_chunk = ((chunk_m / len).floor() as usize).max(1);
+            let mut k0 = 0;
+            while k0 < n {
+                let k1 = (k0 + per_chunk).min(n);
+                let ca = a + step * k0 as f64;
+                let cb = a + step * k1 as f64;
+                query_id = query_id.wrapping_add(1).max(1);
+                to.candidates(ca, cb, radius_m, query_id, &mut cands);
+                // Group candidates by line, so per-line minima need no scratch arrays, and
+                // precompute what squared point-segment distances need (no sqrt, no division
+                // per piece).
+                cands.sort_unstable_by_key(|c| c.2);
+                prepared.clear();
+                prepared.extend(cands.iter().map(|&(s0, s1, l)| {
+                    let ab = s1 - s0;
+                    let n2 = ab.norm_squared();
+                    (s0, ab, if n2 > 0.0 { 1.0 / n2 } else { 0.0 }, l)
+                }));
+                let d2_of = |mid: Point2, s0: Point2, ab: Vector2, inv: f64| {
+                    let ap = mid - s0;
+                    let t = (ap.dot(&ab) * inv).clamp(0.0, 1.0);
+                    (ap - ab * t).norm_squared()
+                };
+                for k in k0..k1 {
+                    let mid = a + step * (k as f64 + 0.5);
+                    let mut best2 = f64::INFINITY;
+                    if let Some(r2) = topo2 {
+                        let mut line_best2 = f64::INFINITY;
+                        for (ci, &(s0, ab, inv, l)) in prepared.iter().enumerate() {
+                            let d2 = d2_of(mid, s0, ab, inv);
+                            best2 = best2.min(d2);
+                            line_best2 = line_best2.min(d2);
+                            if prepared.get(ci + 1).is_none_or(|next| next.3 != l) {
+                                if line_best2 <= r2 {
+                                    overlap[li][l as usize] += len;
+                                }
+                                line_best2 = f64::INFINITY;
+                            }
                         }
-                    near[l as usize] = f64::INFINITY;
+                    } else {
+                        for &(s0, ab, inv, _) in &prepared {
+                            best2 = best2.min(d2_of(mid, s0, ab, inv));
+                        }
+                    }
+                    total += len;
+                    for (m, &t2) in matched.iter_mut().zip(&thresholds2) {
+                        if best2 <= t2 {
+                            *m += len;
+                        }
+                    }
                 }
-                touched.clear();
+                k0 = k1;
             }
         }
     }
-    Sweep { total, matched, overlap }
+    Sweep {
+        total,
+        matched,
+        overlap,
+    }
 }
 
 /// Score predicted against ground-truth polylines (no events): precision/recall lengths and
 /// topology. Both sets are in metres.
-pub fn score_polylines(pred: &[&Polyline], gt: &[&Polyline], config: &MetricsConfig) -> Result<Counts> {
+pub fn score_polylines(
+    pred: &[&Polyline],
+    gt: &[&Polyline],
+    config: &MetricsConfig,
+) -> Result<Counts> {
     config.validate()?;
     let mpp = config.metres_per_pixel;
     let thresholds_m: Vec<f64> = config.thresholds_px.iter().map(|t| t * mpp).collect();
@@ -184,15 +249,35 @@ pub fn score_polylines(pred: &[&Polyline], gt: &[&Polyline], config: &MetricsCon
     let max_t = thresholds_m.iter().copied().fold(0.0, f64::max);
     let radius = max_t.max(topo_m);
     let piece = config.densify_px * mpp;
-    let gt_index = SegmentIndex::new(gt, radius);
-    let pred_index = SegmentIndex::new(pred, max_t);
-    let p = sweep(pred, &gt_index, gt.len(), &thresholds_m, Some(topo_m), piece, radius);
-    let r = sweep(gt, &pred_index, pred.len(), &thresholds_m, None, piece, max_t);
+    let mut gt_index = SegmentIndex::new(gt, radius);
+    let mut pred_index = SegmentIndex::new(pred, max_t);
+    let p = sweep(
+        pred,
+        &mut gt_index,
+        gt.len(),
+        &thresholds_m,
+        Some(topo_m),
+        piece,
+        radius,
+    );
+    let r = sweep(
+        gt,
+        &mut pred_index,
+        pred.len(),
+        &thresholds_m,
+        None,
+        piece,
+        max_t,
+    );
     // Topology: each predicted polyline goes to the GT boundary it overlaps most.
     let mut assigned = vec![0usize; gt.len()];
     let mut unassigned = 0;
     for row in &p.overlap {
-        let best = row.iter().enumerate().filter(|(_, v)| **v > 0.0).max_by(|a, b| a.1.total_cmp(b.1));
+        let best = row
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v > 0.0)
+            .max_by(|a, b| a.1.total_cmp(b.1));
         match best {
             Some((j, _)) => assigned[j] += 1,
             None => unassigned += 1,
@@ -206,7 +291,11 @@ pub fn score_polylines(pred: &[&Polyline], gt: &[&Polyline], config: &MetricsCon
             .thresholds_px
             .iter()
             .zip(p.matched.iter().zip(&r.matched))
-            .map(|(&t, (&pm, &gm))| ThresholdCounts { threshold_px: t, pred_matched_m: pm, gt_matched_m: gm })
+            .map(|(&t, (&pm, &gm))| ThresholdCounts {
+                threshold_px: t,
+                pred_matched_m: pm,
+                gt_matched_m: gm,
+            })
             .collect(),
         gt_boundaries: gt.len(),
         gt_topology_correct: assigned.iter().filter(|&&a| a == 1).count(),
@@ -227,9 +316,15 @@ pub fn score_pair(pred: &LaneGraph, gt: &LaneGraph, config: &MetricsConfig) -> R
     let gl: Vec<&Polyline> = gt_b.iter().map(|b| &b.polyline).collect();
     let mut counts = score_polylines(&pl, &gl, config)?;
     let r = config.event_radius_px * config.metres_per_pixel;
-    let pos = |g: &LaneGraph, it: &mut dyn Iterator<Item = usize>| it.map(|v| g.vertex(v).position).collect::<Vec<_>>();
+    let pos = |g: &LaneGraph, it: &mut dyn Iterator<Item = usize>| {
+        it.map(|v| g.vertex(v).position).collect::<Vec<_>>()
+    };
     counts.forks = match_events(&pos(pred, &mut pred.forks()), &pos(gt, &mut gt.forks()), r);
-    counts.merges = match_events(&pos(pred, &mut pred.merges()), &pos(gt, &mut gt.merges()), r);
+    counts.merges = match_events(
+        &pos(pred, &mut pred.merges()),
+        &pos(gt, &mut gt.merges()),
+        r,
+    );
     Ok(counts)
 }
 
@@ -245,7 +340,10 @@ impl Evaluator {
     /// A new evaluator.
     pub fn new(config: MetricsConfig) -> Result<Self> {
         config.validate()?;
-        Ok(Self { config, ..Self::default() })
+        Ok(Self {
+            config,
+            ..Self::default()
+        })
     }
 
     /// Score one image pair and add it.

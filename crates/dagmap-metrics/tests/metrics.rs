@@ -10,7 +10,11 @@ fn line(xy: &[(f64, f64)]) -> Polyline {
 }
 
 fn graph(lines: &[Polyline]) -> LaneGraph {
-    let bs: Vec<LaneBoundary> = lines.iter().enumerate().map(|(i, l)| LaneBoundary::new(i as u32, l.clone())).collect();
+    let bs: Vec<LaneBoundary> = lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| LaneBoundary::new(i as u32, l.clone()))
+        .collect();
     LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("graph")
 }
 
@@ -21,14 +25,30 @@ fn shifted(l: &Polyline, by: Vector2) -> Polyline {
 /// Data-driven: score `pred` against `gt` and compare precision and recall at 2/3/5/10 px and the
 /// topology share with `expect`, within the densification tolerance (a 1 px piece, 5 cm, of
 /// the 100 m lines used here).
-fn check(pred: &[Polyline], gt: &[Polyline], expect_p: [f64; 4], expect_r: [f64; 4], expect_topology: f64) {
+fn check(
+    pred: &[Polyline],
+    gt: &[Polyline],
+    expect_p: [f64; 4],
+    expect_r: [f64; 4],
+    expect_topology: f64,
+) {
     let c = score_pair(&graph(pred), &graph(gt), &MetricsConfig::default()).expect("score");
     let r = Report::from_counts(&c, 0.05);
     for (k, t) in r.thresholds.iter().enumerate() {
         let p = t.rates.precision.expect("has prediction");
         let rc = t.rates.recall.expect("has gt");
-        assert!((p - expect_p[k]).abs() < 6e-4, "precision @ {} px: {p} != {}", t.threshold_px, expect_p[k]);
-        assert!((rc - expect_r[k]).abs() < 6e-4, "recall @ {} px: {rc} != {}", t.threshold_px, expect_r[k]);
+        assert!(
+            (p - expect_p[k]).abs() < 6e-4,
+            "precision @ {} px: {p} != {}",
+            t.threshold_px,
+            expect_p[k]
+        );
+        assert!(
+            (rc - expect_r[k]).abs() < 6e-4,
+            "recall @ {} px: {rc} != {}",
+            t.threshold_px,
+            expect_r[k]
+        );
     }
     let share = r.topology.share_correct.expect("gt");
     assert!((share - expect_topology).abs() < 1e-9, "topology {share}");
@@ -39,16 +59,40 @@ fn cases() {
     let a = line(&[(0.0, 0.0), (50.0, 0.0), (100.0, 2.0)]);
     let b = line(&[(0.0, 3.5), (100.0, 3.5)]);
     // Identical.
-    check(&[a.clone(), b.clone()], &[a.clone(), b.clone()], [1.0; 4], [1.0; 4], 1.0);
+    check(
+        &[a.clone(), b.clone()],
+        &[a.clone(), b.clone()],
+        [1.0; 4],
+        [1.0; 4],
+        1.0,
+    );
     // Shifted sideways by 2.5 px (12.5 cm): wrong at 2 px, right from 3 px.
     let s = [shifted(&b, Vector2::new(0.0, 0.125))];
-    check(&s, std::slice::from_ref(&b), [0.0, 1.0, 1.0, 1.0], [0.0, 1.0, 1.0, 1.0], 1.0);
+    check(
+        &s,
+        std::slice::from_ref(&b),
+        [0.0, 1.0, 1.0, 1.0],
+        [0.0, 1.0, 1.0, 1.0],
+        1.0,
+    );
     // Shifted by 4 px.
     let s = [shifted(&b, Vector2::new(0.0, 0.2))];
-    check(&s, std::slice::from_ref(&b), [0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 1.0, 1.0], 1.0);
+    check(
+        &s,
+        std::slice::from_ref(&b),
+        [0.0, 0.0, 1.0, 1.0],
+        [0.0, 0.0, 1.0, 1.0],
+        1.0,
+    );
     // Half of the GT predicted: precision 1, recall 0.5 plus the GT within tau of its end.
     let half = [line(&[(0.0, 3.5), (50.0, 3.5)])];
-    check(&half, std::slice::from_ref(&b), [1.0; 4], [0.501, 0.5015, 0.5025, 0.505], 1.0);
+    check(
+        &half,
+        std::slice::from_ref(&b),
+        [1.0; 4],
+        [0.501, 0.5015, 0.5025, 0.505],
+        1.0,
+    );
     // A spurious prediction 2 m away: precision halves, and it is assigned to no boundary.
     let spurious = [b.clone(), shifted(&b, Vector2::new(0.0, 2.0))];
     check(&spurious, std::slice::from_ref(&b), [0.5; 4], [1.0; 4], 1.0);
@@ -58,10 +102,19 @@ fn cases() {
 fn a_boundary_predicted_in_two_pieces_has_wrong_topology() {
     let gt = line(&[(0.0, 0.0), (100.0, 0.0)]);
     let one = [line(&[(0.0, 0.0), (100.0, 0.0)])];
-    let two = [line(&[(0.0, 0.0), (49.0, 0.0)]), line(&[(51.0, 0.0), (100.0, 0.0)])];
+    let two = [
+        line(&[(0.0, 0.0), (49.0, 0.0)]),
+        line(&[(51.0, 0.0), (100.0, 0.0)]),
+    ];
     check(&one, std::slice::from_ref(&gt), [1.0; 4], [1.0; 4], 1.0);
     // The 2 m gap costs recall except within tau of either piece's end.
-    check(&two, std::slice::from_ref(&gt), [1.0; 4], [0.982, 0.983, 0.985, 0.99], 0.0);
+    check(
+        &two,
+        std::slice::from_ref(&gt),
+        [1.0; 4],
+        [0.982, 0.983, 0.985, 0.99],
+        0.0,
+    );
     // Two GT boundaries both covered by one long prediction each: both correct.
     let gt2 = [gt.clone(), line(&[(0.0, 3.5), (100.0, 3.5)])];
     check(&gt2, &gt2, [1.0; 4], [1.0; 4], 1.0);
@@ -73,8 +126,13 @@ fn pooled_and_per_image_averages_differ() {
     let short_gt = line(&[(0.0, 0.0), (10.0, 0.0)]);
     let short_wrong = line(&[(0.0, 5.0), (10.0, 5.0)]);
     let mut ev = Evaluator::new(MetricsConfig::default()).expect("config");
-    ev.add(&graph(std::slice::from_ref(&long)), &graph(std::slice::from_ref(&long))).expect("image 1");
-    ev.add(&graph(&[short_wrong]), &graph(&[short_gt])).expect("image 2");
+    ev.add(
+        &graph(std::slice::from_ref(&long)),
+        &graph(std::slice::from_ref(&long)),
+    )
+    .expect("image 1");
+    ev.add(&graph(&[short_wrong]), &graph(&[short_gt]))
+        .expect("image 2");
     let pooled = ev.report().at(2.0).copied().expect("2 px");
     let mean = ev.report_per_image_mean().at(2.0).copied().expect("2 px");
     assert!((pooled.precision.expect("p") - 100.0 / 110.0).abs() < 1e-9);
@@ -89,18 +147,46 @@ fn fork_and_merge_events_are_matched_within_the_radius() {
     exit.parent = Some(BoundaryId(0));
     let mut entry = LaneBoundary::new(2, line(&[(120.0, -5.0), (170.0, 0.0)]));
     entry.merges_into = Some(BoundaryId(0));
-    let gt = LaneGraph::from_boundaries(&[LaneBoundary::new(0, main.clone()), exit.clone(), entry.clone()], &AttachOptions::default()).expect("gt");
+    let gt = LaneGraph::from_boundaries(
+        &[
+            LaneBoundary::new(0, main.clone()),
+            exit.clone(),
+            entry.clone(),
+        ],
+        &AttachOptions::default(),
+    )
+    .expect("gt");
     // The prediction forks 1.5 m later (inside the 2 m radius) and misses the merge.
     let mut exit_p = LaneBoundary::new(1, line(&[(51.5, 0.0), (100.0, -5.0)]));
     exit_p.parent = Some(BoundaryId(0));
-    let pred = LaneGraph::from_boundaries(&[LaneBoundary::new(0, main), exit_p, LaneBoundary::new(2, entry.polyline.clone())], &AttachOptions::default()).expect("pred");
-    let r = Report::from_counts(&score_pair(&pred, &gt, &MetricsConfig::default()).expect("score"), 0.05);
-    assert_eq!((r.forks.predicted, r.forks.ground_truth, r.forks.matched), (1, 1, 1));
-    assert_eq!((r.merges.predicted, r.merges.ground_truth, r.merges.matched), (0, 1, 0));
+    let pred = LaneGraph::from_boundaries(
+        &[
+            LaneBoundary::new(0, main),
+            exit_p,
+            LaneBoundary::new(2, entry.polyline.clone()),
+        ],
+        &AttachOptions::default(),
+    )
+    .expect("pred");
+    let r = Report::from_counts(
+        &score_pair(&pred, &gt, &MetricsConfig::default()).expect("score"),
+        0.05,
+    );
+    assert_eq!(
+        (r.forks.predicted, r.forks.ground_truth, r.forks.matched),
+        (1, 1, 1)
+    );
+    assert_eq!(
+        (r.merges.predicted, r.merges.ground_truth, r.merges.matched),
+        (0, 1, 0)
+    );
     assert_eq!(r.merges.rates.recall, Some(0.0));
     assert_eq!(r.merges.rates.precision, None);
     let md = r.to_markdown("test");
-    assert!(md.contains("| test |") && md.contains("P @ 2 px (10 cm)"), "{md}");
+    assert!(
+        md.contains("| test |") && md.contains("P @ 2 px (10 cm)"),
+        "{md}"
+    );
 }
 
 #[test]
@@ -111,13 +197,33 @@ fn empty_prediction_and_bad_config() {
     assert_eq!(r.thresholds[0].rates.precision, None);
     assert_eq!(r.thresholds[0].rates.recall, Some(0.0));
     assert_eq!(r.topology.share_correct, Some(0.0));
-    let bad = MetricsConfig { thresholds_px: vec![2.0, f64::NAN], ..MetricsConfig::default() };
-    assert!(matches!(score_pair(&gt, &gt, &bad), Err(MetricsError::InvalidConfig { .. })));
-    let none = MetricsConfig { metres_per_pixel: 0.0, ..MetricsConfig::default() };
+    let bad = MetricsConfig {
+        thresholds_px: vec![2.0, f64::NAN],
+        ..MetricsConfig::default()
+    };
+    assert!(matches!(
+        score_pair(&gt, &gt, &bad),
+        Err(MetricsError::InvalidConfig { .. })
+    ));
+    let none = MetricsConfig {
+        metres_per_pixel: 0.0,
+        ..MetricsConfig::default()
+    };
     assert!(Evaluator::new(none).is_err());
     let mut a = score_pair(&gt, &gt, &MetricsConfig::default()).expect("score");
-    let b = score_pair(&gt, &gt, &MetricsConfig { thresholds_px: vec![1.0], ..MetricsConfig::default() }).expect("score");
-    assert!(matches!(a.add(&b), Err(MetricsError::ThresholdMismatch { .. })));
+    let b = score_pair(
+        &gt,
+        &gt,
+        &MetricsConfig {
+            thresholds_px: vec![1.0],
+            ..MetricsConfig::default()
+        },
+    )
+    .expect("score");
+    assert!(matches!(
+        a.add(&b),
+        Err(MetricsError::ThresholdMismatch { .. })
+    ));
 }
 
 fn random_walk() -> impl Strategy<Value = Polyline> {

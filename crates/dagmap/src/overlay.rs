@@ -20,9 +20,15 @@ pub struct GraphStyle {
 }
 
 /// Ground truth: green, thick.
-pub const GROUND_TRUTH: GraphStyle = GraphStyle { colour: [40, 200, 80], radius_px: 2.5 };
+pub const GROUND_TRUTH: GraphStyle = GraphStyle {
+    colour: [40, 200, 80],
+    radius_px: 2.5,
+};
 /// Prediction: magenta, thin, drawn on top.
-pub const PREDICTION: GraphStyle = GraphStyle { colour: [240, 60, 220], radius_px: 1.0 };
+pub const PREDICTION: GraphStyle = GraphStyle {
+    colour: [240, 60, 220],
+    radius_px: 1.0,
+};
 /// Fork vertices.
 pub const FORK_COLOUR: [u8; 3] = [60, 140, 255];
 /// Merge (Terminate) vertices.
@@ -44,7 +50,9 @@ impl Overlay {
             hi = Point2::new(1.0, 1.0);
         }
         let grid = BevGrid::covering(lo, hi, metres_per_pixel, margin_m)?;
-        Ok(Self { canvas: Raster::new(grid, [24, 24, 28])? })
+        Ok(Self {
+            canvas: Raster::new(grid, [24, 24, 28])?,
+        })
     }
 
     /// The canvas grid.
@@ -54,7 +62,9 @@ impl Overlay {
 
     /// Draw one polyline.
     pub fn draw_line(&mut self, line: &Polyline, style: GraphStyle) {
-        draw_polyline_with(&mut self.canvas, line, style.radius_px, |px| *px = style.colour);
+        draw_polyline_with(&mut self.canvas, line, style.radius_px, |px| {
+            *px = style.colour
+        });
     }
 
     /// Draw a dot of `radius_px` at a world point.
@@ -81,6 +91,8 @@ impl Overlay {
 
     /// Write the PNG (atomically).
     pub fn write_png(&self, path: &Path) -> Result<()> {
-        self.canvas.write_png(path).with_context(|| format!("writing overlay {}", path.display()))
+        self.canvas
+            .write_png(path)
+            .with_context(|| format!("writing overlay {}", path.display()))
     }
 }

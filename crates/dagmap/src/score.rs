@@ -39,7 +39,9 @@ pub struct Args {
 
 /// Score and print; returns the report.
 pub fn run(args: &Args) -> Result<Report> {
-    let attach = AttachOptions { tolerance_m: args.attach_tolerance };
+    let attach = AttachOptions {
+        tolerance_m: args.attach_tolerance,
+    };
     let pred = LaneGraph::read_geojson(&args.pred, &attach).context("reading the prediction")?;
     let gt = LaneGraph::read_geojson(&args.gt, &attach).context("reading the ground truth")?;
     tracing::info!(

@@ -1,0 +1,22 @@
+default:
+    @just --list
+
+# Run the test suite (the README's test command)
+test:
+    cargo test --workspace
+
+# Run every criterion benchmark; copy the medians into docs/benchmarks.md
+bench:
+    cargo bench --workspace
+
+# Run exactly what CI runs: fmt, clippy -D warnings, docs, tests
+ci:
+    bash .ci/run
+
+# Score a predicted GeoJSON lane graph against ground truth, with an overlay PNG
+score pred gt overlay="score.png":
+    cargo run --release -- score --pred {{pred}} --gt {{gt}} --overlay {{overlay}}
+
+# Score the committed synthetic example (a fork, a merge, an imperfect prediction)
+example:
+    cargo run --release -- score --pred tests/fixtures/fork_merge_pred.geojson --gt tests/fixtures/fork_merge_gt.geojson --overlay score.png
