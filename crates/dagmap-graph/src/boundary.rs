@@ -235,30 +235,42 @@ impl LaneGraph {
     ///
     /// Boundaries whose vertices all coincide (zero length) are left out: they carry no geometry.
     pub fn to_boundaries(&self) -> Vec<LaneBoundary> {
-        let heads = self.heads();
-        let mut out = Vec::with_capacity(self.boundary_metas().len());
-        for (bi, m) in self.boundary_metas().iter().enumerate() {
-            let chain = self.chain(bi, heads[bi]);
-            let Some(&head) = chain.first() else { continue };
-            let mut pts: Vec<Point2> = Vec::with_capacity(chain.len() + 1);
-            if let Some(p) = self.parent(head) {
-                pts.push(self.vertex(p).position);
-            }
-            pts.extend(chain.iter().map(|&v| self.vertex(v).position));
-            if let Ok(polyline) = Polyline::new(pts) {
-                out.push(LaneBoundary {
+        self.boundary_paths()
+            .into_iter()
+            .zip(self.boundary_metas())
+            .filter_map(|(path, m)| {
+                let polyline =
+                    Polyline::new(path.iter().map(|&v| self.vertex(v).position).collect()).ok()?;
+                Some(LaneBoundary {
                     id: m.id,
                     polyline,
                     marking: m.marking,
                     parent: m.parent,
                     merges_into: m.merges_into,
-                });
-            }
-        }
-        out
+                })
+            })
+            .collect()
     }
 
-    /// The vertex ids of a boundary in order, a fork vertex it hangs off first.
+    /// For every boundary, in [`LaneGraph::boundary_metas`] order, its vertex ids in order, the
+    /// fork vertex it hangs off first: point `k` of its polyline is vertex `path[k]`. One pass
+    /// over the graph.
+    pub fn boundary_paths(&self) -> Vec<Vec<VertexId>> {
+        let heads = self.heads();
+        (0..self.boundary_metas().len())
+            .map(|b| {
+                let chain = self.chain(b, heads[b]);
+                let mut out = Vec::with_capacity(chain.len() + 1);
+                if let Some(p) = chain.first().and_then(|&h| self.parent(h)) {
+                    out.push(p);
+                }
+                out.extend(chain);
+                out
+            })
+            .collect()
+    }
+
+    /// The vertex ids of one boundary in order, a fork vertex it hangs off first.
     pub fn boundary_vertices(&self, id: BoundaryId) -> Option<Vec<VertexId>> {
         let bi = self.boundary_metas().iter().position(|m| m.id == id)?;
         let chain = self.chain(bi, self.heads()[bi]);

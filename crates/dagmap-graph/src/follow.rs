@@ -2,7 +2,7 @@
 //! tests the decoder, and it is the teacher for training the headers.
 
 use crate::decoder::{Prediction, Step, TraceStart, VertexPredictor};
-use crate::{LaneBoundary, LaneGraph, Vertex, VertexState};
+use crate::{LaneGraph, Vertex, VertexState};
 use dagmap_geom::{Point2, Polyline, heading_of};
 
 /// Follows the ground-truth boundaries of a [`LaneGraph`] in steps of `step_m` metres, placing a
@@ -52,36 +52,40 @@ const EPS: f64 = 1e-9;
 impl GroundTruthPredictor {
     /// Follow `graph` in steps of `step_m` metres.
     pub fn new(graph: &LaneGraph, step_m: f64) -> Self {
-        let lanes: Vec<LaneBoundary> = graph.to_boundaries();
-        let mut boundaries: Vec<Followed> = lanes
-            .iter()
-            .map(|b| Followed {
-                length: b.polyline.length(),
-                line: b.polyline.clone(),
-                merges: b.merges_into.is_some()
-                    || graph
-                        .boundary_vertices(b.id)
-                        .and_then(|v| v.last().copied())
-                        .is_some_and(|v| graph.vertex(v).state == VertexState::Terminate),
-                forked: b.parent.is_some(),
-                fork_arcs: Vec::new(),
-            })
-            .collect();
-        for (bi, b) in lanes.iter().enumerate() {
-            let Some(ids) = graph.boundary_vertices(b.id) else {
+        let mut boundaries = Vec::new();
+        for (path, m) in graph
+            .boundary_paths()
+            .into_iter()
+            .zip(graph.boundary_metas())
+        {
+            let Ok(line) = Polyline::new(path.iter().map(|&v| graph.vertex(v).position).collect())
+            else {
                 continue;
             };
-            let cum = b.polyline.cumulative_lengths();
-            // Vertex k of the boundary is point k of its polyline (to_boundaries keeps all).
-            if ids.len() == cum.len() {
-                for (k, &v) in ids.iter().enumerate() {
-                    let own_fork = graph.vertex(v).state == VertexState::Fork
-                        && !(k == 0 && b.parent.is_some());
-                    if own_fork {
-                        boundaries[bi].fork_arcs.push(cum[k]);
-                    }
-                }
-            }
+            let cum = line.cumulative_lengths();
+            // Point k of the polyline is vertex path[k]; a forked boundary's first vertex is its
+            // parent's fork, not one of its own.
+            let skip = usize::from(m.parent.is_some());
+            let fork_arcs = if cum.len() == path.len() {
+                path.iter()
+                    .zip(&cum)
+                    .skip(skip)
+                    .filter(|&(&v, _)| graph.vertex(v).state == VertexState::Fork)
+                    .map(|(_, &s)| s)
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            let ends_in_terminate = path
+                .last()
+                .is_some_and(|&v| graph.vertex(v).state == VertexState::Terminate);
+            boundaries.push(Followed {
+                length: line.length(),
+                line,
+                merges: m.merges_into.is_some() || ends_in_terminate,
+                forked: m.parent.is_some(),
+                fork_arcs,
+            });
         }
         let unclaimed = boundaries.iter().map(|b| b.forked).collect();
         Self {

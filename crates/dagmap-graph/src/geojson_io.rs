@@ -18,36 +18,39 @@ impl LaneGraph {
     ///
     /// One LineString per boundary with properties `kind` (`lane_boundary`), `id`, `parent`,
     /// `merges_into`, `marking`, and per point `states` and `confidence`; one Point per fork and
-    /// merge vertex (`kind` `fork` / `merge`, `boundary`, `vertex`, `confidence`). The collection
+    /// merge vertex (`kind` `fork` / `merge`, `boundary`, `vertex`, `confidence`). Zero-length
+    /// boundaries are left out. The collection
     /// carries a foreign member `"dagmap": {"frame": "local_metric", "units": "m"}`: coordinates
     /// are metres in a local frame, not RFC 7946 longitude/latitude.
     pub fn to_geojson(&self) -> FeatureCollection {
         let mut features = Vec::new();
-        for b in self.to_boundaries() {
-            let ids = self.boundary_vertices(b.id).unwrap_or_default();
+        for (ids, m) in self.boundary_paths().into_iter().zip(self.boundary_metas()) {
+            // Zero-length boundaries carry no geometry (as in `to_boundaries`).
+            if Polyline::new(ids.iter().map(|&v| self.vertex(v).position).collect()).is_err() {
+                continue;
+            }
             let mut props = JsonObject::new();
             props.insert("kind".into(), KIND_BOUNDARY.into());
-            props.insert("id".into(), b.id.0.into());
-            props.insert("parent".into(), b.parent.map(|p| p.0).into());
-            props.insert("merges_into".into(), b.merges_into.map(|p| p.0).into());
-            props.insert("marking".into(), b.marking.name().into());
-            if ids.len() == b.polyline.num_points() {
-                let states: Vec<JsonValue> = ids
-                    .iter()
-                    .map(|&v| self.vertex(v).state.name().into())
-                    .collect();
-                let conf: Vec<JsonValue> = ids
-                    .iter()
-                    .map(|&v| JsonValue::from(f64::from(self.vertex(v).confidence)))
-                    .collect();
-                props.insert("states".into(), states.into());
-                props.insert("confidence".into(), conf.into());
-            }
+            props.insert("id".into(), m.id.0.into());
+            props.insert("parent".into(), m.parent.map(|p| p.0).into());
+            props.insert("merges_into".into(), m.merges_into.map(|p| p.0).into());
+            props.insert("marking".into(), m.marking.name().into());
+            let states: Vec<JsonValue> = ids
+                .iter()
+                .map(|&v| self.vertex(v).state.name().into())
+                .collect();
+            let conf: Vec<JsonValue> = ids
+                .iter()
+                .map(|&v| JsonValue::from(f64::from(self.vertex(v).confidence)))
+                .collect();
+            props.insert("states".into(), states.into());
+            props.insert("confidence".into(), conf.into());
             features.push(Feature {
                 bbox: None,
-                geometry: Some(Geometry::new_line_string(
-                    b.polyline.points().iter().map(|p| [p.x, p.y]),
-                )),
+                geometry: Some(Geometry::new_line_string(ids.iter().map(|&v| {
+                    let p = self.vertex(v).position;
+                    [p.x, p.y]
+                }))),
                 id: None,
                 properties: Some(props),
                 foreign_members: None,
