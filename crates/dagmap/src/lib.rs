@@ -9,11 +9,14 @@
 //! to use those crates from your own code.
 //!
 //! Subcommands (each a module with an `Args` struct and a `run` function):
-//! - `dagmap score`: the paper's metrics between two GeoJSON lane graphs ([`score`]).
+//! - `dagmap score`: the paper's metrics between two GeoJSON lane graphs ([`score`]);
+//! - `dagmap convert`, `dagmap render-map`: lane maps in and out ([`maps`]).
 
+pub mod maps;
 pub mod overlay;
 pub mod score;
 
 pub use dagmap_geom as geom;
 pub use dagmap_graph as graph;
+pub use dagmap_maps as maps_io;
 pub use dagmap_metrics as metrics;

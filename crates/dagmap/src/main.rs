@@ -16,6 +16,10 @@ enum Command {
     /// Precision/recall/F1 at 2, 3, 5, 10 px, topology and fork/merge events between two
     /// GeoJSON lane graphs (DAGMapper, section "Experimental Evaluation").
     Score(dagmap::score::Args),
+    /// Convert a lane map (CommonRoad XML, Argoverse 2 map JSON or log, GeoJSON) to GeoJSON.
+    Convert(dagmap::maps::ConvertArgs),
+    /// Draw a lane map's DAG: boundaries coloured by marking, forks and merges marked.
+    RenderMap(dagmap::maps::RenderArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -38,5 +42,7 @@ fn main() -> std::process::ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Score(args) => dagmap::score::run(&args).map(|_| ()),
+        Command::Convert(args) => dagmap::maps::convert(&args),
+        Command::RenderMap(args) => dagmap::maps::render(&args),
     }
 }

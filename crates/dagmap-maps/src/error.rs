@@ -1,0 +1,76 @@
+use std::path::PathBuf;
+
+/// Everything that can go wrong reading or writing lane maps.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MapError {
+    /// Reading a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The XML is not well formed (truncated, bad syntax).
+    #[error("{context}: XML error: {source}")]
+    Xml {
+        /// The file.
+        context: String,
+        /// The cause, with line and column.
+        source: roxmltree::Error,
+    },
+    /// The JSON is not well formed.
+    #[error("{context}: JSON error at line {line}, column {column}: {source}")]
+    Json {
+        /// The file.
+        context: String,
+        /// Line.
+        line: usize,
+        /// Column.
+        column: usize,
+        /// The cause.
+        source: serde_json::Error,
+    },
+    /// An element is missing something or holds an invalid value.
+    #[error("{context}: {element} (line {line}): {reason}")]
+    Element {
+        /// The file.
+        context: String,
+        /// The element, with its id (for example `lanelet 290`).
+        element: String,
+        /// Line of the element in the file (0 when unknown).
+        line: u32,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A reference to an element that does not exist.
+    #[error("{context}: {element} refers to {missing}, which does not exist")]
+    DanglingReference {
+        /// The file.
+        context: String,
+        /// The referring element.
+        element: String,
+        /// The missing element.
+        missing: String,
+    },
+    /// The successor relation has a cycle.
+    #[error("{context}: successors form a cycle through {element}")]
+    SuccessorCycle {
+        /// The file.
+        context: String,
+        /// An element on the cycle.
+        element: String,
+    },
+    /// Assembling boundaries into a lane graph failed.
+    #[error("{context}: {source}")]
+    Graph {
+        /// The file.
+        context: String,
+        /// The cause.
+        source: dagmap_graph::GraphError,
+    },
+}
+
+/// `Result` with [`MapError`].
+pub type Result<T, E = MapError> = std::result::Result<T, E>;

@@ -1,0 +1,25 @@
+//! # dagmap-maps
+//!
+//! Lane maps in and out of dagmap. Readers turn real lane maps into the ground-truth
+//! lane-boundary DAG ([`dagmap_graph::LaneGraph`]):
+//! - CommonRoad XML 2020a lanelet networks ([`CommonRoadMap`]);
+//! - Argoverse 2 map JSON ([`Av2Map`]).
+//!
+//! All of them produce *pieces* (one per lanelet side), and [`assemble`] turns pieces into
+//! maximal boundaries: shared bounds merged, pieces chained along the road, forks and merges
+//! found where boundaries split and join.
+//!
+//! This crate owns XML and JSON map parsing and nothing else; `dagmap-graph` stays free of
+//! parsers (see ARCHITECTURE.md for why this is a crate of its own).
+
+mod assemble;
+mod av2;
+mod commonroad;
+mod error;
+
+pub use assemble::{
+    AssembleOptions, AssembleStats, JUNCTION_ALLOWANCE_M, Piece, assemble, overlapping_boundaries,
+};
+pub use av2::{Av2Map, Av2Options, LaneSegment, av2_marking};
+pub use commonroad::{CommonRoadMap, CommonRoadOptions, Lanelet, commonroad_marking};
+pub use error::{MapError, Result};
