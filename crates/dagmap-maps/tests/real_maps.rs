@@ -83,7 +83,8 @@ fn exid_and_commonroad_io_maps_convert_without_duplicates() {
 #[test]
 fn exid_events_match_the_lanelet_structure() {
     // (map, diverges, merges, zero-width starts, zero-width ends, other forks, other merges)
-    let cases: [(&str, &[i64], &[i64], usize, usize, usize, usize); 2] = [
+    type Case<'a> = (&'a str, &'a [i64], &'a [i64], usize, usize, usize, usize);
+    let cases: [Case<'_>; 2] = [
         // AachenBrand: zero-width starts 263 (exit ramp), 293; ends 272 (shoulder), 279; one more
         // fork where shoulder 265 begins beside 261 at (800.3, -247.5).
         ("DEU_AachenBrand-1", &[246, 282], &[255, 288], 2, 2, 1, 0),
