@@ -141,3 +141,82 @@ fn malformed_input_fails_with_the_file_and_feature_and_writes_nothing() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn convert_and_render_the_committed_a9_map() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let a9 = fixture("commonroad/DEU_A9-3_1_T-1.xml");
+    let geojson = dir.path().join("a9.geojson");
+    let out = dagmap(&[
+        "convert",
+        a9.to_str().expect("utf-8"),
+        "-o",
+        geojson.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    // The GeoJSON reads back as a valid lane graph with the A9's two exits.
+    let g =
+        dagmap::graph::LaneGraph::read_geojson(&geojson, &dagmap::graph::AttachOptions::default())
+            .expect("valid");
+    assert_eq!(g.to_boundaries().len(), 11);
+    assert!(g.forks().count() >= 2, "{}", g.forks().count());
+    // Scoring the map against itself is perfect.
+    let g_path = geojson.to_str().expect("utf-8");
+    let out = dagmap(&["score", "--pred", g_path, "--gt", g_path]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stdout).contains("| 100.0 | 100.0 |"),
+        "{}",
+        text(&out.stdout)
+    );
+
+    let png = dir.path().join("a9.png");
+    let out = dagmap(&[
+        "render-map",
+        a9.to_str().expect("utf-8"),
+        "-o",
+        png.to_str().expect("utf-8"),
+        "--res",
+        "1.0",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(&std::fs::read(&png).expect("png")[..4], b"\x89PNG");
+}
+
+#[test]
+fn convert_refuses_bad_maps_and_unknown_outputs() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bad = dir.path().join("bad.xml");
+    std::fs::write(
+        &bad,
+        "<commonRoad><lanelet id=\"1\"><leftBound><point><x>0</x>",
+    )
+    .expect("write");
+    let out_path = dir.path().join("out.geojson");
+    let out = dagmap(&[
+        "convert",
+        bad.to_str().expect("utf-8"),
+        "-o",
+        out_path.to_str().expect("utf-8"),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("bad.xml: XML error"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(!out_path.exists());
+    let a9 = fixture("commonroad/DEU_A9-3_1_T-1.xml");
+    let out = dagmap(&[
+        "convert",
+        a9.to_str().expect("utf-8"),
+        "-o",
+        dir.path().join("x.osm").to_str().expect("utf-8"),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("can only write GeoJSON"),
+        "{}",
+        text(&out.stderr)
+    );
+}
