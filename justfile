@@ -20,3 +20,11 @@ score pred gt overlay="score.png":
 # Score the committed synthetic example (a fork, a merge, an imperfect prediction)
 example:
     cargo run --release -- score --pred tests/fixtures/fork_merge_pred.geojson --gt tests/fixtures/fork_merge_gt.geojson --overlay score.png
+
+# Draw a lane map (CommonRoad XML, Argoverse 2 map, GeoJSON) to a PNG
+render-map map out="map.png" res="0.5":
+    cargo run --release -- render-map {{map}} -o {{out}} --res {{res}}
+
+# Convert a lane map to GeoJSON
+convert map out:
+    cargo run --release -- convert {{map}} -o {{out}}
