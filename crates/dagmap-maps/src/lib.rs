@@ -16,6 +16,8 @@ mod assemble;
 mod av2;
 mod commonroad;
 mod error;
+mod geo;
+mod lanelet2;
 
 pub use assemble::{
     AssembleOptions, AssembleStats, JUNCTION_ALLOWANCE_M, Piece, assemble, overlapping_boundaries,
@@ -23,3 +25,8 @@ pub use assemble::{
 pub use av2::{Av2Map, Av2Options, LaneSegment, av2_marking};
 pub use commonroad::{CommonRoadMap, CommonRoadOptions, Lanelet, commonroad_marking};
 pub use error::{MapError, Result};
+pub use geo::{GeoFrame, utm_from_wgs84, utm_zone, wgs84_from_utm};
+pub use lanelet2::{
+    Lanelet2Lanelet, Lanelet2Map, Lanelet2Stats, Lanelet2WriteOptions, lanelet2_marking,
+    to_lanelet2, write_lanelet2,
+};

@@ -3,8 +3,59 @@
 use crate::overlay::{FORK_COLOUR, GraphStyle, MERGE_COLOUR, Overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_graph::{AttachOptions, LaneGraph, Marking};
-use dagmap_maps::{Av2Map, Av2Options, CommonRoadMap, CommonRoadOptions};
+use dagmap_maps::{
+    Av2Map, Av2Options, CommonRoadMap, CommonRoadOptions, GeoFrame, Lanelet2Map,
+    Lanelet2WriteOptions, write_lanelet2,
+};
 use std::path::{Path, PathBuf};
+
+/// Where a graph without a georeference is put on the globe for Lanelet2 output (lat, lon).
+pub const DEFAULT_ORIGIN: (f64, f64) = (0.0, 0.0);
+
+/// A lane graph and, when the source had one, its place on the globe.
+pub struct LoadedMap {
+    /// The lane-boundary DAG (metres, the map's local frame).
+    pub graph: LaneGraph,
+    /// The local frame's georeference.
+    pub frame: Option<GeoFrame>,
+}
+
+/// exiD's `config.yaml` beside a CommonRoad file gives the UTM offsets of each map's local
+/// frame (`x_offset_lanelets`, `y_offset_lanelets` under the map's name). A minimal reader for
+/// that one layout.
+pub fn exid_offsets(xml: &Path) -> Option<(f64, f64)> {
+    let name = xml.file_stem()?.to_str()?;
+    let text = std::fs::read_to_string(xml.with_file_name("config.yaml")).ok()?;
+    let mut in_offsets = false;
+    let mut in_map = false;
+    let (mut x, mut y) = (None, None);
+    for line in text.lines() {
+        let indent = line.len() - line.trim_start().len();
+        let t = line.trim();
+        if indent == 0 {
+            in_offsets = t.starts_with("offsets:");
+            in_map = false;
+            continue;
+        }
+        if !in_offsets {
+            continue;
+        }
+        if indent <= 2 && t.ends_with(':') {
+            in_map = t.trim_end_matches(':').trim() == name;
+            continue;
+        }
+        if in_map {
+            let mut kv = t.splitn(2, ':');
+            let (k, v) = (kv.next()?.trim(), kv.next().map(str::trim).unwrap_or(""));
+            match k {
+                "x_offset_lanelets" => x = v.parse().ok(),
+                "y_offset_lanelets" => y = v.parse().ok(),
+                _ => {}
+            }
+        }
+    }
+    Some((x?, y?))
+}
 
 /// Map formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -15,6 +66,8 @@ pub enum Format {
     Av2,
     /// GeoJSON lane graph (`.geojson`).
     Geojson,
+    /// Lanelet2 OSM (`.osm`).
+    Lanelet2,
 }
 
 impl Format {
@@ -33,6 +86,7 @@ impl Format {
             Some("xml") => Ok(Format::Commonroad),
             Some("geojson") => Ok(Format::Geojson),
             Some("json") => Ok(Format::Av2),
+            Some("osm") => Ok(Format::Lanelet2),
             _ => bail!(
                 "{}: cannot tell the format from the name; pass --from",
                 path.display()
@@ -43,17 +97,26 @@ impl Format {
 
 /// Read any supported map as a lane graph.
 pub fn load(path: &Path, from: Option<Format>) -> Result<LaneGraph> {
+    Ok(load_map(path, from)?.graph)
+}
+
+/// Read any supported map with its georeference.
+pub fn load_map(path: &Path, from: Option<Format>) -> Result<LoadedMap> {
     let format = match from {
         Some(f) => f,
         None => Format::guess(path)?,
     };
     let context = path.display().to_string();
-    let graph = match format {
+    let (graph, frame) = match format {
         Format::Commonroad => {
             let map = CommonRoadMap::read(path)?;
             let (g, stats) = map.to_lane_graph(&CommonRoadOptions::default(), &context)?;
             tracing::info!(lanelets = map.lanelets.len(), ?stats, "read CommonRoad");
-            g
+            let frame = match (&map.geo_reference, exid_offsets(path)) {
+                (Some(proj), Some((x, y))) => GeoFrame::from_proj_utm(proj, x, y),
+                _ => None,
+            };
+            (g, frame)
         }
         Format::Av2 => {
             let map = Av2Map::read_log_or_file(path)?;
@@ -63,17 +126,28 @@ pub fn load(path: &Path, from: Option<Format>) -> Result<LaneGraph> {
                 ?stats,
                 "read Argoverse 2 map"
             );
-            g
+            (g, None)
         }
-        Format::Geojson => LaneGraph::read_geojson(path, &AttachOptions::default())?,
+        Format::Geojson => (
+            LaneGraph::read_geojson(path, &AttachOptions::default())?,
+            None,
+        ),
+        Format::Lanelet2 => {
+            let map = Lanelet2Map::read(path)?;
+            let (g, stats) =
+                map.to_lane_graph(&dagmap_maps::AssembleOptions::default(), &context)?;
+            tracing::info!(lanelets = map.lanelets.len(), ?stats, "read Lanelet2");
+            (g, Some(map.frame))
+        }
     };
     tracing::info!(
         boundaries = graph.boundary_metas().len(),
         forks = graph.forks().count(),
         merges = graph.merges().count(),
+        georeferenced = frame.is_some(),
         "lane graph"
     );
-    Ok(graph)
+    Ok(LoadedMap { graph, frame })
 }
 
 /// Flags of `dagmap convert`.
@@ -87,22 +161,60 @@ pub struct ConvertArgs {
     /// Input format (default: from the name).
     #[arg(long, value_enum)]
     pub from: Option<Format>,
+    /// Output format (default: from the name: `.geojson` or `.osm`).
+    #[arg(long, value_enum)]
+    pub to: Option<Format>,
+    /// For maps without a georeference: the latitude,longitude to place the local origin at in
+    /// Lanelet2 output (load the file in Lanelet2 with the same origin).
+    #[arg(long, value_delimiter = ',', num_args = 1)]
+    pub origin: Option<Vec<f64>>,
 }
 
 /// Convert a map.
 pub fn convert(args: &ConvertArgs) -> Result<()> {
-    let graph = load(&args.input, args.from)?;
-    match Format::guess(&args.output) {
-        Ok(Format::Geojson) => graph.write_geojson(&args.output)?,
-        _ => bail!(
-            "{}: can only write GeoJSON (.geojson) so far",
-            args.output.display()
-        ),
+    let map = load_map(&args.input, args.from)?;
+    let to = match args.to {
+        Some(f) => f,
+        None => Format::guess(&args.output)?,
+    };
+    match to {
+        Format::Geojson => map.graph.write_geojson(&args.output)?,
+        Format::Lanelet2 => {
+            let frame = match (map.frame, args.origin.as_deref()) {
+                (_, Some([lat, lon])) => GeoFrame::at(*lat, *lon),
+                (_, Some(other)) => bail!("--origin takes lat,lon; got {other:?}"),
+                (Some(f), None) => f,
+                (None, None) => {
+                    tracing::warn!(
+                        "{} has no georeference: placing its origin at lat/lon {:?} (use --origin)",
+                        args.input.display(),
+                        DEFAULT_ORIGIN
+                    );
+                    GeoFrame::at(DEFAULT_ORIGIN.0, DEFAULT_ORIGIN.1)
+                }
+            };
+            let stats = write_lanelet2(
+                &map.graph,
+                &frame,
+                &Lanelet2WriteOptions::default(),
+                &args.output,
+            )?;
+            let (lat, lon) = frame.wgs84_from_local(dagmap_geom::Point2::origin());
+            println!(
+                "wrote {}: {} line strings, {} lanelets, {} nodes; local origin at lat {lat:.9}, lon {lon:.9}",
+                args.output.display(),
+                stats.linestrings,
+                stats.lanelets,
+                stats.nodes
+            );
+            return Ok(());
+        }
+        other => bail!("{}: cannot write {other:?}", args.output.display()),
     }
     println!(
         "wrote {} ({} boundaries)",
         args.output.display(),
-        graph.boundary_metas().len()
+        map.graph.boundary_metas().len()
     );
     Ok(())
 }
