@@ -238,20 +238,39 @@ fn lanelet2_python() -> Option<String> {
 fn lanelet2_round_trip(python: &str, input: &Path, extra: &[&str]) -> (String, serde_json::Value) {
     let dir = tempfile::tempdir().expect("tempdir");
     let osm = dir.path().join("out.osm");
-    let mut args = vec!["convert", input.to_str().expect("utf-8"), "-o", osm.to_str().expect("utf-8")];
+    let mut args = vec![
+        "convert",
+        input.to_str().expect("utf-8"),
+        "-o",
+        osm.to_str().expect("utf-8"),
+    ];
     args.extend_from_slice(extra);
     let out = dagmap(&args);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let said = text(&out.stdout);
     // "... local origin at lat {lat}, lon {lon}"
-    let tail = said.split("local origin at lat ").nth(1).expect("origin in output");
+    let tail = said
+        .split("local origin at lat ")
+        .nth(1)
+        .expect("origin in output");
     let mut it = tail.split(", lon ");
     let lat = it.next().expect("lat").trim().to_owned();
     let lon = it.next().expect("lon").trim().to_owned();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/lanelet2_check.py");
-    let check = Command::new(python).arg(script).arg(&osm).arg(&lat).arg(&lon).output().expect("run python");
-    assert!(check.status.success(), "lanelet2 check failed: {}", text(&check.stderr));
-    let report: serde_json::Value = serde_json::from_slice(&check.stdout).expect("json from the check");
+    let check = Command::new(python)
+        .arg(script)
+        .arg(&osm)
+        .arg(&lat)
+        .arg(&lon)
+        .output()
+        .expect("run python");
+    assert!(
+        check.status.success(),
+        "lanelet2 check failed: {}",
+        text(&check.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&check.stdout).expect("json from the check");
     (said, report)
 }
 
@@ -259,40 +278,77 @@ fn count_in(said: &str, what: &str) -> u64 {
     // "wrote X: 156 line strings, 85 lanelets, 450 nodes; ..."
     said.split(what)
         .next()
-        .and_then(|head| head.rsplit(|c: char| c == ' ' || c == ':').find(|w| !w.is_empty()))
+        .and_then(|head| {
+            head.rsplit(|c: char| c == ' ' || c == ':')
+                .find(|w| !w.is_empty())
+        })
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no count of {what} in {said:?}"))
 }
 
 #[test]
 fn lanelet2_library_loads_our_a9_export() {
-    let Some(python) = lanelet2_python() else { return };
+    let Some(python) = lanelet2_python() else {
+        return;
+    };
     let a9 = fixture("commonroad/DEU_A9-3_1_T-1.xml");
     let (said, r) = lanelet2_round_trip(&python, &a9, &["--origin", "48.2,11.6"]);
     assert_eq!(r["load_errors"].as_array().map(Vec::len), Some(0), "{r}");
-    assert_eq!(r["validity_errors"].as_array().map(Vec::len), Some(0), "{r}");
-    assert_eq!(r["linestrings"].as_u64(), Some(count_in(&said, " line strings")), "{said} {r}");
-    assert_eq!(r["lanelets"].as_u64(), Some(count_in(&said, " lanelets")), "{said} {r}");
+    assert_eq!(
+        r["validity_errors"].as_array().map(Vec::len),
+        Some(0),
+        "{r}"
+    );
+    assert_eq!(
+        r["linestrings"].as_u64(),
+        Some(count_in(&said, " line strings")),
+        "{said} {r}"
+    );
+    assert_eq!(
+        r["lanelets"].as_u64(),
+        Some(count_in(&said, " lanelets")),
+        "{said} {r}"
+    );
     assert!(r["lanelets"].as_u64().is_some_and(|n| n >= 30), "{r}");
     // Successor topology through shared end points: at least a third of the lanelets continue
     // into another (the rest end at the map's edge, or are short pieces beside forks).
     let total = r["lanelets"].as_u64().unwrap_or(0);
-    assert!(r["lanelets_with_successor"].as_u64().is_some_and(|n| 3 * n >= total), "{r}");
+    assert!(
+        r["lanelets_with_successor"]
+            .as_u64()
+            .is_some_and(|n| 3 * n >= total),
+        "{r}"
+    );
 }
 
 #[test]
 fn lanelet2_mapping_example_round_trips_through_our_writer() {
-    let Some(python) = lanelet2_python() else { return };
-    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lanelet2/mapping_example.osm");
+    let Some(python) = lanelet2_python() else {
+        return;
+    };
+    let example = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/lanelet2/mapping_example.osm");
     if !example.exists() {
         eprintln!("skipped: {} not found", example.display());
         return;
     }
     let (said, r) = lanelet2_round_trip(&python, &example, &[]);
     assert_eq!(r["load_errors"].as_array().map(Vec::len), Some(0), "{r}");
-    assert_eq!(r["validity_errors"].as_array().map(Vec::len), Some(0), "{r}");
-    assert_eq!(r["linestrings"].as_u64(), Some(count_in(&said, " line strings")), "{said} {r}");
-    assert_eq!(r["lanelets"].as_u64(), Some(count_in(&said, " lanelets")), "{said} {r}");
+    assert_eq!(
+        r["validity_errors"].as_array().map(Vec::len),
+        Some(0),
+        "{r}"
+    );
+    assert_eq!(
+        r["linestrings"].as_u64(),
+        Some(count_in(&said, " line strings")),
+        "{said} {r}"
+    );
+    assert_eq!(
+        r["lanelets"].as_u64(),
+        Some(count_in(&said, " lanelets")),
+        "{said} {r}"
+    );
     // The example map's origin is its first node: the writer places the frame there again.
     assert!(said.contains("lat 49.003456"), "{said}");
 }

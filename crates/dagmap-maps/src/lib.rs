@@ -17,6 +17,7 @@ mod av2;
 mod commonroad;
 mod error;
 mod geo;
+mod geojson_geo;
 mod lanelet2;
 
 pub use assemble::{
@@ -26,6 +27,7 @@ pub use av2::{Av2Map, Av2Options, LaneSegment, av2_marking};
 pub use commonroad::{CommonRoadMap, CommonRoadOptions, Lanelet, commonroad_marking};
 pub use error::{MapError, Result};
 pub use geo::{GeoFrame, utm_from_wgs84, utm_zone, wgs84_from_utm};
+pub use geojson_geo::{read_geojson_any, to_wgs84_geojson, write_wgs84_geojson};
 pub use lanelet2::{
     Lanelet2Lanelet, Lanelet2Map, Lanelet2Stats, Lanelet2WriteOptions, lanelet2_marking,
     to_lanelet2, write_lanelet2,

@@ -5,7 +5,7 @@ use anyhow::{Context, Result, bail};
 use dagmap_graph::{AttachOptions, LaneGraph, Marking};
 use dagmap_maps::{
     Av2Map, Av2Options, CommonRoadMap, CommonRoadOptions, GeoFrame, Lanelet2Map,
-    Lanelet2WriteOptions, write_lanelet2,
+    Lanelet2WriteOptions, read_geojson_any, write_lanelet2, write_wgs84_geojson,
 };
 use std::path::{Path, PathBuf};
 
@@ -128,10 +128,7 @@ pub fn load_map(path: &Path, from: Option<Format>) -> Result<LoadedMap> {
             );
             (g, None)
         }
-        Format::Geojson => (
-            LaneGraph::read_geojson(path, &AttachOptions::default())?,
-            None,
-        ),
+        Format::Geojson => read_geojson_any(path, None, &AttachOptions::default())?,
         Format::Lanelet2 => {
             let map = Lanelet2Map::read(path)?;
             let (g, stats) =
@@ -168,6 +165,10 @@ pub struct ConvertArgs {
     /// Lanelet2 output (load the file in Lanelet2 with the same origin).
     #[arg(long, value_delimiter = ',', num_args = 1)]
     pub origin: Option<Vec<f64>>,
+    /// Write GeoJSON in the local metric frame even when the map is georeferenced (default:
+    /// WGS84 longitude/latitude, RFC 7946, whenever the source has a georeference).
+    #[arg(long)]
+    pub local: bool,
 }
 
 /// Convert a map.
@@ -178,7 +179,18 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
         None => Format::guess(&args.output)?,
     };
     match to {
-        Format::Geojson => map.graph.write_geojson(&args.output)?,
+        Format::Geojson => match (map.frame, args.local) {
+            (Some(frame), false) => {
+                write_wgs84_geojson(&map.graph, &frame, &args.output)?;
+                println!(
+                    "wrote {} in WGS84 ({} boundaries)",
+                    args.output.display(),
+                    map.graph.boundary_metas().len()
+                );
+                return Ok(());
+            }
+            _ => map.graph.write_geojson(&args.output)?,
+        },
         Format::Lanelet2 => {
             let frame = match (map.frame, args.origin.as_deref()) {
                 (_, Some([lat, lon])) => GeoFrame::at(*lat, *lon),

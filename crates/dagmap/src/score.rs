@@ -3,7 +3,8 @@
 use crate::overlay::{GROUND_TRUTH, Overlay, PREDICTION};
 use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
-use dagmap_graph::{AttachOptions, LaneGraph};
+use dagmap_graph::AttachOptions;
+use dagmap_maps::read_geojson_any;
 use dagmap_metrics::{Evaluator, MetricsConfig, Report};
 use std::path::PathBuf;
 
@@ -42,8 +43,11 @@ pub fn run(args: &Args) -> Result<Report> {
     let attach = AttachOptions {
         tolerance_m: args.attach_tolerance,
     };
-    let pred = LaneGraph::read_geojson(&args.pred, &attach).context("reading the prediction")?;
-    let gt = LaneGraph::read_geojson(&args.gt, &attach).context("reading the ground truth")?;
+    // Either file may be local metres or WGS84; both are put in the ground truth's frame.
+    let (gt, frame) =
+        read_geojson_any(&args.gt, None, &attach).context("reading the ground truth")?;
+    let (pred, _) =
+        read_geojson_any(&args.pred, frame, &attach).context("reading the prediction")?;
     tracing::info!(
         pred_boundaries = pred.boundary_metas().len(),
         gt_boundaries = gt.boundary_metas().len(),
