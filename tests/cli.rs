@@ -278,10 +278,7 @@ fn count_in(said: &str, what: &str) -> u64 {
     // "wrote X: 156 line strings, 85 lanelets, 450 nodes; ..."
     said.split(what)
         .next()
-        .and_then(|head| {
-            head.rsplit(|c: char| c == ' ' || c == ':')
-                .find(|w| !w.is_empty())
-        })
+        .and_then(|head| head.rsplit([' ', ':']).find(|w| !w.is_empty()))
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no count of {what} in {said:?}"))
 }
