@@ -73,7 +73,8 @@ fn combine(a: Marking, b: Marking) -> Marking {
 /// Maps sample one line with different vertices on either side of a shared bound, so the
 /// chords of one stray a few centimetres from the other.
 fn within(a: &Polyline, b: &Polyline, tol: f64) -> bool {
-    let Ok(d) = a.densify(0.25) else { return false };
+    // At most a few thousand samples, however long the line.
+    let Ok(d) = a.densify((a.length() / 4000.0).max(0.25)) else { return false };
     let mut sum = 0.0;
     for p in d.points() {
         let e = b.nearest(*p).distance;
@@ -88,7 +89,7 @@ fn within(a: &Polyline, b: &Polyline, tol: f64) -> bool {
 /// How far along `a` from its start it stays within `2 tol` of `b` (metres of `a`).
 fn overlap_from_start(a: &Polyline, b: &Polyline, tol: f64) -> f64 {
     let total = a.length();
-    let step = 0.25;
+    let step = (total / 4000.0).max(0.25);
     let mut s = 0.0;
     while s <= total {
         if b.nearest(a.point_at(s)).distance > 2.0 * tol {

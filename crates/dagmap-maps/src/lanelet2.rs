@@ -534,7 +534,8 @@ impl Lanelet2Map {
                     num(t.get("local_x").map(String::as_str), "local_x")?,
                     num(t.get("local_y").map(String::as_str), "local_y")?,
                 ) {
-                    (Some(x), Some(y)) => Point2::new(x, y),
+                    (Some(x), Some(y)) if x.abs() <= crate::MAX_COORDINATE_M && y.abs() <= crate::MAX_COORDINATE_M => Point2::new(x, y),
+                    (Some(_), Some(_)) => return Err(err(format!("node {id}"), n, format!("local_x/local_y beyond {} m", crate::MAX_COORDINATE_M))),
                     _ => {
                         return Err(err(
                             format!("node {id}"),

@@ -32,3 +32,7 @@ pub use lanelet2::{
     Lanelet2Lanelet, Lanelet2Map, Lanelet2Stats, Lanelet2WriteOptions, lanelet2_marking,
     to_lanelet2, write_lanelet2,
 };
+
+/// Largest coordinate magnitude (metres) a map may use: 10 000 km, beyond any projected frame
+/// on Earth. Larger values are refused as corrupt.
+pub const MAX_COORDINATE_M: f64 = 1.0e7;
