@@ -207,18 +207,31 @@ fn convert_refuses_bad_maps_and_unknown_outputs() {
     );
     assert!(!out_path.exists());
     let a9 = fixture("commonroad/DEU_A9-3_1_T-1.xml");
-    let out = dagmap(&[
-        "convert",
-        a9.to_str().expect("utf-8"),
-        "-o",
-        dir.path().join("x.osm").to_str().expect("utf-8"),
-    ]);
+    let a9 = a9.to_str().expect("utf-8");
+    let txt = dir.path().join("x.txt");
+    let out = dagmap(&["convert", a9, "-o", txt.to_str().expect("utf-8")]);
     assert!(!out.status.success());
     assert!(
-        text(&out.stderr).contains("can only write GeoJSON"),
+        text(&out.stderr).contains("cannot tell the format"),
         "{}",
         text(&out.stderr)
     );
+    let osm = dir.path().join("x.osm");
+    let out = dagmap(&[
+        "convert",
+        a9,
+        "-o",
+        osm.to_str().expect("utf-8"),
+        "--origin",
+        "48.2",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("--origin takes lat,lon"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(!osm.exists());
 }
 
 /// The Lanelet2 check needs the `lanelet2` Python package: `.ci/run` installs it into a venv and

@@ -24,6 +24,10 @@ pub struct LaneBoundary {
     /// The boundary it merges into (it ends on that boundary's interior).
     #[serde(default)]
     pub merges_into: Option<BoundaryId>,
+    /// Marking of each segment (`points[k]..points[k + 1]`) where it varies along the boundary
+    /// (dashed, then solid before an exit); empty when every segment has `marking`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segment_markings: Vec<Marking>,
 }
 
 impl LaneBoundary {
@@ -35,7 +39,21 @@ impl LaneBoundary {
             marking: Marking::Unknown,
             parent: None,
             merges_into: None,
+            segment_markings: Vec::new(),
         }
+    }
+
+    /// Marking of segment `k` (`points[k]..points[k + 1]`).
+    pub fn segment_marking(&self, k: usize) -> Marking {
+        self.segment_markings
+            .get(k)
+            .copied()
+            .unwrap_or(self.marking)
+    }
+
+    /// Whether no segment is painted (every segment `Marking::None`).
+    pub fn is_unmarked(&self) -> bool {
+        (0..self.polyline.num_points() - 1).all(|k| self.segment_marking(k) == Marking::None)
     }
 
     fn meta(&self) -> BoundaryMeta {
@@ -94,6 +112,18 @@ impl LaneGraph {
                 }
             }
         }
+        for b in boundaries {
+            let segments = b.polyline.num_points() - 1;
+            if !b.segment_markings.is_empty() && b.segment_markings.len() != segments {
+                return Err(GraphError::BoundaryStructure {
+                    boundary: b.id,
+                    reason: format!(
+                        "{} segment markings for {segments} segments",
+                        b.segment_markings.len()
+                    ),
+                });
+            }
+        }
         // Parent links must not cycle.
         for b in boundaries {
             let mut cur = b.parent;
@@ -146,8 +176,9 @@ impl LaneGraph {
             let total = cum[cum.len() - 1];
             let first_own = usize::from(b.parent.is_some());
             // Own vertices with their arcs.
-            let mut items: Vec<(f64, Point2, Option<usize>)> = (first_own..pts.len())
-                .map(|k| (cum[k], pts[k], None))
+            // (arc, point, forked child, marking of the segment ending here)
+            let mut items: Vec<(f64, Point2, Option<usize>, Marking)> = (first_own..pts.len())
+                .map(|k| (cum[k], pts[k], None, b.segment_marking(k.saturating_sub(1))))
                 .collect();
             let mut requests = forks[bi].clone();
             requests.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -175,12 +206,21 @@ impl LaneGraph {
                 {
                     item.2 = Some(child);
                 } else {
-                    items.push((arc, b.polyline.point_at(arc), Some(child)));
+                    let seg = cum
+                        .partition_point(|&c| c < arc)
+                        .saturating_sub(1)
+                        .min(pts.len() - 2);
+                    items.push((
+                        arc,
+                        b.polyline.point_at(arc),
+                        Some(child),
+                        b.segment_marking(seg),
+                    ));
                 }
             }
             items.sort_by(|a, b| a.0.total_cmp(&b.0));
             let mut chain = Vec::with_capacity(items.len());
-            for (k, &(_, p, fork_child)) in items.iter().enumerate() {
+            for (k, &(_, p, fork_child, marking)) in items.iter().enumerate() {
                 let state = if fork_child.is_some() {
                     VertexState::Fork
                 } else if k + 1 == items.len() && b.merges_into.is_some() {
@@ -188,7 +228,13 @@ impl LaneGraph {
                 } else {
                     VertexState::Normal
                 };
-                let v = builder.add_vertex(Vertex::new(p, 0.0, state), bi);
+                let v = builder.add_vertex(
+                    Vertex {
+                        marking,
+                        ..Vertex::new(p, 0.0, state)
+                    },
+                    bi,
+                );
                 if let Some(c) = fork_child {
                     fork_vertex_of_child.insert(c, v);
                 }
@@ -241,12 +287,27 @@ impl LaneGraph {
             .filter_map(|(path, m)| {
                 let polyline =
                     Polyline::new(path.iter().map(|&v| self.vertex(v).position).collect()).ok()?;
+                // A zero-length step was dropped by Polyline::new: markings then cannot be
+                // matched to segments, so fall back to the boundary's marking.
+                let per_segment: Vec<Marking> = path
+                    .iter()
+                    .skip(1)
+                    .map(|&v| self.vertex(v).marking)
+                    .collect();
+                let segment_markings = if per_segment.len() == polyline.num_points() - 1
+                    && per_segment.iter().any(|&x| x != m.marking)
+                {
+                    per_segment
+                } else {
+                    Vec::new()
+                };
                 Some(LaneBoundary {
                     id: m.id,
                     polyline,
                     marking: m.marking,
                     parent: m.parent,
                     merges_into: m.merges_into,
+                    segment_markings,
                 })
             })
             .collect()
@@ -314,5 +375,43 @@ pub fn infer_topology(boundaries: &mut [LaneBoundary], tolerance_m: f64) {
             let end = boundaries[i].polyline.end();
             boundaries[i].merges_into = find(boundaries, i, end);
         }
+    }
+}
+
+/// Which boundaries count as visible ground truth.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct VisibilityOptions {
+    /// Keep boundaries without any paint (`Marking::None` on every segment). Off by default:
+    /// LiDAR intensity sees paint, not conventions. Boundaries painted on part of their length,
+    /// and boundaries of unknown marking, are always kept.
+    pub include_unmarked: bool,
+}
+
+impl LaneGraph {
+    /// The graph restricted to visible boundaries (see [`VisibilityOptions`]). A boundary that
+    /// forked from (merged into) a dropped one becomes a root (a plain end).
+    pub fn visible(&self, options: &VisibilityOptions) -> Result<LaneGraph> {
+        let all = self.to_boundaries();
+        let keep: Vec<LaneBoundary> = all
+            .into_iter()
+            .filter(|b| options.include_unmarked || !b.is_unmarked())
+            .collect();
+        let ids: std::collections::HashSet<BoundaryId> = keep.iter().map(|b| b.id).collect();
+        let fixed: Vec<LaneBoundary> = keep
+            .into_iter()
+            .map(|mut b| {
+                b.parent = b.parent.filter(|p| ids.contains(p));
+                b.merges_into = b.merges_into.filter(|p| ids.contains(p));
+                b
+            })
+            .collect();
+        // The links were valid in `self`, at whatever tolerance built it.
+        LaneGraph::from_boundaries(
+            &fixed,
+            &AttachOptions {
+                tolerance_m: f64::MAX,
+            },
+        )
     }
 }

@@ -297,6 +297,7 @@ pub fn decode<P: VertexPredictor>(
                 direction: pred.direction,
                 state: pred.state,
                 confidence: pred.confidence,
+                marking: Marking::Unknown,
             };
             own.push(v);
             parent = v;

@@ -17,7 +17,8 @@ impl LaneGraph {
     /// Export as a GeoJSON FeatureCollection in the graph's local metric frame.
     ///
     /// One LineString per boundary with properties `kind` (`lane_boundary`), `id`, `parent`,
-    /// `merges_into`, `marking`, and per point `states` and `confidence`; one Point per fork and
+    /// `merges_into`, `marking`, per point `states` and `confidence`, and per segment
+    /// `segment_markings` where the marking varies along the boundary; one Point per fork and
     /// merge vertex (`kind` `fork` / `merge`, `boundary`, `vertex`, `confidence`). Zero-length
     /// boundaries are left out. The collection
     /// carries a foreign member `"dagmap": {"frame": "local_metric", "units": "m"}`: coordinates
@@ -44,6 +45,18 @@ impl LaneGraph {
                 .map(|&v| JsonValue::from(f64::from(self.vertex(v).confidence)))
                 .collect();
             props.insert("states".into(), states.into());
+            let per_segment: Vec<JsonValue> = ids
+                .iter()
+                .skip(1)
+                .map(|&v| self.vertex(v).marking.name().into())
+                .collect();
+            if ids
+                .iter()
+                .skip(1)
+                .any(|&v| self.vertex(v).marking != m.marking)
+            {
+                props.insert("segment_markings".into(), per_segment.into());
+            }
             props.insert("confidence".into(), conf.into());
             features.push(Feature {
                 bbox: None,
@@ -215,12 +228,21 @@ pub fn boundaries_from_geojson(fc: &FeatureCollection, context: &str) -> Result<
                 ))
             })?,
         };
+        let segment_markings = match get("segment_markings") {
+            None => Vec::new(),
+            Some(v) => serde_json::from_value::<Vec<Marking>>(v.clone()).map_err(|_| {
+                err(format!(
+                    "`segment_markings` must be a list of markings, found {v}"
+                ))
+            })?,
+        };
         out.push(LaneBoundary {
             id,
             polyline,
             marking,
             parent: id_of("parent")?,
             merges_into: id_of("merges_into")?,
+            segment_markings,
         });
     }
     Ok(out)

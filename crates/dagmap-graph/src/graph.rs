@@ -100,6 +100,10 @@ pub struct Vertex {
     /// Confidence of the prediction in `[0, 1]` (1 for ground truth).
     #[serde(default = "one")]
     pub confidence: f32,
+    /// Marking of the boundary segment from the parent vertex to this one (for a boundary's
+    /// first vertex, of the segment to its child): markings change along a boundary.
+    #[serde(default)]
+    pub marking: Marking,
 }
 
 fn one() -> f32 {
@@ -114,6 +118,7 @@ impl Vertex {
             direction,
             state,
             confidence: 1.0,
+            marking: Marking::Unknown,
         }
     }
 }

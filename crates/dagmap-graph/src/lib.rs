@@ -26,7 +26,7 @@ mod follow;
 mod geojson_io;
 mod graph;
 
-pub use boundary::{AttachOptions, LaneBoundary, infer_topology};
+pub use boundary::{AttachOptions, LaneBoundary, VisibilityOptions, infer_topology};
 pub use decoder::{
     DecodeStats, Decoded, DecoderConfig, Prediction, Step, TraceEnd, TraceStart, VertexPredictor,
     decode,

@@ -224,3 +224,72 @@ fn infer_topology_finds_forks_and_merges_from_geometry() {
         (None, None, None)
     );
 }
+
+#[test]
+fn markings_per_segment_survive_conversions() {
+    let mut b = LaneBoundary::new(
+        0,
+        line(&[(0.0, 0.0), (50.0, 0.0), (100.0, 0.0), (150.0, 0.0)]),
+    );
+    b.marking = Marking::Dashed;
+    b.segment_markings = vec![Marking::Dashed, Marking::Dashed, Marking::Solid];
+    let mut exit = LaneBoundary::new(1, line(&[(75.0, 0.0), (150.0, -8.0)]));
+    exit.parent = Some(BoundaryId(0));
+    exit.marking = Marking::Solid;
+    let g =
+        LaneGraph::from_boundaries(&[b.clone(), exit], &AttachOptions::default()).expect("graph");
+    let back = g.to_boundaries();
+    // The fork vertex inserted at x = 75 splits the second segment: both halves stay dashed.
+    assert_eq!(
+        back[0].segment_markings,
+        vec![
+            Marking::Dashed,
+            Marking::Dashed,
+            Marking::Dashed,
+            Marking::Solid
+        ]
+    );
+    assert_eq!(back[1].segment_markings, Vec::<Marking>::new());
+    let text = serde_json::to_string(&g.to_geojson()).expect("geojson");
+    assert!(text.contains("segment_markings"));
+    let again =
+        LaneGraph::from_geojson_str(&text, "mem", &AttachOptions::default()).expect("parse");
+    assert_eq!(again.to_boundaries(), back);
+    // A wrong number of segment markings is refused.
+    b.segment_markings.pop();
+    let e = LaneGraph::from_boundaries(&[b], &AttachOptions::default()).expect_err("length");
+    assert!(
+        e.to_string().contains("2 segment markings for 3 segments"),
+        "{e}"
+    );
+}
+
+#[test]
+fn visible_ground_truth_drops_unpainted_boundaries() {
+    let mut bs = fork_and_merge();
+    bs[2].marking = Marking::None; // the exit's boundary is a convention, not paint
+    let g = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("graph");
+    let visible = g.visible(&VisibilityOptions::default()).expect("visible");
+    assert_eq!(visible.to_boundaries().len(), 3);
+    assert_eq!(visible.forks().count(), 0);
+    assert_eq!(visible.merges().count(), 1);
+    let all = g
+        .visible(&VisibilityOptions {
+            include_unmarked: true,
+        })
+        .expect("all");
+    assert_eq!(all, g);
+    // Dropping the parent of a merge turns the merging boundary into a plain end.
+    let mut bs = fork_and_merge();
+    bs[1].marking = Marking::None;
+    let g = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("graph");
+    let visible = g.visible(&VisibilityOptions::default()).expect("visible");
+    assert_eq!(
+        (
+            visible.to_boundaries().len(),
+            visible.forks().count(),
+            visible.merges().count()
+        ),
+        (3, 0, 0)
+    );
+}

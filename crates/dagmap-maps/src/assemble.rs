@@ -74,7 +74,9 @@ fn combine(a: Marking, b: Marking) -> Marking {
 /// chords of one stray a few centimetres from the other.
 fn within(a: &Polyline, b: &Polyline, tol: f64) -> bool {
     // At most a few thousand samples, however long the line.
-    let Ok(d) = a.densify((a.length() / 4000.0).max(0.25)) else { return false };
+    let Ok(d) = a.densify((a.length() / 4000.0).max(0.25)) else {
+        return false;
+    };
     let mut sum = 0.0;
     for p in d.points() {
         let e = b.nearest(*p).distance;
@@ -120,7 +122,8 @@ fn boxes_near(a: &Polyline, b: &Polyline, tol: f64) -> bool {
 /// 4. A boundary that starts (ends) on another's interior forks from (merges into) it.
 ///
 /// Boundary ids are `0..n` in assembly order; the marking of a boundary is the one covering most
-/// of its length.
+/// of its length, and each segment keeps the marking of the piece it came from
+/// (`LaneBoundary::segment_markings`).
 pub fn assemble(
     pieces: Vec<Piece>,
     options: &AssembleOptions,
@@ -292,11 +295,20 @@ pub fn assemble(
     let mut boundaries: Vec<LaneBoundary> = Vec::with_capacity(chains.len());
     for (ci, c) in chains.iter().enumerate() {
         let mut pts: Vec<Point2> = Vec::new();
+        let mut seg_markings: Vec<Marking> = Vec::new();
         let mut by_marking: Vec<(Marking, f64)> = Vec::new();
         for &k in c {
             let p = &pieces[k];
             let skip = usize::from(!pts.is_empty());
+            let before = pts.len();
             pts.extend(p.line.points().iter().skip(skip));
+            let added = pts.len() - before;
+            let segs = if before == 0 {
+                added.saturating_sub(1)
+            } else {
+                added
+            };
+            seg_markings.extend(std::iter::repeat_n(p.marking, segs));
             let l = p.line.length();
             match by_marking.iter_mut().find(|(m, _)| *m == p.marking) {
                 Some(e) => e.1 += l,
@@ -314,6 +326,13 @@ pub fn assemble(
         })?;
         let mut b = LaneBoundary::new(ci as u32, line);
         b.marking = marking;
+        // Per-segment markings where they vary (and still match the segments after duplicate
+        // points at joints were dropped).
+        if seg_markings.len() == b.polyline.num_points() - 1
+            && seg_markings.iter().any(|&m| m != marking)
+        {
+            b.segment_markings = seg_markings;
+        }
         boundaries.push(b);
     }
     // Topology at meeting points.

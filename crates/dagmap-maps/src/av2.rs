@@ -155,12 +155,19 @@ impl Av2Map {
             let element = format!("lane segment {key}");
             let line = |pts: &[RawPoint], side: &str| -> Result<Polyline> {
                 for (k, p) in pts.iter().enumerate() {
-                    if !(p.x.is_finite() && p.y.is_finite() && p.x.abs() <= crate::MAX_COORDINATE_M && p.y.abs() <= crate::MAX_COORDINATE_M) {
+                    if !(p.x.is_finite()
+                        && p.y.is_finite()
+                        && p.x.abs() <= crate::MAX_COORDINATE_M
+                        && p.y.abs() <= crate::MAX_COORDINATE_M)
+                    {
                         return Err(MapError::Element {
                             context: context.to_owned(),
                             element: element.clone(),
                             line: 0,
-                            reason: format!("{side} point {k} is not finite or beyond {} m", crate::MAX_COORDINATE_M),
+                            reason: format!(
+                                "{side} point {k} is not finite or beyond {} m",
+                                crate::MAX_COORDINATE_M
+                            ),
                         });
                     }
                 }

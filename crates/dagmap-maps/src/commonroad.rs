@@ -46,12 +46,28 @@ pub struct CommonRoadMap {
     pub geo_reference: Option<String>,
 }
 
+/// What a bound without `<lineMarking>` means.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum MissingMarking {
+    /// Unmarked if the map marks any bound (exiD marks every painted line, so a bound left
+    /// without is a lanelet-model line), unknown if the map marks none (the commonroad-io A9).
+    #[default]
+    Auto,
+    /// Always `Marking::Unknown`.
+    Unknown,
+    /// Always `Marking::None` (unmarked).
+    Unmarked,
+}
+
 /// Settings of [`CommonRoadMap::to_lane_graph`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default)]
 pub struct CommonRoadOptions {
     /// How pieces become boundaries.
     pub assemble: AssembleOptions,
+    /// What a bound without `<lineMarking>` means.
+    pub missing_marking: MissingMarking,
 }
 
 /// CommonRoad's `lineMarking` to ours: `broad_*` keep their kind, `no_marking` is unmarked.
@@ -337,16 +353,26 @@ impl CommonRoadMap {
         options: &CommonRoadOptions,
         context: &str,
     ) -> Result<(LaneGraph, AssembleStats)> {
+        let any_marked = self
+            .lanelets
+            .iter()
+            .any(|l| l.raw_markings.iter().any(Option::is_some));
+        let missing = match options.missing_marking {
+            MissingMarking::Auto if any_marked => Marking::None,
+            MissingMarking::Unmarked => Marking::None,
+            _ => Marking::Unknown,
+        };
+        let fill = |m: Marking, raw: &Option<String>| if raw.is_none() { missing } else { m };
         let mut pieces = Vec::with_capacity(self.lanelets.len() * 2);
         for l in &self.lanelets {
             pieces.push(Piece {
                 line: l.left.clone(),
-                marking: l.left_marking,
+                marking: fill(l.left_marking, &l.raw_markings[0]),
                 source: format!("lanelet {} leftBound", l.id),
             });
             pieces.push(Piece {
                 line: l.right.clone(),
-                marking: l.right_marking,
+                marking: fill(l.right_marking, &l.raw_markings[1]),
                 source: format!("lanelet {} rightBound", l.id),
             });
         }

@@ -216,6 +216,14 @@ pub fn to_lanelet2(
             hard[ti].push(bs[ti].polyline.nearest(b.polyline.end()).arc);
         }
     }
+    // Marking changes: each line string carries one marking.
+    for ((b, cum), h) in bs.iter().zip(&cums).zip(hard.iter_mut()) {
+        for (k, &arc) in cum.iter().enumerate().take(b.polyline.num_points() - 1).skip(1) {
+            if b.segment_marking(k) != b.segment_marking(k - 1) {
+                h.push(arc);
+            }
+        }
+    }
     for h in &mut hard {
         h.sort_by(f64::total_cmp);
         h.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
@@ -319,9 +327,14 @@ pub fn to_lanelet2(
     let mut way_of: Vec<Vec<i64>> = Vec::with_capacity(bs.len());
     let mut ways = 0;
     for (bi, list) in pieces.iter().enumerate() {
-        let (ty, sub) = marking_tags(bs[bi].marking);
         let mut ids = Vec::new();
-        for (_, _, nds) in list {
+        for (s0, s1, nds) in list {
+            let mid = 0.5 * (s0 + s1);
+            let seg = cums[bi]
+                .partition_point(|&c| c <= mid)
+                .saturating_sub(1)
+                .min(cums[bi].len() - 2);
+            let (ty, sub) = marking_tags(bs[bi].segment_marking(seg));
             let id = next_id;
             next_id += 1;
             ids.push(id);
@@ -534,8 +547,19 @@ impl Lanelet2Map {
                     num(t.get("local_x").map(String::as_str), "local_x")?,
                     num(t.get("local_y").map(String::as_str), "local_y")?,
                 ) {
-                    (Some(x), Some(y)) if x.abs() <= crate::MAX_COORDINATE_M && y.abs() <= crate::MAX_COORDINATE_M => Point2::new(x, y),
-                    (Some(_), Some(_)) => return Err(err(format!("node {id}"), n, format!("local_x/local_y beyond {} m", crate::MAX_COORDINATE_M))),
+                    (Some(x), Some(y))
+                        if x.abs() <= crate::MAX_COORDINATE_M
+                            && y.abs() <= crate::MAX_COORDINATE_M =>
+                    {
+                        Point2::new(x, y)
+                    }
+                    (Some(_), Some(_)) => {
+                        return Err(err(
+                            format!("node {id}"),
+                            n,
+                            format!("local_x/local_y beyond {} m", crate::MAX_COORDINATE_M),
+                        ));
+                    }
                     _ => {
                         return Err(err(
                             format!("node {id}"),

@@ -24,7 +24,9 @@ pub use assemble::{
     AssembleOptions, AssembleStats, JUNCTION_ALLOWANCE_M, Piece, assemble, overlapping_boundaries,
 };
 pub use av2::{Av2Map, Av2Options, LaneSegment, av2_marking};
-pub use commonroad::{CommonRoadMap, CommonRoadOptions, Lanelet, commonroad_marking};
+pub use commonroad::{
+    CommonRoadMap, CommonRoadOptions, Lanelet, MissingMarking, commonroad_marking,
+};
 pub use error::{MapError, Result};
 pub use geo::{GeoFrame, utm_from_wgs84, utm_zone, wgs84_from_utm};
 pub use geojson_geo::{read_geojson_any, to_wgs84_geojson, write_wgs84_geojson};

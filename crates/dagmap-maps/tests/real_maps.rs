@@ -60,6 +60,7 @@ fn exid_and_commonroad_io_maps_convert_without_duplicates() {
             files.push(p);
         }
     }
+    let mut varying = 0;
     for f in &files {
         let (g, _) = convert(f);
         let overlaps = overlapping_boundaries(&g, 1.0, 0.1);
@@ -68,7 +69,21 @@ fn exid_and_commonroad_io_maps_convert_without_duplicates() {
             "{}: overlapping boundaries {overlaps:?}",
             f.display()
         );
+        let bs = g.to_boundaries();
+        varying += bs.iter().filter(|b| !b.segment_markings.is_empty()).count();
+        let visible = g
+            .visible(&dagmap_graph::VisibilityOptions::default())
+            .expect("visible");
+        let unmarked = bs.iter().filter(|b| b.is_unmarked()).count();
+        eprintln!(
+            "  {} boundaries, {unmarked} unmarked, {} visible",
+            bs.len(),
+            visible.to_boundaries().len()
+        );
+        assert_eq!(visible.to_boundaries().len(), bs.len() - unmarked);
     }
+    // exiD boundaries change marking along the road (dashed lane lines turning solid at exits).
+    assert!(varying > 0, "no boundary with varying markings");
 }
 
 /// Hand counts from the lanelet successor structure (checked against an independent parse of
