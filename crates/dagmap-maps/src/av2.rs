@@ -1,7 +1,7 @@
 //! Argoverse 2 map JSON (`log_map_archive_*.json`): lane segments with their boundaries.
 
 use crate::assemble::{AssembleOptions, AssembleStats, Piece, assemble};
-use crate::error::{MapError, Result};
+use crate::error::{MapError, Result, read_text};
 use dagmap_geom::{Point2, Polyline};
 use dagmap_graph::{LaneGraph, Marking};
 use serde::{Deserialize, Serialize};
@@ -106,11 +106,7 @@ struct RawSegment {
 impl Av2Map {
     /// Read a map JSON file.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| MapError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse(&text, &path.display().to_string())
+        Self::parse(&read_text(path)?, &path.display().to_string())
     }
 
     /// Find and read `map/log_map_archive_*.json` of a sensor-log directory, or read the file.

@@ -1,7 +1,7 @@
 //! CommonRoad XML (2020a) lanelet networks.
 
 use crate::assemble::{AssembleOptions, AssembleStats, Piece, assemble};
-use crate::error::{MapError, Result};
+use crate::error::{MapError, Result, element_error, parse_xml, read_text};
 use dagmap_geom::{Point2, Polyline, segment_distance};
 use dagmap_graph::{LaneGraph, Marking};
 use serde::{Deserialize, Serialize};
@@ -80,10 +80,6 @@ pub fn commonroad_marking(s: &str) -> Marking {
     }
 }
 
-fn line_of(doc: &roxmltree::Document<'_>, node: roxmltree::Node<'_, '_>) -> u32 {
-    doc.text_pos_at(node.range().start).row
-}
-
 fn child<'a, 'i>(n: roxmltree::Node<'a, 'i>, name: &str) -> Option<roxmltree::Node<'a, 'i>> {
     n.children().find(|c| c.has_tag_name(name))
 }
@@ -116,27 +112,16 @@ fn self_intersects(l: &Polyline) -> bool {
 impl CommonRoadMap {
     /// Read a CommonRoad XML file.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| MapError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse(&text, &path.display().to_string())
+        Self::parse(&read_text(path)?, &path.display().to_string())
     }
 
     /// Parse CommonRoad XML text; `context` (a file name) prefixes errors.
     pub fn parse(text: &str, context: &str) -> Result<Self> {
-        let doc = roxmltree::Document::parse(text).map_err(|source| MapError::Xml {
-            context: context.to_owned(),
-            source,
-        })?;
+        let doc = parse_xml(text, context)?;
         let root = doc.root_element();
-        let err =
-            |element: String, node: roxmltree::Node<'_, '_>, reason: String| MapError::Element {
-                context: context.to_owned(),
-                element,
-                line: line_of(&doc, node),
-                reason,
-            };
+        let err = |element: String, node: roxmltree::Node<'_, '_>, reason: String| {
+            element_error(&doc, context, element, node, reason)
+        };
         if !root.has_tag_name("commonRoad") {
             return Err(err(
                 "root".into(),

@@ -74,3 +74,35 @@ pub enum MapError {
 
 /// `Result` with [`MapError`].
 pub type Result<T, E = MapError> = std::result::Result<T, E>;
+
+/// Read a whole map file, naming it in the error.
+pub(crate) fn read_text(path: &std::path::Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|source| MapError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Parse XML, naming the file in the error.
+pub(crate) fn parse_xml<'a>(text: &'a str, context: &str) -> Result<roxmltree::Document<'a>> {
+    roxmltree::Document::parse(text).map_err(|source| MapError::Xml {
+        context: context.to_owned(),
+        source,
+    })
+}
+
+/// An error about one XML element, with its line in the file.
+pub(crate) fn element_error(
+    doc: &roxmltree::Document<'_>,
+    context: &str,
+    element: String,
+    node: roxmltree::Node<'_, '_>,
+    reason: String,
+) -> MapError {
+    MapError::Element {
+        context: context.to_owned(),
+        element,
+        line: doc.text_pos_at(node.range().start).row,
+        reason,
+    }
+}

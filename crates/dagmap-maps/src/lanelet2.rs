@@ -1,7 +1,7 @@
 //! Lanelet2 OSM output: every lane boundary as line strings, lanelets made by pairing
 //! neighbouring boundaries that run the same way, successors through shared end points.
 
-use crate::error::{MapError, Result};
+use crate::error::{MapError, Result, element_error, parse_xml, read_text};
 use crate::geo::GeoFrame;
 use dagmap_geom::{Point2, Polyline, Vector2, write_atomically};
 use dagmap_graph::{LaneBoundary, LaneGraph, Marking};
@@ -218,7 +218,12 @@ pub fn to_lanelet2(
     }
     // Marking changes: each line string carries one marking.
     for ((b, cum), h) in bs.iter().zip(&cums).zip(hard.iter_mut()) {
-        for (k, &arc) in cum.iter().enumerate().take(b.polyline.num_points() - 1).skip(1) {
+        for (k, &arc) in cum
+            .iter()
+            .enumerate()
+            .take(b.polyline.num_points() - 1)
+            .skip(1)
+        {
             if b.segment_marking(k) != b.segment_marking(k - 1) {
                 h.push(arc);
             }
@@ -465,28 +470,17 @@ pub fn lanelet2_marking(ty: &str, subtype: &str) -> Marking {
 impl Lanelet2Map {
     /// Read a Lanelet2 OSM file.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| MapError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse(&text, &path.display().to_string())
+        Self::parse(&read_text(path)?, &path.display().to_string())
     }
 
     /// Parse Lanelet2 OSM text; `context` (a file name) prefixes errors.
     pub fn parse(text: &str, context: &str) -> Result<Self> {
         use std::collections::HashMap;
-        let doc = roxmltree::Document::parse(text).map_err(|source| MapError::Xml {
-            context: context.to_owned(),
-            source,
-        })?;
+        let doc = parse_xml(text, context)?;
         let root = doc.root_element();
-        let err =
-            |element: String, node: roxmltree::Node<'_, '_>, reason: String| MapError::Element {
-                context: context.to_owned(),
-                element,
-                line: doc.text_pos_at(node.range().start).row,
-                reason,
-            };
+        let err = |element: String, node: roxmltree::Node<'_, '_>, reason: String| {
+            element_error(&doc, context, element, node, reason)
+        };
         if !root.has_tag_name("osm") {
             return Err(err(
                 "root".into(),
