@@ -362,3 +362,125 @@ fn lanelet2_mapping_example_round_trips_through_our_writer() {
     // The example map's origin is its first node: the writer places the frame there again.
     assert!(said.contains("lat 49.003456"), "{said}");
 }
+
+/// A 20 m x 8 m patch of road scanned densely: asphalt intensity 7, a 15 cm paint line at
+/// y = 4 m with intensity 120, and a "car roof" 1.5 m above the paint between x = 5 and 7 m
+/// with intensity 250, which the lowest-return rule must drop.
+fn synthetic_road() -> dagmap::cloud::PointBatch {
+    let mut b = dagmap::cloud::PointBatch::default();
+    let mut k = 0u32;
+    for ix in 0..800 {
+        for iy in 0..320 {
+            let (x, y) = (ix as f64 * 0.025, iy as f64 * 0.025);
+            let paint = (y - 4.0).abs() < 0.075;
+            b.x.push(1000.0 + x);
+            b.y.push(2000.0 + y);
+            b.z.push(50.0 + 0.001 * f64::from(k % 7));
+            b.intensity.push(if paint { 120 } else { 7 });
+            b.return_number.push(1);
+            b.classification.push(2);
+            if paint && (5.0..7.0).contains(&x) {
+                b.x.push(1000.0 + x);
+                b.y.push(2000.0 + y);
+                b.z.push(51.5);
+                b.intensity.push(250);
+                b.return_number.push(1);
+                b.classification.push(1);
+            }
+            k += 1;
+        }
+    }
+    b
+}
+
+#[test]
+fn rasterize_a_laz_cloud_keeps_paint_and_drops_the_car() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let laz = dir.path().join("road.laz");
+    dagmap::cloud::write_las(&laz, &synthetic_road()).expect("write laz");
+    let png = dir.path().join("bev.png");
+    let raw = dir.path().join("raw16.png");
+    let out = dagmap(&[
+        "rasterize",
+        laz.to_str().expect("utf-8"),
+        "-o",
+        png.to_str().expect("utf-8"),
+        "--raw16",
+        raw.to_str().expect("utf-8"),
+        "--percentile",
+        "100",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let side = dagmap::geom::RasterSidecar::read_for(&png).expect("sidecar");
+    assert!((side.grid.metres_per_pixel - 0.05).abs() < 1e-12);
+    let raw = dagmap::geom::Raster::<u16>::read_png(&raw, side.grid).expect("raw png");
+    let at = |x: f64, y: f64| {
+        let p = side
+            .grid
+            .pixel_from_world(dagmap::geom::Point2::new(1000.0 + x, 2000.0 + y));
+        raw[(p.x as usize, p.y as usize)]
+    };
+    assert_eq!(at(2.0, 4.0), 120, "paint");
+    assert_eq!(
+        at(6.0, 4.0),
+        120,
+        "paint under the car: the lowest return wins"
+    );
+    assert_eq!(at(6.0, 2.0), 7, "asphalt");
+    let img = dagmap::geom::Raster::<u8>::read_png(&png, side.grid).expect("8-bit png");
+    assert_eq!(img.data().iter().copied().max(), Some(255));
+}
+
+#[test]
+fn rasterize_refuses_truncated_and_empty_clouds_and_writes_nothing() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let las = dir.path().join("road.las");
+    dagmap::cloud::write_las(&las, &synthetic_road()).expect("write las");
+    let bytes = std::fs::read(&las).expect("read");
+    let cut = dir.path().join("cut.las");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write");
+    let png = dir.path().join("never.png");
+    let out = dagmap(&[
+        "rasterize",
+        cut.to_str().expect("utf-8"),
+        "-o",
+        png.to_str().expect("utf-8"),
+    ]);
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("cut.las") && err.contains("truncated"),
+        "{err}"
+    );
+    assert!(!png.exists());
+    let empty = dir.path().join("empty.las");
+    dagmap::cloud::write_las(&empty, &dagmap::cloud::PointBatch::default()).expect("write empty");
+    let out = dagmap(&[
+        "rasterize",
+        empty.to_str().expect("utf-8"),
+        "-o",
+        png.to_str().expect("utf-8"),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("0 points"),
+        "{}",
+        text(&out.stderr)
+    );
+    // A raster over the memory limit is refused before anything is read.
+    let out = dagmap(&[
+        "rasterize",
+        las.to_str().expect("utf-8"),
+        "-o",
+        png.to_str().expect("utf-8"),
+        "--max-raster-bytes",
+        "1000",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("exceeds the limit"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(!png.exists());
+}

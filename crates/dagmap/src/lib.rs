@@ -10,12 +10,15 @@
 //!
 //! Subcommands (each a module with an `Args` struct and a `run` function):
 //! - `dagmap score`: the paper's metrics between two GeoJSON lane graphs ([`score`]);
-//! - `dagmap convert`, `dagmap render-map`: lane maps in and out ([`maps`]).
+//! - `dagmap convert`, `dagmap render-map`: lane maps in and out ([`maps`]);
+//! - `dagmap rasterize`: a LAS/LAZ cloud to the BEV intensity image ([`rasterize`]).
 
 pub mod maps;
 pub mod overlay;
+pub mod rasterize;
 pub mod score;
 
+pub use dagmap_cloud as cloud;
 pub use dagmap_geom as geom;
 pub use dagmap_graph as graph;
 pub use dagmap_maps as maps_io;

@@ -20,6 +20,8 @@ enum Command {
     Convert(dagmap::maps::ConvertArgs),
     /// Draw a lane map's DAG: boundaries coloured by marking, forks and merges marked.
     RenderMap(dagmap::maps::RenderArgs),
+    /// A LAS/LAZ point cloud to the lowest-return BEV intensity image (PNG + JSON sidecar).
+    Rasterize(dagmap::rasterize::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -44,5 +46,6 @@ fn run(cli: Cli) -> Result<()> {
         Command::Score(args) => dagmap::score::run(&args).map(|_| ()),
         Command::Convert(args) => dagmap::maps::convert(&args),
         Command::RenderMap(args) => dagmap::maps::render(&args),
+        Command::Rasterize(args) => dagmap::rasterize::run(&args),
     }
 }

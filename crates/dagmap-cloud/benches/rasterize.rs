@@ -1,0 +1,90 @@
+//! Rasterization throughput: 10 M points into the paper's crop, 400 m x 60 m at 5 cm/px
+//! (8000 x 1200 px), both threads.
+//!
+//! `cargo bench -p dagmap-cloud --bench rasterize`
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use dagmap_cloud::{LowestReturnRaster, RasterizeConfig};
+use dagmap_geom::{BevGrid, Point2};
+use std::hint::black_box;
+
+const N: usize = 10_000_000;
+
+/// Points in scan order: the vehicle advances along x while a spinning sensor sweeps across
+/// the 60 m width, as consecutive points of a mapping drive arrive.
+fn scan_ordered() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<u16>) {
+    let (mut x, mut y, mut z, mut i) = (
+        Vec::with_capacity(N),
+        Vec::with_capacity(N),
+        Vec::with_capacity(N),
+        Vec::with_capacity(N),
+    );
+    let per_sweep = 2000;
+    for k in 0..N {
+        let sweep = k / per_sweep;
+        let a = (k % per_sweep) as f64 / per_sweep as f64 * std::f64::consts::TAU;
+        let r = 2.0 + 28.0 * ((k * 7919) % 1000) as f64 / 1000.0;
+        x.push((sweep as f64 * 400.0 / (N / per_sweep) as f64 + r * a.cos()).clamp(0.0, 399.99));
+        y.push(-30.0 + 30.0 + r * a.sin() * 0.999);
+        z.push(0.01 * ((k * 31) % 17) as f64);
+        i.push((k % 256) as u16);
+    }
+    (x, y, z, i)
+}
+
+/// A cheap deterministic shuffle of the same points (random order: cache-hostile).
+fn shuffled(
+    v: &(Vec<f64>, Vec<f64>, Vec<f64>, Vec<u16>),
+) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<u16>) {
+    let idx: Vec<usize> = (0..N)
+        .map(|k| (k.wrapping_mul(2_654_435_761)) % N)
+        .collect();
+    (
+        idx.iter().map(|&k| v.0[k]).collect(),
+        idx.iter().map(|&k| v.1[k]).collect(),
+        idx.iter().map(|&k| v.2[k]).collect(),
+        idx.iter().map(|&k| v.3[k]).collect(),
+    )
+}
+
+fn benches(c: &mut Criterion) {
+    let grid = BevGrid::new(Point2::new(0.0, 30.0), 0.05, 8000, 1200).expect("grid");
+    let scan = scan_ordered();
+    let random = shuffled(&scan);
+    let mut g = c.benchmark_group("rasterize_10M_into_8000x1200");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(N as u64));
+    for (name, pts, count) in [
+        ("scan_ordered", &scan, true),
+        ("scan_ordered_no_counts", &scan, false),
+        ("random_order", &random, true),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let r = LowestReturnRaster::new(
+                    grid,
+                    RasterizeConfig {
+                        count_points: count,
+                        ..RasterizeConfig::default()
+                    },
+                )
+                .expect("raster");
+                r.add(black_box(&pts.0), &pts.1, &pts.2, &pts.3);
+                r.finish().expect("finish")
+            })
+        });
+    }
+    // The grid alone (allocation + page faults + finish), to see what the points cost.
+    g.bench_function("empty_grid_only", |b| {
+        b.iter(|| {
+            LowestReturnRaster::new(grid, RasterizeConfig::default())
+                .expect("raster")
+                .finish()
+                .expect("finish")
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(rasterize, benches);
+criterion_main!(rasterize);

@@ -1,0 +1,23 @@
+//! # dagmap-cloud
+//!
+//! LiDAR in. This crate owns reading point clouds and turning them into the bird's-eye-view
+//! intensity image DAGMapper takes as input: "a BEV projected aggregated LiDAR intensity image at
+//! 5 cm per pixel, taking the intensity of the returned point with the lowest elevation value"
+//! (section "Dataset").
+//!
+//! - [`LasSource`]: LAS 1.2-1.4 and LAZ through the `las` crate, streamed in batches
+//!   ([`PointBatch`]) so a file of any size needs only one batch of memory;
+//! - [`LowestReturnRaster`]: the lowest-return rasterizer, many threads writing one grid with
+//!   atomic minima on packed (elevation, intensity) keys, and [`BevImage`] (intensity, lowest
+//!   elevation and point count per pixel) with its normalisation to 8 bits.
+//!
+//! It does not know about lane graphs or networks. Argoverse 2 sweeps, trajectories, crops and
+//! tiles are planned here too (issue 4).
+
+mod error;
+mod las_io;
+mod raster;
+
+pub use error::{CloudError, Result};
+pub use las_io::{LasSource, PointBatch, write_las};
+pub use raster::{BevImage, LowestReturnRaster, RasterizeConfig};

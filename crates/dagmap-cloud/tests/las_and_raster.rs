@@ -1,0 +1,209 @@
+//! LAS/LAZ round trips, bad files, and the lowest-return rule.
+
+use dagmap_cloud::*;
+use dagmap_geom::{BevGrid, Point2};
+
+fn batch(n: usize, with_time: bool) -> PointBatch {
+    let mut b = PointBatch::default();
+    for k in 0..n {
+        let t = k as f64;
+        b.x.push(500_000.0 + (t * 0.37) % 40.0);
+        b.y.push(5_400_000.0 + (t * 0.11) % 20.0);
+        b.z.push(100.0 + (t * 0.013) % 2.0);
+        b.intensity.push((k * 7 % 256) as u16);
+        b.return_number.push(1 + (k % 2) as u8);
+        b.classification.push(if k % 3 == 0 { 2 } else { 1 });
+    }
+    if with_time {
+        b.gps_time = Some((0..n).map(|k| 1000.0 + k as f64 * 1e-5).collect());
+    }
+    b
+}
+
+/// Bitwise equality (empty pixels hold NaN elevations, which `==` never matches).
+fn same(a: &BevImage, b: &BevImage) -> bool {
+    a.intensity == b.intensity
+        && a.count == b.count
+        && a.min_z
+            .data()
+            .iter()
+            .zip(b.min_z.data())
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+fn read_all(path: &std::path::Path) -> PointBatch {
+    let mut src = LasSource::open(path).expect("open");
+    let mut all = PointBatch::default();
+    let mut b = PointBatch::default();
+    while src.next_batch(1000, &mut b).expect("read") {
+        all.x.extend(&b.x);
+        all.y.extend(&b.y);
+        all.z.extend(&b.z);
+        all.intensity.extend(&b.intensity);
+        all.return_number.extend(&b.return_number);
+        all.classification.extend(&b.classification);
+        if let Some(t) = &b.gps_time {
+            all.gps_time.get_or_insert_with(Vec::new).extend(t);
+        }
+    }
+    assert_eq!(src.points_read(), src.total_points());
+    all
+}
+
+#[test]
+fn las_and_laz_round_trip_exactly_at_millimetre_scale() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (name, time) in [("a.las", true), ("b.laz", true), ("c.las", false)] {
+        let path = dir.path().join(name);
+        let b = batch(5_321, time);
+        write_las(&path, &b).expect("write");
+        let back = read_all(&path);
+        assert_eq!(back.len(), b.len(), "{name}");
+        for k in 0..b.len() {
+            // Millimetre quantization, exact after it.
+            assert!((back.x[k] - b.x[k]).abs() <= 0.0005 + 1e-9, "{name} x {k}");
+            assert!((back.y[k] - b.y[k]).abs() <= 0.0005 + 1e-9);
+            assert!((back.z[k] - b.z[k]).abs() <= 0.0005 + 1e-9);
+        }
+        assert_eq!(back.intensity, b.intensity);
+        assert_eq!(back.return_number, b.return_number);
+        assert_eq!(back.classification, b.classification);
+        assert_eq!(
+            back.gps_time.is_some(),
+            time,
+            "{name}: gps_time presence follows the point format"
+        );
+        // A second write of what was read gives identical points.
+        let again = dir.path().join(format!("again-{name}"));
+        write_las(&again, &back).expect("write again");
+        assert_eq!(read_all(&again), back, "{name}");
+    }
+    assert!(
+        !std::fs::read_dir(dir.path())
+            .expect("dir")
+            .flatten()
+            .any(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+    );
+}
+
+#[test]
+fn truncated_and_corrupt_files_are_typed_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for name in ["t.las", "t.laz"] {
+        let path = dir.path().join(name);
+        write_las(&path, &batch(20_000, true)).expect("write");
+        let bytes = std::fs::read(&path).expect("read");
+        let cut = dir.path().join(format!("cut-{name}"));
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
+        let mut src = LasSource::open(&cut).expect("the header is intact");
+        let mut b = PointBatch::default();
+        let err = loop {
+            match src.next_batch(4096, &mut b) {
+                Ok(true) => continue,
+                Ok(false) => panic!("{name}: a truncated file read to the end"),
+                Err(e) => break e,
+            }
+        };
+        let msg = err.to_string();
+        assert!(msg.contains(&format!("cut-{name}")), "{msg}");
+        assert!(
+            matches!(err, CloudError::Truncated { .. } | CloudError::Las { .. }),
+            "{msg}"
+        );
+    }
+    let junk = dir.path().join("junk.las");
+    std::fs::write(&junk, b"LASF but not really a header").expect("write");
+    let e = LasSource::open(&junk).err().expect("corrupt header");
+    assert!(
+        e.to_string().contains("junk.las") && e.to_string().contains("reading the header"),
+        "{e}"
+    );
+    let e = LasSource::open(&dir.path().join("missing.las"))
+        .err()
+        .expect("missing");
+    assert!(e.to_string().contains("missing.las"), "{e}");
+}
+
+#[test]
+fn the_lowest_return_wins_whatever_the_order() {
+    let grid = BevGrid::new(Point2::new(0.0, 10.0), 0.05, 200, 200).expect("grid");
+    // Three returns in one pixel: a car roof (z 1.6, bright), the road (z 0.0, intensity 17),
+    // a bird (z 5, dark); and one return in another pixel.
+    let x = [1.01, 1.02, 1.03, 5.0];
+    let y = [9.01, 9.02, 9.03, 5.0];
+    let z = [1.6, 0.0, 5.0, 0.3];
+    let i = [200u16, 17, 3, 9];
+    let mut images = Vec::new();
+    for perm in [[0, 1, 2, 3], [3, 2, 1, 0], [1, 3, 0, 2]] {
+        let r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
+        let pick = |a: &[f64]| perm.iter().map(|&k| a[k]).collect::<Vec<f64>>();
+        let ii: Vec<u16> = perm.iter().map(|&k| i[k]).collect();
+        assert_eq!(r.add(&pick(&x), &pick(&y), &pick(&z), &ii), 4);
+        images.push(r.finish().expect("finish"));
+    }
+    let img = &images[0];
+    let (c, rw) = (20, 19); // x 1.01 -> col 20, y 9.01 -> row 19
+    assert_eq!(img.intensity[(c, rw)], 17);
+    assert!((img.min_z[(c, rw)] - 0.0).abs() < 1e-3);
+    assert_eq!(img.count[(c, rw)], 3);
+    assert_eq!(img.covered(), 2);
+    assert!(
+        images.iter().all(|m| same(m, img)),
+        "order changed the result"
+    );
+    // Outside points are skipped, not clamped.
+    let r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
+    assert_eq!(r.add(&[-1.0, 10.5], &[5.0, 5.0], &[0.0, 0.0], &[1, 1]), 0);
+}
+
+#[test]
+fn parallel_and_serial_rasterization_agree() {
+    let grid = BevGrid::new(Point2::new(500_000.0, 5_400_020.0), 0.05, 800, 400).expect("grid");
+    let b = batch(300_000, false);
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    let serial = one.install(|| {
+        let r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
+        r.add(&b.x, &b.y, &b.z, &b.intensity);
+        r.finish().expect("finish")
+    });
+    let r = LowestReturnRaster::new(
+        grid,
+        RasterizeConfig {
+            chunk: 1024,
+            ..RasterizeConfig::default()
+        },
+    )
+    .expect("raster");
+    r.add(&b.x, &b.y, &b.z, &b.intensity);
+    let parallel = r.finish().expect("finish");
+    assert!(same(&serial, &parallel), "threads changed the result");
+    let (u8img, p) = parallel.intensity_u8(99.0);
+    let mut covered: Vec<u16> = parallel
+        .intensity
+        .data()
+        .iter()
+        .zip(parallel.min_z.data())
+        .filter(|(_, z)| !z.is_nan())
+        .map(|(&i, _)| i)
+        .collect();
+    covered.sort_unstable();
+    let expect = covered[((covered.len() - 1) as f64 * 0.99).round() as usize];
+    assert_eq!(p, expect.max(1));
+    // The percentile maps to 255, above it saturates, zero stays zero.
+    for (&i, &v) in parallel.intensity.data().iter().zip(u8img.data()) {
+        let want = ((f64::from(i) * 255.0 / f64::from(p)).round()).min(255.0) as u8;
+        assert_eq!(v, want);
+    }
+}
+
+#[test]
+fn huge_grids_are_refused() {
+    let grid = BevGrid::new(Point2::origin(), 0.05, 200_000, 200_000).expect("grid");
+    let e = LowestReturnRaster::new(grid, RasterizeConfig::default())
+        .err()
+        .expect("too large");
+    assert!(e.to_string().contains("exceeds the limit"), "{e}");
+}
