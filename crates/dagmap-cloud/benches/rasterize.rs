@@ -61,7 +61,7 @@ fn benches(c: &mut Criterion) {
     ] {
         g.bench_function(name, |b| {
             b.iter(|| {
-                let r = LowestReturnRaster::new(
+                let mut r = LowestReturnRaster::new(
                     grid,
                     RasterizeConfig {
                         count_points: count,

@@ -7,8 +7,8 @@
 //!
 //! - [`LasSource`]: LAS 1.2-1.4 and LAZ through the `las` crate, streamed in batches
 //!   ([`PointBatch`]) so a file of any size needs only one batch of memory;
-//! - [`LowestReturnRaster`]: the lowest-return rasterizer, many threads writing one grid with
-//!   atomic minima on packed (elevation, intensity) keys, and [`BevImage`] (intensity, lowest
+//! - [`LowestReturnRaster`]: the lowest-return rasterizer, minima of packed (elevation,
+//!   intensity) keys, one band of rows per thread, and [`BevImage`] (intensity, lowest
 //!   elevation and point count per pixel) with its normalisation to 8 bits.
 //!
 //! It does not know about lane graphs or networks. Argoverse 2 sweeps, trajectories, crops and

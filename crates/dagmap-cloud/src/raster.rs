@@ -4,7 +4,6 @@ use crate::error::{CloudError, Result};
 use dagmap_geom::{BevGrid, DEFAULT_MAX_RASTER_BYTES, GeomError, Point2, Raster};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 
 /// Settings of [`LowestReturnRaster`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -17,8 +16,6 @@ pub struct RasterizeConfig {
     pub z_floor_m: f64,
     /// Count the points per pixel (the coverage channel).
     pub count_points: bool,
-    /// Points per parallel task.
-    pub chunk: usize,
 }
 
 impl Default for RasterizeConfig {
@@ -27,19 +24,23 @@ impl Default for RasterizeConfig {
             max_raster_bytes: DEFAULT_MAX_RASTER_BYTES,
             z_floor_m: -1000.0,
             count_points: true,
-            chunk: 1 << 16,
         }
     }
 }
 
-/// Per pixel, the lowest return seen so far: a packed key `(elevation in mm above the floor) <<
-/// 32 | intensity`, updated with an atomic minimum, so any number of threads can add points
-/// into one grid and the result does not depend on their order.
+/// Per pixel, the lowest return seen so far, as a packed key `(elevation in mm above the floor)
+/// << 32 | intensity`: the smallest key is the lowest return (ties go to the lower intensity), so
+/// the result does not depend on the order of the points.
+///
+/// [`LowestReturnRaster::add`] splits the grid into one band of rows per thread; every thread
+/// reads all points and keeps those in its band, so no two threads touch one pixel and no
+/// atomics are needed. Keys are stored complemented (`!key`, kept by maximum) so that an empty
+/// pixel is 0 and the grid starts as zeroed memory.
 pub struct LowestReturnRaster {
     grid: BevGrid,
     config: RasterizeConfig,
-    keys: Vec<AtomicU64>,
-    counts: Vec<AtomicU32>,
+    keys: Vec<u64>,
+    counts: Vec<u32>,
 }
 
 /// What [`LowestReturnRaster::finish`] returns.
@@ -52,8 +53,6 @@ pub struct BevImage {
     /// Points that fell in each pixel (all zero when counting was off).
     pub count: Raster<u32>,
 }
-
-const EMPTY: u64 = u64::MAX;
 
 impl LowestReturnRaster {
     /// An empty raster on `grid`; refused when its buffers would exceed the configured limit.
@@ -71,18 +70,16 @@ impl LowestReturnRaster {
                 limit_bytes: config.max_raster_bytes,
             }));
         }
-        let keys = (0..cells)
-            .into_par_iter()
-            .map(|_| AtomicU64::new(EMPTY))
-            .collect();
-        let counts = if config.count_points {
-            (0..cells)
-                .into_par_iter()
-                .map(|_| AtomicU32::new(0))
-                .collect()
+        let mut keys = vec![0u64; cells];
+        let mut counts = if config.count_points {
+            vec![0u32; cells]
         } else {
             Vec::new()
         };
+        // Touch the (lazily zeroed) pages in order, in parallel: first touches in the scattered
+        // order of points cost several times more (no huge pages, one fault per 4 KiB).
+        keys.par_chunks_mut(1 << 16).for_each(|c| c.fill(0));
+        counts.par_chunks_mut(1 << 16).for_each(|c| c.fill(0));
         Ok(Self {
             grid,
             config,
@@ -97,69 +94,57 @@ impl LowestReturnRaster {
     }
 
     /// Add points (world frame, metres); points outside the grid are skipped. Returns how many
-    /// fell inside. Work is split across the rayon pool in chunks of `config.chunk`.
-    pub fn add(&self, x: &[f64], y: &[f64], z: &[f64], intensity: &[u16]) -> usize {
+    /// fell inside. Uses every thread of the current rayon pool.
+    pub fn add(&mut self, x: &[f64], y: &[f64], z: &[f64], intensity: &[u16]) -> usize {
         let n = x.len().min(y.len()).min(z.len()).min(intensity.len());
-        let chunk = self.config.chunk.max(1024);
-        (0..n.div_ceil(chunk))
-            .into_par_iter()
-            .map(|c| {
-                let (a, b) = (c * chunk, ((c + 1) * chunk).min(n));
-                self.add_serial(&x[a..b], &y[a..b], &z[a..b], &intensity[a..b])
+        let (x, y, z, intensity) = (&x[..n], &y[..n], &z[..n], &intensity[..n]);
+        let (w, h) = (self.grid.width, self.grid.height);
+        if w == 0 || h == 0 || n == 0 {
+            return 0;
+        }
+        let threads = rayon::current_num_threads().clamp(1, h);
+        let band = h.div_ceil(threads);
+        let (grid, config) = (self.grid, self.config);
+        let count = config.count_points;
+        // One job per band of rows: (first row, its keys, its counts when counting).
+        type Job<'a> = (usize, &'a mut [u64], Option<&'a mut [u32]>);
+        let mut counts_band = self.counts.chunks_mut(band * w);
+        let jobs: Vec<Job<'_>> = self
+            .keys
+            .chunks_mut(band * w)
+            .enumerate()
+            .map(|(t, k)| (t * band, k, if count { counts_band.next() } else { None }))
+            .collect();
+        jobs.into_par_iter()
+            .map(|(r0, keys, counts)| {
+                band_add(&grid, &config, r0, keys, counts, x, y, z, intensity)
             })
             .sum()
-    }
-
-    fn add_serial(&self, x: &[f64], y: &[f64], z: &[f64], intensity: &[u16]) -> usize {
-        let g = &self.grid;
-        let (w, h) = (g.width as f64, g.height as f64);
-        let inv = 1.0 / g.metres_per_pixel;
-        let north_up = g.yaw == 0.0;
-        let mut inside = 0;
-        for k in 0..x.len() {
-            let (u, v) = if north_up {
-                ((x[k] - g.origin.x) * inv, (g.origin.y - y[k]) * inv)
-            } else {
-                let p = g.pixel_from_world(Point2::new(x[k], y[k]));
-                (p.x, p.y)
-            };
-            if !(u >= 0.0 && v >= 0.0 && u < w && v < h) {
-                continue;
-            }
-            let cell = v as usize * g.width + u as usize;
-            let zq = ((z[k] - self.config.z_floor_m) * 1000.0).clamp(0.0, u32::MAX as f64) as u64;
-            let key = (zq << 32) | u64::from(intensity[k]);
-            self.keys[cell].fetch_min(key, Ordering::Relaxed);
-            if self.config.count_points {
-                self.counts[cell].fetch_add(1, Ordering::Relaxed);
-            }
-            inside += 1;
-        }
-        inside
     }
 
     /// The images: lowest-return intensity, its elevation, and point counts.
     pub fn finish(self) -> Result<BevImage> {
         let floor = self.config.z_floor_m;
-        let keys: Vec<u64> = self.keys.into_iter().map(AtomicU64::into_inner).collect();
-        let intensity = keys
-            .iter()
-            .map(|&k| if k == EMPTY { 0 } else { (k & 0xffff) as u16 })
+        let intensity = self
+            .keys
+            .par_iter()
+            .map(|&s| if s == 0 { 0 } else { (!s & 0xffff) as u16 })
             .collect();
-        let min_z = keys
-            .iter()
-            .map(|&k| {
-                if k == EMPTY {
+        let min_z = self
+            .keys
+            .par_iter()
+            .map(|&s| {
+                if s == 0 {
                     f32::NAN
                 } else {
-                    ((k >> 32) as f64 / 1000.0 + floor) as f32
+                    ((!s >> 32) as f64 / 1000.0 + floor) as f32
                 }
             })
             .collect();
         let count = if self.counts.is_empty() {
-            vec![0; keys.len()]
+            vec![0; self.keys.len()]
         } else {
-            self.counts.into_iter().map(AtomicU32::into_inner).collect()
+            self.counts
         };
         Ok(BevImage {
             intensity: Raster::from_vec(self.grid, intensity)?,
@@ -167,6 +152,54 @@ impl LowestReturnRaster {
             count: Raster::from_vec(self.grid, count)?,
         })
     }
+}
+
+/// One thread's band: rows `r0 .. r0 + keys.len() / width`.
+#[allow(clippy::too_many_arguments)]
+fn band_add(
+    grid: &BevGrid,
+    config: &RasterizeConfig,
+    r0: usize,
+    keys: &mut [u64],
+    mut counts: Option<&mut [u32]>,
+    x: &[f64],
+    y: &[f64],
+    z: &[f64],
+    intensity: &[u16],
+) -> usize {
+    let w = grid.width;
+    let rows = keys.len() / w;
+    let (v0, v1) = (r0 as f64, (r0 + rows) as f64);
+    let wf = w as f64;
+    let inv = 1.0 / grid.metres_per_pixel;
+    let north_up = grid.yaw == 0.0;
+    let mut inside = 0;
+    for k in 0..x.len() {
+        let (u, v) = if north_up {
+            let v = (grid.origin.y - y[k]) * inv;
+            if !(v >= v0 && v < v1) {
+                continue;
+            }
+            ((x[k] - grid.origin.x) * inv, v)
+        } else {
+            let p = grid.pixel_from_world(Point2::new(x[k], y[k]));
+            (p.x, p.y)
+        };
+        if !(u >= 0.0 && u < wf && v >= v0 && v < v1) {
+            continue;
+        }
+        let cell = (v as usize - r0) * w + u as usize;
+        let zq = ((z[k] - config.z_floor_m) * 1000.0).clamp(0.0, u32::MAX as f64) as u64;
+        let stored = !((zq << 32) | u64::from(intensity[k]));
+        if stored > keys[cell] {
+            keys[cell] = stored;
+        }
+        if let Some(c) = counts.as_deref_mut() {
+            c[cell] = c[cell].saturating_add(1);
+        }
+        inside += 1;
+    }
+    inside
 }
 
 impl BevImage {

@@ -135,7 +135,7 @@ fn the_lowest_return_wins_whatever_the_order() {
     let i = [200u16, 17, 3, 9];
     let mut images = Vec::new();
     for perm in [[0, 1, 2, 3], [3, 2, 1, 0], [1, 3, 0, 2]] {
-        let r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
+        let mut r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
         let pick = |a: &[f64]| perm.iter().map(|&k| a[k]).collect::<Vec<f64>>();
         let ii: Vec<u16> = perm.iter().map(|&k| i[k]).collect();
         assert_eq!(r.add(&pick(&x), &pick(&y), &pick(&z), &ii), 4);
@@ -152,7 +152,7 @@ fn the_lowest_return_wins_whatever_the_order() {
         "order changed the result"
     );
     // Outside points are skipped, not clamped.
-    let r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
+    let mut r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
     assert_eq!(r.add(&[-1.0, 10.5], &[5.0, 5.0], &[0.0, 0.0], &[1, 1]), 0);
 }
 
@@ -165,18 +165,11 @@ fn parallel_and_serial_rasterization_agree() {
         .build()
         .expect("pool");
     let serial = one.install(|| {
-        let r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
+        let mut r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
         r.add(&b.x, &b.y, &b.z, &b.intensity);
         r.finish().expect("finish")
     });
-    let r = LowestReturnRaster::new(
-        grid,
-        RasterizeConfig {
-            chunk: 1024,
-            ..RasterizeConfig::default()
-        },
-    )
-    .expect("raster");
+    let mut r = LowestReturnRaster::new(grid, RasterizeConfig::default()).expect("raster");
     r.add(&b.x, &b.y, &b.z, &b.intensity);
     let parallel = r.finish().expect("finish");
     assert!(same(&serial, &parallel), "threads changed the result");

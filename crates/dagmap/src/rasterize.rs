@@ -65,7 +65,7 @@ pub fn run(args: &Args) -> Result<()> {
         z_floor_m: b.min.z - 1.0,
         ..RasterizeConfig::default()
     };
-    let raster = LowestReturnRaster::new(grid, config)?;
+    let mut raster = LowestReturnRaster::new(grid, config)?;
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
