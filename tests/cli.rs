@@ -484,3 +484,88 @@ fn rasterize_refuses_truncated_and_empty_clouds_and_writes_nothing() {
     );
     assert!(!png.exists());
 }
+
+/// Real data: the Argoverse 2 log `adcf7d18...` (one sweep), rasterized at 5 cm/px in the city
+/// frame, against its own HD map. Painted boundaries must be brighter than the rest of the road
+/// (measured by hand when the data was packed: median 17 within 15 cm of marked boundaries
+/// against 7 elsewhere).
+#[test]
+fn argoverse2_paint_is_brighter_than_the_road_around_it() {
+    use dagmap::geom::{BevGrid, Point2, Raster, distance_transform, draw_polyline};
+    use dagmap::graph::Marking;
+    let log = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/argoverse2/adcf7d18-0510-35b0-a2fa-b4cea13a6d76");
+    if !log.exists() {
+        eprintln!(
+            "skipped: {} not found (../shared/data is absent)",
+            log.display()
+        );
+        return;
+    }
+    let av2 = dagmap::cloud::Av2Log::open(&log).expect("log");
+    let mut pts = dagmap::cloud::PointBatch::default();
+    av2.read_sweep(0, &mut pts).expect("sweep");
+    assert!(pts.len() > 90_000, "{} points", pts.len());
+    let map = dagmap::maps_io::Av2Map::read_log_or_file(&log).expect("map");
+    let (graph, _) = map
+        .to_lane_graph(&dagmap::maps_io::Av2Options::default(), "av2")
+        .expect("graph");
+    // The grid around the sensor: 100 m x 100 m centred on the sweep's mean.
+    let n = pts.len() as f64;
+    let c = Point2::new(pts.x.iter().sum::<f64>() / n, pts.y.iter().sum::<f64>() / n);
+    let grid = BevGrid::new(Point2::new(c.x - 50.0, c.y + 50.0), 0.05, 2000, 2000).expect("grid");
+    let zmin = pts.z.iter().copied().fold(f64::INFINITY, f64::min);
+    let cfg = dagmap::cloud::RasterizeConfig {
+        z_floor_m: zmin - 1.0,
+        ..Default::default()
+    };
+    let mut r = dagmap::cloud::LowestReturnRaster::new(grid, cfg).expect("raster");
+    r.add(&pts.x, &pts.y, &pts.z, &pts.intensity);
+    let img = r.finish().expect("image");
+    // Distances to painted and to any boundary.
+    let mut painted = Raster::new(grid, false).expect("mask");
+    let mut any = Raster::new(grid, false).expect("mask");
+    for b in graph.to_boundaries() {
+        draw_polyline(&mut any, &b.polyline, true);
+        for (k, (p, q)) in b.polyline.segments().enumerate() {
+            if matches!(b.segment_marking(k), Marking::Solid | Marking::Dashed) {
+                if let Ok(seg) = dagmap::geom::Polyline::new(vec![p, q]) {
+                    draw_polyline(&mut painted, &seg, true);
+                }
+            }
+        }
+    }
+    let d_paint = distance_transform(&painted);
+    let d_any = distance_transform(&any);
+    let (mut near, mut road) = (Vec::new(), Vec::new());
+    for k in 0..grid.num_cells() {
+        if img.min_z.data()[k].is_nan() {
+            continue;
+        }
+        let i = img.intensity.data()[k];
+        if d_paint.data()[k] <= 3.0 {
+            near.push(i);
+        } else if d_paint.data()[k] > 10.0 && d_any.data()[k] <= 60.0 {
+            road.push(i);
+        }
+    }
+    let median = |v: &mut Vec<u16>| {
+        v.sort_unstable();
+        v[v.len() / 2]
+    };
+    assert!(
+        near.len() > 200 && road.len() > 5_000,
+        "{} near, {} road",
+        near.len(),
+        road.len()
+    );
+    let (mn, mr) = (median(&mut near), median(&mut road));
+    eprintln!(
+        "median intensity within 15 cm of painted boundaries {mn} ({} px), other road {mr} ({} px)",
+        near.len(),
+        road.len()
+    );
+    // Measured here: 16 against 10 (our "road" is every covered pixel within 3 m of a lane
+    // boundary and over 50 cm from paint, curbs and all, so it is brighter than asphalt alone).
+    assert!(2 * mn >= 3 * mr && mn >= 12, "paint {mn} vs road {mr}");
+}

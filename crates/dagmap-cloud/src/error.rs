@@ -28,6 +28,16 @@ pub enum CloudError {
         /// Points announced.
         expected: u64,
     },
+    /// A file is not what its format promises (missing columns, wrong types, corrupt Arrow data).
+    #[error("{path}: {what}: {reason}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What was being done.
+        what: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
     /// A point had a NaN or infinite coordinate.
     #[error("{path}: point {index} has a non-finite coordinate ({x}, {y}, {z})")]
     NonFinite {

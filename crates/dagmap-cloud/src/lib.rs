@@ -11,13 +11,18 @@
 //!   intensity) keys, one band of rows per thread, and [`BevImage`] (intensity, lowest
 //!   elevation and point count per pixel) with its normalisation to 8 bits.
 //!
-//! It does not know about lane graphs or networks. Argoverse 2 sweeps, trajectories, crops and
-//! tiles are planned here too (issue 4).
+//! - [`Av2Log`]: Argoverse 2 sensor logs, sweeps (Arrow IPC, LZ4) put into the city frame with
+//!   the interpolated ego pose.
+//!
+//! It does not know about lane graphs or networks. Generic trajectories, crops and tiles are
+//! planned here too (issue 4).
 
+mod av2;
 mod error;
 mod las_io;
 mod raster;
 
+pub use av2::{Av2Log, Av2Pose};
 pub use error::{CloudError, Result};
 pub use las_io::{LasSource, PointBatch, write_las};
 pub use raster::{BevImage, LowestReturnRaster, RasterizeConfig};

@@ -55,6 +55,13 @@ impl Overlay {
         })
     }
 
+    /// A canvas showing a grayscale raster (for example the BEV intensity image).
+    pub fn on_gray(image: &Raster<u8>) -> Self {
+        Self {
+            canvas: image.map(|&v| [v, v, v]),
+        }
+    }
+
     /// The canvas grid.
     pub fn grid(&self) -> &BevGrid {
         self.canvas.grid()

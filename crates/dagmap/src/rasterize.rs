@@ -1,14 +1,17 @@
 //! `dagmap rasterize`: a point cloud to the lowest-return BEV intensity image.
 
 use anyhow::{Context, Result, bail};
-use dagmap_cloud::{CloudError, LasSource, LowestReturnRaster, PointBatch, RasterizeConfig};
+use dagmap_cloud::{
+    Av2Log, CloudError, LasSource, LowestReturnRaster, PointBatch, RasterizeConfig,
+};
 use dagmap_geom::{BevGrid, Point2, RasterSidecar};
 use std::path::PathBuf;
 
 /// Flags of `dagmap rasterize`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
-    /// Point cloud: LAS or LAZ.
+    /// Point cloud: LAS or LAZ, or an Argoverse 2 sensor-log directory (all its sweeps, in the
+    /// city frame).
     pub input: PathBuf,
     /// Output PNG (8-bit intensity); a `.json` sidecar with the grid is written beside it.
     #[arg(short, long)]
@@ -31,6 +34,45 @@ pub struct Args {
     /// Points read per batch.
     #[arg(long, default_value_t = 1 << 20)]
     pub batch: usize,
+    /// Draw this lane map (any format `dagmap convert` reads) over the image into `--overlay-out`.
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+    /// Where the overlay PNG goes (default: the output name with `-overlay` added).
+    #[arg(long)]
+    pub overlay_out: Option<PathBuf>,
+}
+
+/// Where the points come from.
+enum Source {
+    Las(LasSource),
+    Av2 { log: Av2Log, next: usize },
+}
+
+impl Source {
+    fn open(path: &std::path::Path) -> Result<Self> {
+        if path.is_dir() {
+            Ok(Source::Av2 {
+                log: Av2Log::open(path)?,
+                next: 0,
+            })
+        } else {
+            Ok(Source::Las(LasSource::open(path)?))
+        }
+    }
+
+    fn next_batch(&mut self, max: usize, batch: &mut PointBatch) -> Result<bool> {
+        match self {
+            Source::Las(s) => Ok(s.next_batch(max, batch)?),
+            Source::Av2 { log, next } => {
+                if *next >= log.sweeps.len() {
+                    return Ok(false);
+                }
+                log.read_sweep(*next, batch)?;
+                *next += 1;
+                Ok(true)
+            }
+        }
+    }
 }
 
 /// Rasterize a cloud.
@@ -38,8 +80,44 @@ pub fn run(args: &Args) -> Result<()> {
     if !(0.0..=100.0).contains(&args.percentile) {
         bail!("--percentile must be within 0..=100");
     }
-    let mut src = LasSource::open(&args.input)?;
-    let total = src.total_points();
+    let mut src = Source::open(&args.input)?;
+    // Bounds: the LAS header's, or for a sensor log the bounds of its points (read once).
+    let (lo, hi, zmin, total, mut first) = match &mut src {
+        Source::Las(s) => {
+            let b = s.header().bounds();
+            (
+                Point2::new(b.min.x, b.min.y),
+                Point2::new(b.max.x, b.max.y),
+                b.min.z,
+                s.total_points(),
+                None,
+            )
+        }
+        Source::Av2 { log, .. } => {
+            let mut all = PointBatch::default();
+            let mut one = PointBatch::default();
+            for k in 0..log.sweeps.len() {
+                log.read_sweep(k, &mut one)?;
+                all.x.extend(&one.x);
+                all.y.extend(&one.y);
+                all.z.extend(&one.z);
+                all.intensity.extend(&one.intensity);
+            }
+            let fold =
+                |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().copied().fold(init, f);
+            let lo = Point2::new(
+                fold(&all.x, f64::min, f64::INFINITY),
+                fold(&all.y, f64::min, f64::INFINITY),
+            );
+            let hi = Point2::new(
+                fold(&all.x, f64::max, f64::NEG_INFINITY),
+                fold(&all.y, f64::max, f64::NEG_INFINITY),
+            );
+            let zmin = fold(&all.z, f64::min, f64::INFINITY);
+            let n = all.len() as u64;
+            (lo, hi, zmin, n, Some(all))
+        }
+    };
     if total == 0 {
         return Err(CloudError::Empty {
             path: args.input.clone(),
@@ -47,13 +125,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         .into());
     }
-    let b = src.header().bounds();
-    let grid = BevGrid::covering(
-        Point2::new(b.min.x, b.min.y),
-        Point2::new(b.max.x, b.max.y),
-        args.res,
-        0.0,
-    )?;
+    let grid = BevGrid::covering(lo, hi, args.res, 0.0)?;
     tracing::info!(
         points = total,
         width = grid.width,
@@ -62,7 +134,7 @@ pub fn run(args: &Args) -> Result<()> {
     );
     let config = RasterizeConfig {
         max_raster_bytes: args.max_raster_bytes,
-        z_floor_m: b.min.z - 1.0,
+        z_floor_m: zmin - 1.0,
         ..RasterizeConfig::default()
     };
     let mut raster = LowestReturnRaster::new(grid, config)?;
@@ -75,9 +147,16 @@ pub fn run(args: &Args) -> Result<()> {
     );
     let mut batch = PointBatch::default();
     let mut inside = 0usize;
-    while src.next_batch(args.batch, &mut batch)? {
-        inside += raster.add(&batch.x, &batch.y, &batch.z, &batch.intensity);
-        bar.set_position(src.points_read());
+    if let Some(all) = first.take() {
+        inside += raster.add(&all.x, &all.y, &all.z, &all.intensity);
+        bar.set_position(total);
+    } else {
+        let mut read = 0u64;
+        while src.next_batch(args.batch, &mut batch)? {
+            inside += raster.add(&batch.x, &batch.y, &batch.z, &batch.intensity);
+            read += batch.len() as u64;
+            bar.set_position(read);
+        }
     }
     bar.finish_and_clear();
     if inside == 0 {
@@ -116,6 +195,27 @@ pub fn run(args: &Args) -> Result<()> {
             .count
             .map(|&c| c.min(u32::from(u16::MAX)) as u16)
             .write_png(path)?;
+    }
+    if let Some(map) = &args.overlay {
+        let graph = crate::maps::load(map, None)?;
+        let out = args.overlay_out.clone().unwrap_or_else(|| {
+            let stem = args
+                .output
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("bev");
+            args.output.with_file_name(format!("{stem}-overlay.png"))
+        });
+        let mut o = crate::overlay::Overlay::on_gray(&u8img);
+        o.draw_graph(
+            &graph,
+            crate::overlay::GraphStyle {
+                colour: [40, 220, 90],
+                radius_px: 0.5,
+            },
+        );
+        o.write_png(&out)?;
+        println!("wrote {} (the map over the image)", out.display());
     }
     println!(
         "wrote {} ({} x {} px at {} m/px): {inside} of {total} points, {} pixels covered",
