@@ -528,10 +528,10 @@ fn argoverse2_paint_is_brighter_than_the_road_around_it() {
     for b in graph.to_boundaries() {
         draw_polyline(&mut any, &b.polyline, true);
         for (k, (p, q)) in b.polyline.segments().enumerate() {
-            if matches!(b.segment_marking(k), Marking::Solid | Marking::Dashed) {
-                if let Ok(seg) = dagmap::geom::Polyline::new(vec![p, q]) {
-                    draw_polyline(&mut painted, &seg, true);
-                }
+            if matches!(b.segment_marking(k), Marking::Solid | Marking::Dashed)
+                && let Ok(seg) = dagmap::geom::Polyline::new(vec![p, q])
+            {
+                draw_polyline(&mut painted, &seg, true);
             }
         }
     }
