@@ -287,6 +287,27 @@ fn lanelet2_round_trip(python: &str, input: &Path, extra: &[&str]) -> (String, s
     (said, report)
 }
 
+/// Lanelet2 reported no load or routing-graph errors and found every line string and lanelet
+/// our writer said it wrote.
+fn assert_loaded_cleanly(said: &str, r: &serde_json::Value) {
+    assert_eq!(r["load_errors"].as_array().map(Vec::len), Some(0), "{r}");
+    assert_eq!(
+        r["validity_errors"].as_array().map(Vec::len),
+        Some(0),
+        "{r}"
+    );
+    assert_eq!(
+        r["linestrings"].as_u64(),
+        Some(count_in(said, " line strings")),
+        "{said} {r}"
+    );
+    assert_eq!(
+        r["lanelets"].as_u64(),
+        Some(count_in(said, " lanelets")),
+        "{said} {r}"
+    );
+}
+
 fn count_in(said: &str, what: &str) -> u64 {
     // "wrote X: 156 line strings, 85 lanelets, 450 nodes; ..."
     said.split(what)
@@ -303,22 +324,7 @@ fn lanelet2_library_loads_our_a9_export() {
     };
     let a9 = fixture("commonroad/DEU_A9-3_1_T-1.xml");
     let (said, r) = lanelet2_round_trip(&python, &a9, &["--origin", "48.2,11.6"]);
-    assert_eq!(r["load_errors"].as_array().map(Vec::len), Some(0), "{r}");
-    assert_eq!(
-        r["validity_errors"].as_array().map(Vec::len),
-        Some(0),
-        "{r}"
-    );
-    assert_eq!(
-        r["linestrings"].as_u64(),
-        Some(count_in(&said, " line strings")),
-        "{said} {r}"
-    );
-    assert_eq!(
-        r["lanelets"].as_u64(),
-        Some(count_in(&said, " lanelets")),
-        "{said} {r}"
-    );
+    assert_loaded_cleanly(&said, &r);
     assert!(r["lanelets"].as_u64().is_some_and(|n| n >= 30), "{r}");
     // Successor topology through shared end points: at least a third of the lanelets continue
     // into another (the rest end at the map's edge, or are short pieces beside forks).
@@ -343,22 +349,7 @@ fn lanelet2_mapping_example_round_trips_through_our_writer() {
         return;
     }
     let (said, r) = lanelet2_round_trip(&python, &example, &[]);
-    assert_eq!(r["load_errors"].as_array().map(Vec::len), Some(0), "{r}");
-    assert_eq!(
-        r["validity_errors"].as_array().map(Vec::len),
-        Some(0),
-        "{r}"
-    );
-    assert_eq!(
-        r["linestrings"].as_u64(),
-        Some(count_in(&said, " line strings")),
-        "{said} {r}"
-    );
-    assert_eq!(
-        r["lanelets"].as_u64(),
-        Some(count_in(&said, " lanelets")),
-        "{said} {r}"
-    );
+    assert_loaded_cleanly(&said, &r);
     // The example map's origin is its first node: the writer places the frame there again.
     assert!(said.contains("lat 49.003456"), "{said}");
 }
