@@ -88,50 +88,43 @@ fn geojson_round_trip_keeps_ids_topology_and_marking() {
     assert_eq!(back.merges().count(), 1);
 }
 
+/// A builder with one boundary and vertices at `(k, 0)` in the given states.
+fn builder_with(states: &[VertexState]) -> (GraphBuilder, Vec<VertexId>) {
+    let mut b = GraphBuilder::new();
+    let bi = b.add_boundary(BoundaryMeta {
+        id: BoundaryId(0),
+        marking: Marking::Unknown,
+        parent: None,
+        merges_into: None,
+    });
+    let vs = states
+        .iter()
+        .enumerate()
+        .map(|(k, &s)| b.add_vertex(Vertex::new(Point2::new(k as f64, 0.0), 0.0, s), bi))
+        .collect();
+    (b, vs)
+}
+
 #[test]
 fn bad_input_gets_typed_errors() {
     let opts = AttachOptions::default();
     // A cycle: 0 -> 1 -> 0.
-    let mut b = GraphBuilder::new();
-    let bi = b.add_boundary(BoundaryMeta {
-        id: BoundaryId(0),
-        marking: Marking::Unknown,
-        parent: None,
-        merges_into: None,
-    });
-    let v0 = b.add_vertex(
-        Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Normal),
-        bi,
-    );
-    let v1 = b.add_vertex(
-        Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal),
-        bi,
-    );
-    b.add_edge(v0, v1);
-    b.add_edge(v1, v0);
+    let (mut b, v) = builder_with(&[VertexState::Normal, VertexState::Normal]);
+    b.add_edge(v[0], v[1]);
+    b.add_edge(v[1], v[0]);
     assert!(matches!(b.build(), Err(GraphError::Cycle { .. })));
     // A fork with one child.
-    let mut b = GraphBuilder::new();
-    let bi = b.add_boundary(BoundaryMeta {
-        id: BoundaryId(0),
-        marking: Marking::Unknown,
-        parent: None,
-        merges_into: None,
-    });
-    let v0 = b.add_vertex(
-        Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Fork),
-        bi,
-    );
-    let v1 = b.add_vertex(
-        Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal),
-        bi,
-    );
-    b.add_edge(v0, v1);
+    let (mut b, v) = builder_with(&[VertexState::Fork, VertexState::Normal]);
+    b.add_edge(v[0], v[1]);
     assert!(matches!(
         b.build(),
         Err(GraphError::StateChildren { children: 1, .. })
     ));
-    // An edge to nowhere, NaN positions.
+    // An edge to nowhere.
+    let (mut b, v) = builder_with(&[VertexState::Normal]);
+    b.add_edge(v[0], 5);
+    assert!(matches!(b.build(), Err(GraphError::MissingVertex { .. })));
+    // A NaN position.
     let mut b = GraphBuilder::new();
     let bi = b.add_boundary(BoundaryMeta {
         id: BoundaryId(0),
@@ -143,8 +136,15 @@ fn bad_input_gets_typed_errors() {
         Vertex::new(Point2::new(f64::NAN, 0.0), 0.0, VertexState::Normal),
         bi,
     );
-    b.add_edge(v0, 5);
-    assert!(matches!(b.build(), Err(GraphError::MissingVertex { .. })));
+    let v1 = b.add_vertex(
+        Vertex::new(Point2::new(1.0, 0.0), 0.0, VertexState::Normal),
+        bi,
+    );
+    b.add_edge(v0, v1);
+    assert!(matches!(
+        b.build(),
+        Err(GraphError::NonFiniteVertex { vertex: 0 })
+    ));
     // Fork far from its parent; parent missing; duplicate id; fork at the parent's end.
     let mut bs = fork_and_merge();
     bs[2].polyline = line(&[(60.0, -3.0), (100.0, -5.0)]);
