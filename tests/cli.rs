@@ -560,3 +560,87 @@ fn argoverse2_paint_is_brighter_than_the_road_around_it() {
     // boundary and over 50 cm from paint, curbs and all, so it is brighter than asphalt alone).
     assert!(2 * mn >= 3 * mr && mn >= 12, "paint {mn} vs road {mr}");
 }
+
+#[test]
+fn rasterize_moves_a_sensor_frame_cloud_with_its_trajectory() {
+    // The road of `synthetic_road` seen from a sensor at (1000, 2000, 50) turned by 30 degrees,
+    // moving 1 m per second along its own x; points are stored in the sensor frame.
+    let world = synthetic_road();
+    let n = world.len();
+    let yaw = 30f64.to_radians();
+    let (c, s) = (yaw.cos(), yaw.sin());
+    let speed = 1.0;
+    let duration = 10.0;
+    let mut sensor = world.clone();
+    let mut times = Vec::with_capacity(n);
+    for k in 0..n {
+        let t = duration * k as f64 / n as f64;
+        times.push(t);
+        // Sensor origin at time t, in the world.
+        let (ox, oy) = (1000.0 + speed * t * c, 2000.0 + speed * t * s);
+        let (dx, dy) = (world.x[k] - ox, world.y[k] - oy);
+        sensor.x[k] = c * dx + s * dy;
+        sensor.y[k] = -s * dx + c * dy;
+        sensor.z[k] = world.z[k] - 50.0;
+    }
+    sensor.gps_time = Some(times);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let las = dir.path().join("sensor.las");
+    dagmap::cloud::write_las(&las, &sensor).expect("write");
+    let (qw, qz) = ((yaw / 2.0).cos(), (yaw / 2.0).sin());
+    let csv = dir.path().join("traj.csv");
+    let mut csv_text = String::from("t,x,y,z,qw,qx,qy,qz\n");
+    for k in 0..=10 {
+        let t = k as f64 * duration / 10.0 + if k == 10 { 1.0 } else { 0.0 };
+        csv_text += &format!(
+            "{t},{},{},50,{qw},0,0,{qz}\n",
+            1000.0 + speed * t * c,
+            2000.0 + speed * t * s
+        );
+    }
+    std::fs::write(&csv, csv_text).expect("write csv");
+    let raw = dir.path().join("raw.png");
+    let out = dagmap(&[
+        "rasterize",
+        las.to_str().expect("utf-8"),
+        "-o",
+        dir.path().join("bev.png").to_str().expect("utf-8"),
+        "--raw16",
+        raw.to_str().expect("utf-8"),
+        "--trajectory",
+        csv.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let side = dagmap::geom::RasterSidecar::read_for(&dir.path().join("bev.png")).expect("sidecar");
+    let raw = dagmap::geom::Raster::<u16>::read_png(&raw, side.grid).expect("raw");
+    let at = |x: f64, y: f64| {
+        let p = side
+            .grid
+            .pixel_from_world(dagmap::geom::Point2::new(1000.0 + x, 2000.0 + y));
+        raw[(p.x as usize, p.y as usize)]
+    };
+    // Back in the world frame: the paint line at y = 4 m, asphalt beside it.
+    assert_eq!(at(3.0, 4.0), 120);
+    assert_eq!(at(12.0, 4.0), 120);
+    assert_eq!(at(12.0, 6.0), 7);
+    // A trajectory that does not cover the points' times is refused, naming the point.
+    std::fs::write(
+        &csv,
+        format!("0,1000,2000,50,{qw},0,0,{qz}\n1,1001,2000,50,{qw},0,0,{qz}\n"),
+    )
+    .expect("write");
+    let out = dagmap(&[
+        "rasterize",
+        las.to_str().expect("utf-8"),
+        "-o",
+        dir.path().join("x.png").to_str().expect("utf-8"),
+        "--trajectory",
+        csv.to_str().expect("utf-8"),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("outside the trajectory"),
+        "{}",
+        text(&out.stderr)
+    );
+}

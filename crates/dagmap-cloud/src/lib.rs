@@ -14,15 +14,19 @@
 //! - [`Av2Log`]: Argoverse 2 sensor logs, sweeps (Arrow IPC, LZ4) put into the city frame with
 //!   the interpolated ego pose.
 //!
-//! It does not know about lane graphs or networks. Generic trajectories, crops and tiles are
-//! planned here too (issue 4).
+//! - [`Trajectory`]: a CSV trajectory (`t,x,y,z,qw,qx,qy,qz`) with slerp interpolation, for
+//!   clouds recorded in the sensor frame.
+//!
+//! It does not know about lane graphs or networks. Crops and tiles are planned here too (issue 4).
 
 mod av2;
 mod error;
 mod las_io;
 mod raster;
+mod trajectory;
 
 pub use av2::{Av2Log, Av2Pose};
 pub use error::{CloudError, Result};
 pub use las_io::{LasSource, PointBatch, write_las};
 pub use raster::{BevImage, LowestReturnRaster, RasterizeConfig};
+pub use trajectory::{TimedPose, Trajectory};

@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use dagmap_cloud::{
-    Av2Log, CloudError, LasSource, LowestReturnRaster, PointBatch, RasterizeConfig,
+    Av2Log, CloudError, LasSource, LowestReturnRaster, PointBatch, RasterizeConfig, Trajectory,
 };
 use dagmap_geom::{BevGrid, Point2, RasterSidecar};
 use std::path::PathBuf;
@@ -34,6 +34,10 @@ pub struct Args {
     /// Points read per batch.
     #[arg(long, default_value_t = 1 << 20)]
     pub batch: usize,
+    /// For a LAS/LAZ cloud recorded in the sensor frame: a CSV trajectory (`t,x,y,z,qw,qx,qy,qz`,
+    /// time in the cloud's GPS time) that moves each point into the world at its time.
+    #[arg(long)]
+    pub trajectory: Option<PathBuf>,
     /// Draw this lane map (any format `dagmap convert` reads) over the image into `--overlay-out`.
     #[arg(long)]
     pub overlay: Option<PathBuf>,
@@ -81,9 +85,16 @@ pub fn run(args: &Args) -> Result<()> {
         bail!("--percentile must be within 0..=100");
     }
     let mut src = Source::open(&args.input)?;
+    let trajectory = match &args.trajectory {
+        Some(t) if matches!(src, Source::Las(_)) => Some(Trajectory::read_csv(t)?),
+        Some(_) => {
+            bail!("--trajectory applies to LAS/LAZ clouds; Argoverse 2 logs carry their own poses")
+        }
+        None => None,
+    };
     // Bounds: the LAS header's, or for a sensor log the bounds of its points (read once).
     let (lo, hi, zmin, total, mut first) = match &mut src {
-        Source::Las(s) => {
+        Source::Las(s) if trajectory.is_none() => {
             let b = s.header().bounds();
             (
                 Point2::new(b.min.x, b.min.y),
@@ -92,6 +103,27 @@ pub fn run(args: &Args) -> Result<()> {
                 s.total_points(),
                 None,
             )
+        }
+        Source::Las(_) => {
+            // Sensor-frame cloud: a first pass through the trajectory finds the world bounds.
+            let traj = trajectory.as_ref().expect("checked above");
+            let mut pass = LasSource::open(&args.input)?;
+            let (mut lo, mut hi, mut zmin) = (
+                Point2::new(f64::INFINITY, f64::INFINITY),
+                Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+                f64::INFINITY,
+            );
+            let mut one = PointBatch::default();
+            while pass.next_batch(args.batch, &mut one)? {
+                let first = pass.points_read() - one.len() as u64;
+                traj.apply(&mut one, &args.input, first)?;
+                for k in 0..one.len() {
+                    lo = Point2::new(lo.x.min(one.x[k]), lo.y.min(one.y[k]));
+                    hi = Point2::new(hi.x.max(one.x[k]), hi.y.max(one.y[k]));
+                    zmin = zmin.min(one.z[k]);
+                }
+            }
+            (lo, hi, zmin, pass.total_points(), None)
         }
         Source::Av2 { log, .. } => {
             let mut all = PointBatch::default();
@@ -153,6 +185,9 @@ pub fn run(args: &Args) -> Result<()> {
     } else {
         let mut read = 0u64;
         while src.next_batch(args.batch, &mut batch)? {
+            if let Some(t) = &trajectory {
+                t.apply(&mut batch, &args.input, read)?;
+            }
             inside += raster.add(&batch.x, &batch.y, &batch.z, &batch.intensity);
             read += batch.len() as u64;
             bar.set_position(read);
