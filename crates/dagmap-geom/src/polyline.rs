@@ -10,6 +10,9 @@ use serde::{Deserialize, Serialize};
 #[serde(try_from = "Vec<[f64; 2]>", into = "Vec<[f64; 2]>")]
 pub struct Polyline {
     points: Vec<Point2>,
+    /// Arc length at each vertex, computed once at construction (the polyline is immutable), so
+    /// `point_at` and `tangent_at` are `O(log n)`.
+    cum: Vec<f64>,
 }
 
 /// The point of a polyline nearest to a query point.
@@ -60,7 +63,7 @@ impl Polyline {
         if clean.len() < 2 {
             return Err(GeomError::TooFewPoints { count: clean.len() });
         }
-        Ok(Self { points: clean })
+        Ok(Self::from_clean(clean))
     }
 
     /// Build from `(x, y)` pairs.
@@ -100,19 +103,29 @@ impl Polyline {
 
     /// Total length.
     pub fn length(&self) -> f64 {
-        self.segments().map(|(a, b)| (b - a).norm()).sum()
+        self.cum[self.cum.len() - 1]
     }
 
     /// Arc length at each vertex: `[0, |p1 - p0|, ...]`, the last entry is [`Polyline::length`].
     pub fn cumulative_lengths(&self) -> Vec<f64> {
+        self.cum.clone()
+    }
+
+    /// The same as [`Polyline::cumulative_lengths`], borrowed.
+    pub fn arc_lengths(&self) -> &[f64] {
+        &self.cum
+    }
+
+    /// Wrap points already free of non-finite values and consecutive duplicates.
+    fn from_clean(points: Vec<Point2>) -> Self {
+        let mut cum = Vec::with_capacity(points.len());
         let mut acc = 0.0;
-        let mut out = Vec::with_capacity(self.points.len());
-        out.push(0.0);
-        for (a, b) in self.segments() {
-            acc += (b - a).norm();
-            out.push(acc);
+        cum.push(0.0);
+        for w in points.windows(2) {
+            acc += (w[1] - w[0]).norm();
+            cum.push(acc);
         }
-        out
+        Self { points, cum }
     }
 
     /// Locate arc length `s` (clamped to `[0, length]`): segment index and parameter in it.
@@ -133,16 +146,16 @@ impl Polyline {
 
     /// The point at arc length `s`, clamped to the ends.
     pub fn point_at(&self, s: f64) -> Point2 {
-        let cum = self.cumulative_lengths();
-        let (seg, t) = self.locate(s, &cum);
+        let cum = &self.cum;
+        let (seg, t) = self.locate(s, cum);
         let (a, b) = (self.points[seg], self.points[seg + 1]);
         a + (b - a) * t
     }
 
     /// The unit tangent at arc length `s` (that of the segment holding `s`).
     pub fn tangent_at(&self, s: f64) -> Vector2 {
-        let cum = self.cumulative_lengths();
-        let (seg, _) = self.locate(s, &cum);
+        let cum = &self.cum;
+        let (seg, _) = self.locate(s, cum);
         (self.points[seg + 1] - self.points[seg]).normalize()
     }
 
@@ -167,7 +180,7 @@ impl Polyline {
     /// The last gap is in `(0, spacing]`; corners between samples are cut.
     pub fn resample(&self, spacing: f64) -> Result<Self> {
         let spacing = positive("spacing", spacing)?;
-        let cum = self.cumulative_lengths();
+        let cum = &self.cum;
         let total = cum[cum.len() - 1];
         let n = (total / spacing).ceil() as usize;
         let mut out = Vec::with_capacity(n + 1);
@@ -198,7 +211,7 @@ impl Polyline {
             }
         }
         out.push(self.end());
-        Ok(Self { points: out })
+        Ok(Self::from_clean(out))
     }
 
     /// The nearest point on the polyline to `p`, with its distance and arc position.
@@ -228,7 +241,7 @@ impl Polyline {
 
     /// The piece between arc lengths `s0 < s1` (clamped), or `None` if it is empty.
     pub fn slice(&self, s0: f64, s1: f64) -> Option<Self> {
-        let cum = self.cumulative_lengths();
+        let cum = &self.cum;
         let total = cum[cum.len() - 1];
         let (s0, s1) = (s0.clamp(0.0, total), s1.clamp(0.0, total));
         if s1 <= s0 {
@@ -248,7 +261,7 @@ impl Polyline {
     pub fn reversed(&self) -> Self {
         let mut points = self.points.clone();
         points.reverse();
-        Self { points }
+        Self::from_clean(points)
     }
 
     /// Axis-aligned bounding box as `(min, max)`.
@@ -296,7 +309,7 @@ impl Polyline {
             .zip(keep)
             .filter_map(|(p, k)| k.then_some(*p))
             .collect();
-        Ok(Self { points })
+        Ok(Self::from_clean(points))
     }
 
     /// Apply a point transform (for example `world_from_pixel`) to every vertex.

@@ -130,6 +130,8 @@ struct Coverage {
     grid: BevGrid,
     /// cell -> (trace, step at which it was first covered)
     owner: HashMap<(i64, i64), (usize, usize)>,
+    /// Cells first marked by the trace in progress, to hand over when it ends.
+    fresh: Vec<(i64, i64)>,
 }
 
 impl Coverage {
@@ -155,7 +157,10 @@ impl Coverage {
         let n = (((b - a).norm() / (self.cell_m * 0.5)).ceil() as usize).max(1);
         for k in 0..=n {
             let cell = self.cell(a + (b - a) * (k as f64 / n as f64));
-            self.owner.entry(cell).or_insert((trace, step));
+            if let std::collections::hash_map::Entry::Vacant(e) = self.owner.entry(cell) {
+                e.insert((trace, step));
+                self.fresh.push(cell);
+            }
         }
     }
 }
@@ -197,6 +202,7 @@ pub fn decode<P: VertexPredictor>(
         cell_m: config.coverage_cell_px * grid.metres_per_pixel,
         grid: *grid,
         owner: HashMap::new(),
+        fresh: Vec::new(),
     };
     let mut stats = DecodeStats::default();
     let mut builder = GraphBuilder::new();
@@ -324,9 +330,10 @@ pub fn decode<P: VertexPredictor>(
         // A root trace needs its start and one vertex; a branch one vertex after its fork.
         let too_short = own.is_empty();
         // Hand the scratch marks to the committed trace (or forget them).
-        for o in coverage.owner.values_mut() {
-            if o.0 == scratch {
-                o.0 = if too_short { FORGOTTEN } else { trace };
+        let owner = if too_short { FORGOTTEN } else { trace };
+        for cell in std::mem::take(&mut coverage.fresh) {
+            if let Some(o) = coverage.owner.get_mut(&cell) {
+                o.0 = owner;
             }
         }
         if too_short {
