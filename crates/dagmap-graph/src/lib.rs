@@ -20,6 +20,7 @@
 //! [`dagmap_geom::BevGrid`] that bounds decoding.
 
 mod boundary;
+mod clip;
 mod decoder;
 mod error;
 mod follow;
@@ -27,6 +28,7 @@ mod geojson_io;
 mod graph;
 
 pub use boundary::{AttachOptions, LaneBoundary, VisibilityOptions, infer_topology};
+pub use clip::{MIN_CLIPPED_LENGTH_PX, clip_boundaries_to_grid};
 pub use decoder::{
     DecodeStats, Decoded, DecoderConfig, Prediction, Step, TraceEnd, TraceStart, VertexPredictor,
     decode,
