@@ -423,6 +423,44 @@ fn rasterize_a_laz_cloud_keeps_paint_and_drops_the_car() {
 }
 
 #[test]
+fn rasterize_ground_band_drops_an_echo_below_the_road() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut road = synthetic_road();
+    // A bright multipath echo 2 m below the asphalt at (12, 2) m.
+    road.x.push(1012.0);
+    road.y.push(2002.0);
+    road.z.push(48.0);
+    road.intensity.push(240);
+    road.return_number.push(2);
+    road.classification.push(7);
+    let las = dir.path().join("road.las");
+    dagmap::cloud::write_las(&las, &road).expect("write las");
+    let value_at = |flags: &[&str]| {
+        let png = dir.path().join("bev.png");
+        let raw = dir.path().join("raw16.png");
+        let mut all = vec![
+            "rasterize",
+            las.to_str().expect("utf-8"),
+            "-o",
+            png.to_str().expect("utf-8"),
+            "--raw16",
+            raw.to_str().expect("utf-8"),
+        ];
+        all.extend_from_slice(flags);
+        let out = dagmap(&all);
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let side = dagmap::geom::RasterSidecar::read_for(&png).expect("sidecar");
+        let raw = dagmap::geom::Raster::<u16>::read_png(&raw, side.grid).expect("raw png");
+        let p = side
+            .grid
+            .pixel_from_world(dagmap::geom::Point2::new(1012.0, 2002.0));
+        raw[(p.x as usize, p.y as usize)]
+    };
+    assert_eq!(value_at(&[]), 240, "the plain rule keeps the echo");
+    assert_eq!(value_at(&["--ground-band", "0.3"]), 7, "the band drops it");
+}
+
+#[test]
 fn rasterize_refuses_truncated_and_empty_clouds_and_writes_nothing() {
     let dir = tempfile::tempdir().expect("tempdir");
     let las = dir.path().join("road.las");

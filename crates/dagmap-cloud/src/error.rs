@@ -66,6 +66,12 @@ pub enum CloudError {
         /// The file.
         path: PathBuf,
     },
+    /// A setting is out of range or inconsistent.
+    #[error("invalid configuration: {reason}")]
+    Config {
+        /// What is wrong.
+        reason: String,
+    },
     /// A raster or grid problem (too large, bad resolution, PNG writing).
     #[error(transparent)]
     Geom(#[from] dagmap_geom::GeomError),

@@ -17,16 +17,22 @@
 //! - [`Trajectory`]: a CSV trajectory (`t,x,y,z,qw,qx,qy,qz`) with slerp interpolation, for
 //!   clouds recorded in the sensor frame.
 //!
-//! It does not know about lane graphs or networks. Crops and tiles are planned here too (issue 4).
+//! - [`GroundModel`] and [`GroundBand`]: a local ground estimate from a first pass and the band
+//!   around it that returns must fall in (drops returns below the road).
+//!
+//! It does not know about lane graphs or networks. Crops and tiles of grids live in
+//! `dagmap-geom` (`crops_along`, `tiles`), clipping lane graphs into them in `dagmap-graph`.
 
 mod av2;
 mod error;
+mod ground;
 mod las_io;
 mod raster;
 mod trajectory;
 
 pub use av2::{Av2Log, Av2Pose};
 pub use error::{CloudError, Result};
+pub use ground::{GroundBand, GroundModel};
 pub use las_io::{LasSource, PointBatch, write_las};
 pub use raster::{BevImage, LowestReturnRaster, RasterizeConfig};
 pub use trajectory::{TimedPose, Trajectory};

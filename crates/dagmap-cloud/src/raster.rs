@@ -1,6 +1,7 @@
 //! The lowest-return BEV raster (DAGMapper, section "Dataset").
 
 use crate::error::{CloudError, Result};
+use crate::{GroundBand, GroundModel};
 use dagmap_geom::{BevGrid, DEFAULT_MAX_RASTER_BYTES, GeomError, Point2, Raster};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -41,6 +42,7 @@ pub struct LowestReturnRaster {
     config: RasterizeConfig,
     keys: Vec<u64>,
     counts: Vec<u32>,
+    ground: Option<(GroundModel, GroundBand)>,
 }
 
 /// What [`LowestReturnRaster::finish`] returns.
@@ -85,7 +87,20 @@ impl LowestReturnRaster {
             config,
             keys,
             counts,
+            ground: None,
         })
+    }
+
+    /// From now on keep only returns within `band` of the ground `model` (estimated on this
+    /// raster's grid, usually from a first pass with [`GroundModel::from_image`]).
+    pub fn set_ground(&mut self, model: GroundModel, band: GroundBand) -> Result<()> {
+        if model.fine != self.grid {
+            return Err(CloudError::Config {
+                reason: "the ground model was estimated on another grid".into(),
+            });
+        }
+        self.ground = Some((model, band));
+        Ok(())
     }
 
     /// The grid.
@@ -105,6 +120,7 @@ impl LowestReturnRaster {
         let threads = rayon::current_num_threads().clamp(1, h);
         let band = h.div_ceil(threads);
         let (grid, config) = (self.grid, self.config);
+        let ground = self.ground.as_ref();
         let count = config.count_points;
         // One job per band of rows: (first row, its keys, its counts when counting).
         type Job<'a> = (usize, &'a mut [u64], Option<&'a mut [u32]>);
@@ -117,7 +133,7 @@ impl LowestReturnRaster {
             .collect();
         jobs.into_par_iter()
             .map(|(r0, keys, counts)| {
-                band_add(&grid, &config, r0, keys, counts, x, y, z, intensity)
+                band_add(&grid, &config, ground, r0, keys, counts, x, y, z, intensity)
             })
             .sum()
     }
@@ -159,6 +175,7 @@ impl LowestReturnRaster {
 fn band_add(
     grid: &BevGrid,
     config: &RasterizeConfig,
+    ground: Option<&(GroundModel, GroundBand)>,
     r0: usize,
     keys: &mut [u64],
     mut counts: Option<&mut [u32]>,
@@ -187,6 +204,12 @@ fn band_add(
         };
         if !(u >= 0.0 && u < wf && v >= v0 && v < v1) {
             continue;
+        }
+        if let Some((model, band)) = ground {
+            let g = f64::from(model.at_pixel(u as usize, v as usize));
+            if z[k] < g - band.below_m || z[k] > g + band.above_m {
+                continue;
+            }
         }
         let cell = (v as usize - r0) * w + u as usize;
         let zq = ((z[k] - config.z_floor_m) * 1000.0).clamp(0.0, u32::MAX as f64) as u64;

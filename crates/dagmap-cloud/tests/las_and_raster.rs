@@ -200,3 +200,88 @@ fn huge_grids_are_refused() {
         .expect("too large");
     assert!(e.to_string().contains("exceeds the limit"), "{e}");
 }
+
+#[test]
+fn ground_band_drops_returns_below_the_road() {
+    // A 40 m x 20 m road on a 1 % grade, one return per 5 cm pixel, intensity 7; every 50th
+    // pixel also has a bright echo 1.5 m below the surface (multipath), which the plain
+    // lowest-return rule picks.
+    let grid = BevGrid::new(Point2::new(0.0, 20.0), 0.05, 800, 400).expect("grid");
+    let mut b = PointBatch::default();
+    let mut outliers = 0;
+    for r in 0..400 {
+        for c in 0..800 {
+            let p = grid.world_from_pixel_centre(c, r);
+            let ground = 10.0 + 0.01 * p.x;
+            b.x.push(p.x);
+            b.y.push(p.y);
+            b.z.push(ground + 0.01 * ((r * 7 + c) % 5) as f64);
+            b.intensity.push(7);
+            if (r * 800 + c) % 50 == 0 {
+                b.x.push(p.x);
+                b.y.push(p.y);
+                b.z.push(ground - 1.5);
+                b.intensity.push(200);
+                outliers += 1;
+            }
+        }
+    }
+    let config = RasterizeConfig::default();
+    let mut first = LowestReturnRaster::new(grid, config).expect("raster");
+    first.add(&b.x, &b.y, &b.z, &b.intensity);
+    let plain = first.finish().expect("finish");
+    let bright = plain.intensity.data().iter().filter(|&&i| i == 200).count();
+    assert_eq!(bright, outliers);
+
+    let band = GroundBand::default();
+    let model = GroundModel::from_image(&plain, &band).expect("ground");
+    for x in [1.0, 20.0, 39.0] {
+        let g = model.at_world(Point2::new(x, 10.0)).expect("on grid");
+        assert!(
+            (f64::from(g) - (10.0 + 0.01 * x)).abs() < 0.03,
+            "x {x}: {g}"
+        );
+    }
+    let mut second = LowestReturnRaster::new(grid, config).expect("raster");
+    second.set_ground(model, band).expect("same grid");
+    let kept = second.add(&b.x, &b.y, &b.z, &b.intensity);
+    assert_eq!(kept, 800 * 400);
+    let banded = second.finish().expect("finish");
+    assert!(banded.intensity.data().iter().all(|&i| i == 7));
+
+    // A model of another grid, and bad bands, are refused.
+    let other = BevGrid::new(Point2::new(0.0, 20.0), 0.05, 10, 10).expect("grid");
+    let mut r = LowestReturnRaster::new(other, config).expect("raster");
+    let model = GroundModel::from_image(&plain, &band).expect("ground");
+    assert!(matches!(
+        r.set_ground(model, band),
+        Err(CloudError::Config { .. })
+    ));
+    let bad = GroundBand {
+        cell_m: 0.0,
+        ..band
+    };
+    assert!(GroundModel::from_image(&plain, &bad).is_err());
+}
+
+#[test]
+fn nan_coordinates_from_a_corrupt_header_are_a_typed_error() {
+    // LAS stores scaled integers, so a NaN can only come from the header: a NaN scale factor
+    // (x scale at byte 131 of the public header block).
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("nan.las");
+    write_las(&path, &batch(100, true)).expect("write");
+    let mut bytes = std::fs::read(&path).expect("read");
+    bytes[131..139].copy_from_slice(&f64::NAN.to_le_bytes());
+    std::fs::write(&path, &bytes).expect("write");
+    let result = LasSource::open(&path).and_then(|mut s| {
+        let mut b = PointBatch::default();
+        while s.next_batch(1000, &mut b)? {}
+        Ok(())
+    });
+    match result {
+        Err(CloudError::NonFinite { index, .. }) => assert_eq!(index, 0),
+        Err(e @ CloudError::Las { .. }) => panic!("las refused it first: {e}"),
+        other => panic!("expected a typed error, got {other:?}"),
+    }
+}

@@ -2,7 +2,8 @@
 
 use anyhow::{Context, Result, bail};
 use dagmap_cloud::{
-    Av2Log, CloudError, LasSource, LowestReturnRaster, PointBatch, RasterizeConfig, Trajectory,
+    Av2Log, CloudError, GroundBand, GroundModel, LasSource, LowestReturnRaster, PointBatch,
+    RasterizeConfig, Trajectory,
 };
 use dagmap_geom::{BevGrid, Point2, RasterSidecar};
 use std::path::PathBuf;
@@ -38,6 +39,10 @@ pub struct Args {
     /// time in the cloud's GPS time) that moves each point into the world at its time.
     #[arg(long)]
     pub trajectory: Option<PathBuf>,
+    /// Keep only returns within this many metres of a local ground estimate (median lowest
+    /// elevation per 2 m cell, from a first pass over the cloud): drops echoes below the road.
+    #[arg(long)]
+    pub ground_band: Option<f64>,
     /// Draw this lane map (any format `dagmap convert` reads) over the image into `--overlay-out`.
     #[arg(long)]
     pub overlay: Option<PathBuf>,
@@ -93,7 +98,7 @@ pub fn run(args: &Args) -> Result<()> {
         None => None,
     };
     // Bounds: the LAS header's, or for a sensor log the bounds of its points (read once).
-    let (lo, hi, zmin, total, mut first) = match &mut src {
+    let (lo, hi, zmin, total, first) = match &mut src {
         Source::Las(s) if trajectory.is_none() => {
             let b = s.header().bounds();
             (
@@ -169,37 +174,54 @@ pub fn run(args: &Args) -> Result<()> {
         z_floor_m: zmin - 1.0,
         ..RasterizeConfig::default()
     };
-    let mut raster = LowestReturnRaster::new(grid, config)?;
-    let bar = indicatif::ProgressBar::new(total);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} {bar:40} {pos}/{len} points ({per_sec}, {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let mut batch = PointBatch::default();
-    let mut inside = 0usize;
-    if let Some(all) = first.take() {
-        inside += raster.add(&all.x, &all.y, &all.z, &all.intensity);
-        bar.set_position(total);
-    } else {
-        let mut read = 0u64;
-        while src.next_batch(args.batch, &mut batch)? {
-            if let Some(t) = &trajectory {
-                t.apply(&mut batch, &args.input, read)?;
+    let feed = |raster: &mut LowestReturnRaster, label: &str| -> Result<usize> {
+        let bar = indicatif::ProgressBar::new(total);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(&format!(
+                "{{spinner}} {label} {{bar:40}} {{pos}}/{{len}} points ({{per_sec}}, {{eta}})"
+            ))
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        let mut inside = 0usize;
+        if let Some(all) = &first {
+            inside += raster.add(&all.x, &all.y, &all.z, &all.intensity);
+            bar.set_position(total);
+        } else {
+            let mut src = Source::open(&args.input)?;
+            let mut batch = PointBatch::default();
+            let mut read = 0u64;
+            while src.next_batch(args.batch, &mut batch)? {
+                if let Some(t) = &trajectory {
+                    t.apply(&mut batch, &args.input, read)?;
+                }
+                inside += raster.add(&batch.x, &batch.y, &batch.z, &batch.intensity);
+                read += batch.len() as u64;
+                bar.set_position(read);
             }
-            inside += raster.add(&batch.x, &batch.y, &batch.z, &batch.intensity);
-            read += batch.len() as u64;
-            bar.set_position(read);
         }
-    }
-    bar.finish_and_clear();
-    if inside == 0 {
-        return Err(CloudError::Empty {
-            path: args.input.clone(),
-            reason: "no point falls inside its own bounds".into(),
+        bar.finish_and_clear();
+        if inside == 0 {
+            return Err(CloudError::Empty {
+                path: args.input.clone(),
+                reason: "no point falls inside its own bounds".into(),
+            }
+            .into());
         }
-        .into());
+        Ok(inside)
+    };
+    drop(src);
+    let mut raster = LowestReturnRaster::new(grid, config)?;
+    let mut inside = feed(&mut raster, "lowest return")?;
+    if let Some(width) = args.ground_band {
+        let band = GroundBand {
+            below_m: width,
+            above_m: width,
+            ..GroundBand::default()
+        };
+        let model = GroundModel::from_image(&raster.finish()?, &band)?;
+        raster = LowestReturnRaster::new(grid, config)?;
+        raster.set_ground(model, band)?;
+        inside = feed(&mut raster, "within the ground band")?;
     }
     let image = raster.finish()?;
     if image.intensity.data().iter().all(|&i| i == 0) {
