@@ -32,6 +32,47 @@ fn scan_ordered() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<u16>) {
     (x, y, z, i)
 }
 
+/// Points in a spinning multi-beam sensor's firing order: at each of 1800 azimuth steps (0.2
+/// deg) the 64 beams fire together (elevations -25 to +2 deg, mounted 2 m high, so each beam
+/// meets flat ground at its own range; beams missing the ground or the 60 m wide grid return
+/// nothing), 10 sweeps a second at 25 m/s. Consecutive points of one beam are neighbours on the
+/// ground: this is the order a real mapping run's points come in.
+fn multibeam_ordered() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<u16>) {
+    let (mut x, mut y, mut z, mut i) = (
+        Vec::with_capacity(N),
+        Vec::with_capacity(N),
+        Vec::with_capacity(N),
+        Vec::with_capacity(N),
+    );
+    let ranges: Vec<f64> = (0..64)
+        .map(|b| (-25.0 + 27.0 * b as f64 / 63.0_f64).to_radians())
+        .filter(|e| *e < -0.01)
+        .map(|e| 2.0 / (-e).tan())
+        .collect();
+    let mut k = 0usize;
+    'outer: for sweep in 0.. {
+        for step in 0..1800 {
+            let a = step as f64 * 0.2_f64.to_radians();
+            let car = 5.0 + (sweep as f64 + step as f64 / 1800.0) * 2.5;
+            for &r in &ranges {
+                let (px, py) = (car + r * a.cos(), 30.0 + r * a.sin());
+                if !(0.0..399.99).contains(&px) || !(0.0..59.99).contains(&py) {
+                    continue;
+                }
+                x.push(px);
+                y.push(py);
+                z.push(0.01 * ((k * 31) % 17) as f64);
+                i.push((k % 256) as u16);
+                k += 1;
+                if k == N {
+                    break 'outer;
+                }
+            }
+        }
+    }
+    (x, y, z, i)
+}
+
 /// A cheap deterministic shuffle of the same points (random order: cache-hostile).
 fn shuffled(
     v: &(Vec<f64>, Vec<f64>, Vec<f64>, Vec<u16>),
@@ -51,10 +92,12 @@ fn benches(c: &mut Criterion) {
     let grid = BevGrid::new(Point2::new(0.0, 30.0), 0.05, 8000, 1200).expect("grid");
     let scan = scan_ordered();
     let random = shuffled(&scan);
+    let beams = multibeam_ordered();
     let mut g = c.benchmark_group("rasterize_10M_into_8000x1200");
     g.sample_size(10);
     g.throughput(Throughput::Elements(N as u64));
     for (name, pts, count) in [
+        ("multibeam_ordered", &beams, true),
         ("scan_ordered", &scan, true),
         ("scan_ordered_no_counts", &scan, false),
         ("random_order", &random, true),

@@ -2,7 +2,7 @@
 
 use crate::error::{CloudError, Result};
 use crate::{GroundBand, GroundModel};
-use dagmap_geom::{BevGrid, DEFAULT_MAX_RASTER_BYTES, GeomError, Point2, Raster};
+use dagmap_geom::{BevGrid, DEFAULT_MAX_RASTER_BYTES, GeomError, Raster};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -43,6 +43,10 @@ pub struct LowestReturnRaster {
     keys: Vec<u64>,
     counts: Vec<u32>,
     ground: Option<(GroundModel, GroundBand)>,
+    /// Scratch of [`LowestReturnRaster::add`]: cell index per point of a chunk.
+    cells: Vec<u32>,
+    /// Scratch: complemented key per point of a chunk.
+    stored: Vec<u64>,
 }
 
 /// What [`LowestReturnRaster::finish`] returns.
@@ -61,9 +65,11 @@ impl LowestReturnRaster {
     pub fn new(grid: BevGrid, config: RasterizeConfig) -> Result<Self> {
         let cells = grid.num_cells();
         let per_cell = 8 + if config.count_points { 4 } else { 0 };
-        if cells
-            .checked_mul(per_cell)
-            .is_none_or(|b| b > config.max_raster_bytes)
+        // Cells are indexed by u32 in `add`.
+        if cells >= OUTSIDE as usize
+            || cells
+                .checked_mul(per_cell)
+                .is_none_or(|b| b > config.max_raster_bytes)
         {
             return Err(CloudError::Geom(GeomError::TooLarge {
                 width: grid.width,
@@ -88,6 +94,8 @@ impl LowestReturnRaster {
             keys,
             counts,
             ground: None,
+            cells: Vec::new(),
+            stored: Vec::new(),
         })
     }
 
@@ -110,53 +118,94 @@ impl LowestReturnRaster {
 
     /// Add points (world frame, metres); points outside the grid are skipped. Returns how many
     /// fell inside. Uses every thread of the current rayon pool.
+    ///
+    /// Points go through in chunks of [`CHUNK`] in two phases: first every thread turns its
+    /// share of the chunk into (cell, key) pairs (a branch-light loop over the columns), then
+    /// every thread applies the pairs that fall in its own band of rows. Splitting the pixel
+    /// arithmetic from the scattered memory access is about 1.6x faster than one fused loop here
+    /// (see docs/benchmarks.md), and each point's arithmetic is done once, not once per thread.
     pub fn add(&mut self, x: &[f64], y: &[f64], z: &[f64], intensity: &[u16]) -> usize {
         let n = x.len().min(y.len()).min(z.len()).min(intensity.len());
-        let (x, y, z, intensity) = (&x[..n], &y[..n], &z[..n], &intensity[..n]);
         let (w, h) = (self.grid.width, self.grid.height);
         if w == 0 || h == 0 || n == 0 {
             return 0;
         }
         let threads = rayon::current_num_threads().clamp(1, h);
-        let band = h.div_ceil(threads);
+        let band_cells = h.div_ceil(threads) * w;
         let (grid, config) = (self.grid, self.config);
         let ground = self.ground.as_ref();
         let count = config.count_points;
-        // One job per band of rows: (first row, its keys, its counts when counting).
-        type Job<'a> = (usize, &'a mut [u64], Option<&'a mut [u32]>);
-        let mut counts_band = self.counts.chunks_mut(band * w);
-        let jobs: Vec<Job<'_>> = self
-            .keys
-            .chunks_mut(band * w)
-            .enumerate()
-            .map(|(t, k)| (t * band, k, if count { counts_band.next() } else { None }))
-            .collect();
-        jobs.into_par_iter()
-            .map(|(r0, keys, counts)| {
-                band_add(&grid, &config, ground, r0, keys, counts, x, y, z, intensity)
-            })
-            .sum()
+        let chunk = n.min(CHUNK);
+        self.cells.resize(chunk, 0);
+        self.stored.resize(chunk, 0);
+        let mut inside = 0;
+        for c0 in (0..n).step_by(CHUNK) {
+            let m = (n - c0).min(CHUNK);
+            let (cells, stored) = (&mut self.cells[..m], &mut self.stored[..m]);
+            // Phase 1: pixel arithmetic, split evenly between threads.
+            let per = m.div_ceil(threads).max(1024);
+            cells
+                .par_chunks_mut(per)
+                .zip(stored.par_chunks_mut(per))
+                .enumerate()
+                .for_each(|(j, (cells, stored))| {
+                    let s = c0 + j * per;
+                    let e = s + cells.len();
+                    cells_and_keys(
+                        &grid,
+                        &config,
+                        ground,
+                        &x[s..e],
+                        &y[s..e],
+                        &z[s..e],
+                        &intensity[s..e],
+                        cells,
+                        stored,
+                    );
+                });
+            // Phase 2: every thread applies the pairs of its band.
+            let (cells, stored) = (&*cells, &*stored);
+            let mut counts_band = self.counts.chunks_mut(band_cells);
+            type Job<'a> = (usize, &'a mut [u64], Option<&'a mut [u32]>);
+            let jobs: Vec<Job<'_>> = self
+                .keys
+                .chunks_mut(band_cells)
+                .enumerate()
+                .map(|(t, k)| {
+                    (
+                        t * band_cells,
+                        k,
+                        if count { counts_band.next() } else { None },
+                    )
+                })
+                .collect();
+            inside += jobs
+                .into_par_iter()
+                .map(|(first, keys, counts)| scatter(first, keys, counts, cells, stored))
+                .sum::<usize>();
+        }
+        inside
     }
 
     /// The images: lowest-return intensity, its elevation, and point counts.
     pub fn finish(self) -> Result<BevImage> {
         let floor = self.config.z_floor_m;
-        let intensity = self
-            .keys
-            .par_iter()
-            .map(|&s| if s == 0 { 0 } else { (!s & 0xffff) as u16 })
-            .collect();
-        let min_z = self
+        // One pass over the keys for both images.
+        let (intensity, min_z): (Vec<u16>, Vec<f32>) = self
             .keys
             .par_iter()
             .map(|&s| {
                 if s == 0 {
-                    f32::NAN
+                    (0, f32::NAN)
                 } else {
-                    ((!s >> 32) as f64 / 1000.0 + floor) as f32
+                    let k = !s;
+                    (
+                        (k & 0xffff) as u16,
+                        ((k >> 32) as f64 / 1000.0 + floor) as f32,
+                    )
                 }
             })
-            .collect();
+            .unzip();
         let count = if self.counts.is_empty() {
             vec![0; self.keys.len()]
         } else {
@@ -170,55 +219,77 @@ impl LowestReturnRaster {
     }
 }
 
-/// One thread's band: rows `r0 .. r0 + keys.len() / width`.
+/// Points per chunk of [`LowestReturnRaster::add`]: 12 bytes each of scratch.
+pub const CHUNK: usize = 1 << 20;
+
+/// A cell index that no grid has: the point is outside (or outside the ground band).
+const OUTSIDE: u32 = u32::MAX;
+
+/// Phase 1: the cell (row-major index, or [`OUTSIDE`]) and the complemented key of each point.
 #[allow(clippy::too_many_arguments)]
-fn band_add(
+fn cells_and_keys(
     grid: &BevGrid,
     config: &RasterizeConfig,
     ground: Option<&(GroundModel, GroundBand)>,
-    r0: usize,
-    keys: &mut [u64],
-    mut counts: Option<&mut [u32]>,
     x: &[f64],
     y: &[f64],
     z: &[f64],
     intensity: &[u16],
-) -> usize {
-    let w = grid.width;
-    let rows = keys.len() / w;
-    let (v0, v1) = (r0 as f64, (r0 + rows) as f64);
-    let wf = w as f64;
+    cells: &mut [u32],
+    stored: &mut [u64],
+) {
+    let (wf, hf) = (grid.width as f64, grid.height as f64);
+    let w = grid.width as u32;
     let inv = 1.0 / grid.metres_per_pixel;
-    let north_up = grid.yaw == 0.0;
-    let mut inside = 0;
-    for k in 0..x.len() {
-        let (u, v) = if north_up {
-            let v = (grid.origin.y - y[k]) * inv;
-            if !(v >= v0 && v < v1) {
+    // pixel = A (p - origin): rows of A are the u and v axes over the resolution.
+    let (ua, va) = (grid.u_axis_in_world() * inv, grid.v_axis_in_world() * inv);
+    let (ox, oy) = (grid.origin.x, grid.origin.y);
+    let floor = config.z_floor_m;
+    for k in 0..cells.len() {
+        let (dx, dy) = (x[k] - ox, y[k] - oy);
+        let u = dx * ua.x + dy * ua.y;
+        let v = dx * va.x + dy * va.y;
+        let ok = u >= 0.0 && u < wf && v >= 0.0 && v < hf;
+        let cell = (v as u32).wrapping_mul(w).wrapping_add(u as u32);
+        cells[k] = if ok { cell } else { OUTSIDE };
+        let zq = ((z[k] - floor) * 1000.0).clamp(0.0, u32::MAX as f64) as u64;
+        stored[k] = !((zq << 32) | u64::from(intensity[k]));
+    }
+    if let Some((model, band)) = ground {
+        for k in 0..cells.len() {
+            if cells[k] == OUTSIDE {
                 continue;
             }
-            ((x[k] - grid.origin.x) * inv, v)
-        } else {
-            let p = grid.pixel_from_world(Point2::new(x[k], y[k]));
-            (p.x, p.y)
-        };
-        if !(u >= 0.0 && u < wf && v >= v0 && v < v1) {
+            let (col, row) = (cells[k] % w, cells[k] / w);
+            let g = f64::from(model.at_pixel(col as usize, row as usize));
+            if z[k] < g - band.below_m || z[k] > g + band.above_m {
+                cells[k] = OUTSIDE;
+            }
+        }
+    }
+}
+
+/// Phase 2: apply the pairs whose cell lies in `first .. first + keys.len()`.
+fn scatter(
+    first: usize,
+    keys: &mut [u64],
+    mut counts: Option<&mut [u32]>,
+    cells: &[u32],
+    stored: &[u64],
+) -> usize {
+    let len = keys.len();
+    let mut inside = 0;
+    for (&cell, &key) in cells.iter().zip(stored) {
+        // OUTSIDE wraps to a huge offset and fails the test too.
+        let i = (cell as usize).wrapping_sub(first);
+        if cell == OUTSIDE || i >= len {
             continue;
         }
-        if let Some((model, band)) = ground {
-            let g = f64::from(model.at_pixel(u as usize, v as usize));
-            if z[k] < g - band.below_m || z[k] > g + band.above_m {
-                continue;
-            }
-        }
-        let cell = (v as usize - r0) * w + u as usize;
-        let zq = ((z[k] - config.z_floor_m) * 1000.0).clamp(0.0, u32::MAX as f64) as u64;
-        let stored = !((zq << 32) | u64::from(intensity[k]));
-        if stored > keys[cell] {
-            keys[cell] = stored;
+        if key > keys[i] {
+            keys[i] = key;
         }
         if let Some(c) = counts.as_deref_mut() {
-            c[cell] = c[cell].saturating_add(1);
+            c[i] = c[i].saturating_add(1);
         }
         inside += 1;
     }
