@@ -155,61 +155,127 @@ impl LasSource {
 /// `path`, renamed when complete. Point format 1 (with GPS time) when `gps_time` is given, else 0;
 /// millimetre scale.
 pub fn write_las(path: &Path, batch: &PointBatch) -> Result<()> {
-    let laz = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("laz"));
-    let mut builder = las::Builder::from((1, 4));
-    builder.point_format = las::point::Format::new(if batch.gps_time.is_some() { 1 } else { 0 })
-        .map_err(|source| CloudError::Las {
-            path: path.to_path_buf(),
-            what: "choosing the point format",
-            points_read: 0,
-            source,
-        })?;
-    builder.point_format.is_compressed = laz;
-    let t = las::Transform {
-        scale: 0.001,
-        offset: 0.0,
-    };
-    let (ox, oy, oz) = (
-        batch.x.first().copied().unwrap_or(0.0).round(),
-        batch.y.first().copied().unwrap_or(0.0).round(),
-        batch.z.first().copied().unwrap_or(0.0).round(),
-    );
-    builder.transforms = las::Vector {
-        x: las::Transform { offset: ox, ..t },
-        y: las::Transform { offset: oy, ..t },
-        z: las::Transform { offset: oz, ..t },
-    };
-    let header = builder.into_header().map_err(|source| CloudError::Las {
-        path: path.to_path_buf(),
-        what: "building the header",
-        points_read: 0,
-        source,
-    })?;
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("las")
-    ));
-    let result = (|| -> Result<()> {
-        let las_err = |what: &'static str, n: u64| {
+    let origin = [
+        batch.x.first().copied().unwrap_or(0.0),
+        batch.y.first().copied().unwrap_or(0.0),
+        batch.z.first().copied().unwrap_or(0.0),
+    ];
+    let mut w = LasWriter::create(path, batch.gps_time.is_some(), origin)?;
+    w.write(batch)?;
+    w.finish()
+}
+
+/// A LAS/LAZ file written in batches (LAZ when the path ends in `.laz`), atomically: points go to
+/// a temporary file beside the path, renamed by [`LasWriter::finish`]; dropped unfinished (an
+/// error, a panic), the temporary file is removed and nothing appears at the path.
+pub struct LasWriter {
+    path: PathBuf,
+    tmp: PathBuf,
+    writer: Option<las::Writer<std::io::BufWriter<std::fs::File>>>,
+    gps_time: bool,
+    written: u64,
+}
+
+impl LasWriter {
+    /// Start a file at `path`: point format 1 (with GPS time) when `gps_time`, else 0;
+    /// millimetre scale, offsets at `origin` rounded to metres (keep it near the points).
+    pub fn create(path: &Path, gps_time: bool, origin: [f64; 3]) -> Result<Self> {
+        let laz = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("laz"));
+        let las_err = |what: &'static str| {
             move |source| CloudError::Las {
                 path: path.to_path_buf(),
                 what,
-                points_read: n,
+                points_read: 0,
                 source,
             }
         };
-        let mut w =
-            las::Writer::from_path(&tmp, header).map_err(las_err("creating the writer", 0))?;
+        let mut builder = las::Builder::from((1, 4));
+        builder.point_format = las::point::Format::new(if gps_time { 1 } else { 0 })
+            .map_err(las_err("choosing the point format"))?;
+        builder.point_format.is_compressed = laz;
+        let t = las::Transform {
+            scale: 0.001,
+            offset: 0.0,
+        };
+        let o = |v: f64| if v.is_finite() { v.round() } else { 0.0 };
+        builder.transforms = las::Vector {
+            x: las::Transform {
+                offset: o(origin[0]),
+                ..t
+            },
+            y: las::Transform {
+                offset: o(origin[1]),
+                ..t
+            },
+            z: las::Transform {
+                offset: o(origin[2]),
+                ..t
+            },
+        };
+        let header = builder
+            .into_header()
+            .map_err(las_err("building the header"))?;
+        let tmp = path.with_extension(format!(
+            "{}.tmp",
+            path.extension().and_then(|e| e.to_str()).unwrap_or("las")
+        ));
+        // Not `Writer::from_path`: it decides compression by the extension, and the temporary
+        // file's is `.tmp`.
+        let file = std::fs::File::create(&tmp).map_err(|source| CloudError::Io {
+            path: tmp.clone(),
+            source,
+        })?;
+        let writer = las::Writer::new(std::io::BufWriter::new(file), header)
+            .map_err(las_err("creating the writer"))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            writer: Some(writer),
+            gps_time,
+            written: 0,
+        })
+    }
+
+    /// Points written so far.
+    pub fn points_written(&self) -> u64 {
+        self.written
+    }
+
+    /// Append a batch. Its `gps_time` must be present exactly when the file was created with it.
+    pub fn write(&mut self, batch: &PointBatch) -> Result<()> {
+        if batch.gps_time.is_some() != self.gps_time {
+            return Err(CloudError::Format {
+                path: self.path.clone(),
+                what: "writing points",
+                reason: format!(
+                    "the file was created {} GPS time but the batch {} it",
+                    if self.gps_time { "with" } else { "without" },
+                    if self.gps_time { "lacks" } else { "has" }
+                ),
+            });
+        }
+        let w = self.writer.as_mut().expect("writer present until finish");
         for k in 0..batch.len() {
+            let (x, y, z) = (batch.x[k], batch.y[k], batch.z[k]);
+            if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+                return Err(CloudError::NonFinite {
+                    path: self.path.clone(),
+                    index: self.written,
+                    x,
+                    y,
+                    z,
+                });
+            }
+            let r = batch.return_number.get(k).copied().unwrap_or(1);
             let p = las::Point {
-                x: batch.x[k],
-                y: batch.y[k],
-                z: batch.z[k],
+                x,
+                y,
+                z,
                 intensity: batch.intensity[k],
-                return_number: batch.return_number.get(k).copied().unwrap_or(1),
-                number_of_returns: batch.return_number.get(k).copied().unwrap_or(1).max(1),
+                return_number: r,
+                number_of_returns: r.max(1),
                 classification: las::point::Classification::new(
                     batch.classification.get(k).copied().unwrap_or(0),
                 )
@@ -217,17 +283,38 @@ pub fn write_las(path: &Path, batch: &PointBatch) -> Result<()> {
                 gps_time: batch.gps_time.as_ref().map(|g| g[k]),
                 ..Default::default()
             };
-            w.write_point(p)
-                .map_err(las_err("writing points", k as u64))?;
+            w.write_point(p).map_err(|source| CloudError::Las {
+                path: self.path.clone(),
+                what: "writing points",
+                points_read: self.written,
+                source,
+            })?;
+            self.written += 1;
         }
-        w.close().map_err(las_err("closing", batch.len() as u64))?;
-        std::fs::rename(&tmp, path).map_err(|source| CloudError::Io {
-            path: path.to_path_buf(),
+        Ok(())
+    }
+
+    /// Close the file and move it into place.
+    pub fn finish(mut self) -> Result<()> {
+        let mut w = self.writer.take().expect("writer present until finish");
+        w.close().map_err(|source| CloudError::Las {
+            path: self.path.clone(),
+            what: "closing",
+            points_read: self.written,
+            source,
+        })?;
+        drop(w);
+        std::fs::rename(&self.tmp, &self.path).map_err(|source| CloudError::Io {
+            path: self.path.clone(),
             source,
         })
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
     }
-    result
+}
+
+impl Drop for LasWriter {
+    fn drop(&mut self) {
+        if self.writer.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
 }

@@ -33,6 +33,6 @@ mod trajectory;
 pub use av2::{Av2Log, Av2Pose};
 pub use error::{CloudError, Result};
 pub use ground::{GroundBand, GroundModel};
-pub use las_io::{LasSource, PointBatch, write_las};
+pub use las_io::{LasSource, LasWriter, PointBatch, write_las};
 pub use raster::{BevImage, LowestReturnRaster, RasterizeConfig};
 pub use trajectory::{TimedPose, Trajectory};

@@ -73,6 +73,15 @@ fn las_and_laz_round_trip_exactly_at_millimetre_scale() {
             time,
             "{name}: gps_time presence follows the point format"
         );
+        // A .laz is really compressed (the LASzip VLR, and far smaller than the 28 bytes per
+        // point of format 1): the temporary file's name must not decide it.
+        let src = LasSource::open(&path).expect("open");
+        let laz = name.ends_with(".laz");
+        assert_eq!(src.header().point_format().is_compressed, laz, "{name}");
+        let bytes = std::fs::metadata(&path).expect("size").len();
+        if laz {
+            assert!(bytes < 5_321 * 20, "{name}: {bytes} bytes");
+        }
         // A second write of what was read gives identical points.
         let again = dir.path().join(format!("again-{name}"));
         write_las(&again, &back).expect("write again");
@@ -95,13 +104,21 @@ fn truncated_and_corrupt_files_are_typed_errors() {
         let bytes = std::fs::read(&path).expect("read");
         let cut = dir.path().join(format!("cut-{name}"));
         std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
-        let mut src = LasSource::open(&cut).expect("the header is intact");
-        let mut b = PointBatch::default();
-        let err = loop {
-            match src.next_batch(4096, &mut b) {
-                Ok(true) => continue,
-                Ok(false) => panic!("{name}: a truncated file read to the end"),
-                Err(e) => break e,
+        // LAS fails while reading points; LAZ already at open (its chunk table is at the end).
+        let err = match LasSource::open(&cut) {
+            Ok(mut src) => {
+                let mut b = PointBatch::default();
+                loop {
+                    match src.next_batch(4096, &mut b) {
+                        Ok(true) => continue,
+                        Ok(false) => panic!("{name}: a truncated file read to the end"),
+                        Err(e) => break e,
+                    }
+                }
+            }
+            Err(e) => {
+                assert!(name.ends_with(".laz"), "{name}: {e}");
+                e
             }
         };
         let msg = err.to_string();
