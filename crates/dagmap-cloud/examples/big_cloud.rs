@@ -11,7 +11,10 @@ use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let n: u64 = args.next().ok_or("usage: big_cloud POINTS OUT.laz")?.parse()?;
+    let n: u64 = args
+        .next()
+        .ok_or("usage: big_cloud POINTS OUT.laz")?
+        .parse()?;
     let out = PathBuf::from(args.next().ok_or("usage: big_cloud POINTS OUT.laz")?);
     let ranges: Vec<f64> = (0..64)
         .map(|b| (-25.0 + 27.0 * f64::from(b) / 63.0).to_radians())

@@ -1,0 +1,125 @@
+//! One synthetic area: a world scanned, rasterized into the paper's crops, with ground truth.
+
+use crate::config::SynthConfig;
+use crate::error::{Result, SynthError};
+use crate::scan::{Pass, ScanStats, plan_passes, scan_world};
+use crate::{Surface, World};
+use dagmap_cloud::{BevImage, LasWriter, LowestReturnRaster, RasterizeConfig, TimedPose};
+use dagmap_geom::{BevGrid, crops_along};
+use dagmap_graph::{LaneGraph, VisibilityOptions};
+use std::path::Path;
+
+/// One crop of an area.
+#[derive(Clone, Debug)]
+pub struct CropSample {
+    /// Its grid (oriented along the drive, 5 cm/px).
+    pub grid: BevGrid,
+    /// The lowest-return raster (intensity on 0-255).
+    pub image: BevImage,
+    /// Visible ground truth in the crop's pixel frame.
+    pub ground_truth: LaneGraph,
+}
+
+/// What [`make_area`] returns.
+#[derive(Clone, Debug)]
+pub struct AreaOutput {
+    /// The crops.
+    pub crops: Vec<CropSample>,
+    /// The passes driven.
+    pub passes: Vec<Pass>,
+    /// Sensor poses at every sweep start, as the pose system believes them.
+    pub trajectory: Vec<TimedPose>,
+    /// Scan counts.
+    pub stats: ScanStats,
+    /// Visible ground truth in the world frame.
+    pub ground_truth_world: LaneGraph,
+    /// Paint and asphalt intensity of each crop, from the simulator's paint mask.
+    pub surface_stats: Vec<Option<crate::SurfaceStats>>,
+}
+
+/// Scan `world` and rasterize its crops. With `laz`, the aggregated cloud (world frame, GPS
+/// time) is also written there, atomically.
+pub fn make_area(
+    world: &World,
+    config: &SynthConfig,
+    seed: u64,
+    laz: Option<&Path>,
+) -> Result<AreaOutput> {
+    config.validate()?;
+    let surface = Surface::build(world, config, seed)?;
+    let crops = crops_along(&world.crop_path, &world.boundary_points(), &config.crop)?;
+    let floor = world
+        .crop_path
+        .points()
+        .iter()
+        .map(|&p| surface.height_at(p))
+        .fold(f64::INFINITY, f64::min)
+        - 50.0;
+    let rcfg = RasterizeConfig {
+        z_floor_m: floor,
+        ..RasterizeConfig::default()
+    };
+    let mut rasters = crops
+        .iter()
+        .map(|c| LowestReturnRaster::new(c.grid, rcfg))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let passes = plan_passes(world, config, seed);
+    let mut writer = match laz {
+        Some(p) => {
+            let o = world.crop_path.start();
+            Some(LasWriter::create(p, true, [o.x, o.y, 0.0])?)
+        }
+        None => None,
+    };
+    let (trajectory, stats) = scan_world(world, &surface, &passes, config, seed, |batch| {
+        for r in &mut rasters {
+            r.add(&batch.x, &batch.y, &batch.z, &batch.intensity);
+        }
+        if let Some(w) = writer.as_mut() {
+            w.write(batch)?;
+        }
+        Ok(())
+    })?;
+    if let Some(w) = writer {
+        w.finish()?;
+    }
+    let visible = world.graph()?.visible(&VisibilityOptions::default())?;
+    let mut out = Vec::with_capacity(crops.len());
+    let mut surface_stats = Vec::with_capacity(crops.len());
+    for (c, r) in crops.iter().zip(rasters) {
+        let image = r.finish()?;
+        if image.covered() == 0 {
+            return Err(SynthError::Config {
+                field: "sensor",
+                reason: "the scan left a crop without a single return".into(),
+            });
+        }
+        surface_stats.push(crate::surface_statistics(&image, &surface));
+        out.push(CropSample {
+            grid: c.grid,
+            image,
+            ground_truth: visible.clipped_to_grid(&c.grid)?,
+        });
+    }
+    Ok(AreaOutput {
+        crops: out,
+        passes,
+        trajectory,
+        stats,
+        ground_truth_world: visible,
+        surface_stats,
+    })
+}
+
+/// The trajectory as CSV (`t,x,y,z,qw,qx,qy,qz`), the format `dagmap-cloud` reads.
+pub fn trajectory_csv(poses: &[TimedPose]) -> String {
+    let mut s = String::from("t,x,y,z,qw,qx,qy,qz\n");
+    for p in poses {
+        let q = p.rotation.quaternion();
+        s.push_str(&format!(
+            "{:.6},{:.4},{:.4},{:.4},{:.9},{:.9},{:.9},{:.9}\n",
+            p.t, p.translation.x, p.translation.y, p.translation.z, q.w, q.i, q.j, q.k
+        ));
+    }
+    s
+}

@@ -1,0 +1,267 @@
+//! Datasets: many areas, cut into crops, with a manifest and area-disjoint splits.
+
+use crate::area::{make_area, trajectory_csv};
+use crate::config::SynthConfig;
+use crate::error::{Result, SynthError, config_err};
+use crate::rng::Rng;
+use crate::{World, WorldSource};
+use dagmap_geom::{BevGrid, RasterSidecar, write_atomically};
+use dagmap_graph::LaneGraph;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Format tag of [`Manifest`].
+pub const MANIFEST_FORMAT: &str = "dagmap-synth/1";
+
+/// What to write.
+#[derive(Clone, Debug)]
+pub struct DatasetOptions {
+    /// Output directory.
+    pub out: PathBuf,
+    /// Procedural areas.
+    pub areas: usize,
+    /// Seed of everything.
+    pub seed: u64,
+    /// Real maps, each one more area: (name, lane graph in metres).
+    pub maps: Vec<(String, LaneGraph)>,
+    /// Also write each area's aggregated cloud (LAZ) and trajectory (CSV).
+    pub clouds: bool,
+    /// Skip areas whose files are already complete (their `areas/<id>.json` exists).
+    pub resume: bool,
+    /// The configuration.
+    pub config: SynthConfig,
+}
+
+/// One crop in the manifest (paths relative to the dataset directory).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ManifestCrop {
+    /// `area0003_0`.
+    pub id: String,
+    /// The area it belongs to.
+    pub area: String,
+    /// The 8-bit lowest-return intensity PNG (0-255, not rescaled), with a `.json` sidecar.
+    pub raster: String,
+    /// The visible ground truth in the crop's pixel frame (`LaneGraph` JSON).
+    pub ground_truth: String,
+    /// Where the area comes from.
+    pub source: WorldSource,
+    /// The crop's grid in the world frame.
+    pub grid: BevGrid,
+    /// Boundaries, forks and merges of the ground truth.
+    pub boundaries: usize,
+    /// Fork vertices.
+    pub forks: usize,
+    /// Merge vertices.
+    pub merges: usize,
+}
+
+/// One cross-validation split: area ids.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Split {
+    /// 0, 1, 2.
+    pub index: usize,
+    /// Training areas (70 %).
+    pub train: Vec<String>,
+    /// Validation areas (15 %).
+    pub val: Vec<String>,
+    /// Test areas (15 %).
+    pub test: Vec<String>,
+}
+
+/// `DIR/manifest.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// [`MANIFEST_FORMAT`].
+    pub format: String,
+    /// The seed.
+    pub seed: u64,
+    /// The configuration used.
+    pub config: SynthConfig,
+    /// Every crop.
+    pub crops: Vec<ManifestCrop>,
+    /// Three splits by area (the paper's three cross-validation splits).
+    pub splits: Vec<Split>,
+}
+
+impl Manifest {
+    /// Read `DIR/manifest.json`.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&path).map_err(|source| SynthError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        serde_json::from_str(&text).map_err(|e| SynthError::Io {
+            path,
+            source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
+        })
+    }
+
+    /// The crops of one split's part (`"train"`, `"val"` or `"test"`).
+    pub fn crops_in(&self, split: usize, part: &str) -> Vec<&ManifestCrop> {
+        let Some(s) = self.splits.get(split) else {
+            return Vec::new();
+        };
+        let areas = match part {
+            "train" => &s.train,
+            "val" => &s.val,
+            "test" => &s.test,
+            _ => return Vec::new(),
+        };
+        self.crops
+            .iter()
+            .filter(|c| areas.contains(&c.area))
+            .collect()
+    }
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SynthError + '_ {
+    move |source| SynthError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_vec_pretty(value).map_err(|e| SynthError::Io {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(e),
+    })?;
+    write_atomically(path, |w| w.write_all(&text)).map_err(io(path))
+}
+
+/// Area-disjoint 70:15:15 splits, three of them, each a different shuffle.
+pub fn splits(areas: &[String], seed: u64) -> Vec<Split> {
+    (0..3)
+        .map(|index| {
+            let mut ids = areas.to_vec();
+            let mut rng = Rng::new(seed).derive(40, index as u64);
+            for i in (1..ids.len()).rev() {
+                let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+                ids.swap(i, j);
+            }
+            let n = ids.len();
+            let (n_test, n_val) = if n >= 3 {
+                let t = ((n as f64 * 0.15).round() as usize).max(1);
+                (t, t)
+            } else {
+                (usize::from(n >= 2), 0)
+            };
+            let test = ids.split_off(n - n_test);
+            let val = ids.split_off(ids.len() - n_val);
+            Split {
+                index,
+                train: ids,
+                val,
+                test,
+            }
+        })
+        .collect()
+}
+
+/// Write a dataset: per area `crops/<crop>.png` (+ sidecar), `gt/<crop>.json`, with `clouds`
+/// also `clouds/<area>.laz` and `clouds/<area>_trajectory.csv`; `areas/<area>.json` once an
+/// area is complete (what `resume` looks for); then `manifest.json`. `progress(done, total)` is
+/// called after every area. The same options give identical bytes.
+pub fn write_dataset(
+    options: &DatasetOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Manifest> {
+    let cfg = &options.config;
+    cfg.validate()?;
+    if options.areas == 0 && options.maps.is_empty() {
+        return Err(config_err(
+            "areas",
+            "nothing to make: zero areas and no maps",
+        ));
+    }
+    let out = &options.out;
+    for d in ["crops", "gt", "areas", "clouds"] {
+        if d == "clouds" && !options.clouds {
+            continue;
+        }
+        let p = out.join(d);
+        std::fs::create_dir_all(&p).map_err(io(&p))?;
+    }
+    let total = options.areas + options.maps.len();
+    let root = Rng::new(options.seed);
+    let mut all: Vec<ManifestCrop> = Vec::new();
+    let mut area_ids = Vec::new();
+    for a in 0..total {
+        let id = format!("area{a:04}");
+        area_ids.push(id.clone());
+        let done = out.join("areas").join(format!("{id}.json"));
+        if options.resume && done.exists() {
+            let text = std::fs::read_to_string(&done).map_err(io(&done))?;
+            let crops: Vec<ManifestCrop> =
+                serde_json::from_str(&text).map_err(|e| SynthError::Io {
+                    path: done.clone(),
+                    source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
+                })?;
+            all.extend(crops);
+            progress(a + 1, total);
+            continue;
+        }
+        let seed = root.derive(50, a as u64).next_u64();
+        let world = if a < options.areas {
+            World::procedural(cfg, seed)?
+        } else {
+            let (name, graph) = &options.maps[a - options.areas];
+            World::from_lane_graph(graph, name, cfg, seed)?
+        };
+        let laz = options
+            .clouds
+            .then(|| out.join("clouds").join(format!("{id}.laz")));
+        let area = make_area(&world, cfg, seed, laz.as_deref())?;
+        if options.clouds {
+            let p = out.join("clouds").join(format!("{id}_trajectory.csv"));
+            let csv = trajectory_csv(&area.trajectory);
+            write_atomically(&p, |w| w.write_all(csv.as_bytes())).map_err(io(&p))?;
+        }
+        let mut crops = Vec::new();
+        for (k, c) in area.crops.iter().enumerate() {
+            let cid = format!("{id}_{k}");
+            let raster = format!("crops/{cid}.png");
+            let gt = format!("gt/{cid}.json");
+            let png = out.join(&raster);
+            c.image
+                .intensity
+                .map(|&v| v.min(255) as u8)
+                .write_png(&png)?;
+            RasterSidecar {
+                grid: c.grid,
+                crs: None,
+                values: Some(
+                    "synthetic: intensity of the lowest return per pixel on 0-255 (Argoverse 2 scale), not rescaled"
+                        .into(),
+                ),
+            }
+            .write_for(&png)?;
+            write_json(&out.join(&gt), &c.ground_truth)?;
+            crops.push(ManifestCrop {
+                id: cid,
+                area: id.clone(),
+                raster,
+                ground_truth: gt,
+                source: world.source.clone(),
+                grid: c.grid,
+                boundaries: c.ground_truth.boundary_metas().len(),
+                forks: c.ground_truth.forks().count(),
+                merges: c.ground_truth.merges().count(),
+            });
+        }
+        write_json(&done, &crops)?;
+        all.extend(crops);
+        progress(a + 1, total);
+    }
+    let manifest = Manifest {
+        format: MANIFEST_FORMAT.into(),
+        seed: options.seed,
+        config: cfg.clone(),
+        crops: all,
+        splits: splits(&area_ids, options.seed),
+    };
+    write_json(&out.join("manifest.json"), &manifest)?;
+    Ok(manifest)
+}

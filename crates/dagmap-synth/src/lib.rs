@@ -1,0 +1,46 @@
+//! # dagmap-synth
+//!
+//! Synthetic mapping drives. DAGMapper trains and tests on crops of a proprietary highway
+//! (section "Dataset"); no public highway LiDAR with lane graphs exists, so this crate makes data
+//! of the same structure:
+//!
+//! - [`World`]: a road world, from a procedural highway with forks and merges
+//!   ([`World::procedural`]) or from a real map's lane graph ([`World::from_lane_graph`]): the
+//!   ground-truth lane boundaries, their paint (US or European dashes, worn strokes), gore
+//!   chevrons, barriers, lanes to drive;
+//! - [`Surface`]: the road surface as the sensor sees it: reflectivity (asphalt texture,
+//!   patches, seams and cracks, paint), paved or not, and height (grade, crossfall, bumps);
+//! - [`scan_world`]: a mapping vehicle driving passes along lanes with a spinning multi-beam
+//!   LiDAR, traffic and barriers occluding, intensity from reflectivity, range and incidence;
+//!   points stream to a sink (the rasterizer, a LAZ writer);
+//! - [`make_area`] and [`write_dataset`]: rasterized crops with ground truth in the crop's pixel
+//!   frame, a manifest with area-disjoint splits, previews.
+//!
+//! Everything is deterministic in the seed: the same seed gives the same bytes. It does not
+//! read map files (the driver does) and knows nothing of networks.
+
+mod area;
+mod config;
+mod dataset;
+mod error;
+mod rng;
+mod scan;
+mod stats;
+mod surface;
+mod world;
+
+pub use area::trajectory_csv;
+pub use area::{AreaOutput, CropSample, make_area};
+pub use config::{
+    DriveConfig, HighwayConfig, IntensityModel, MarkingStyle, SensorConfig, SynthConfig,
+    TrafficConfig,
+};
+pub use dataset::{
+    DatasetOptions, MANIFEST_FORMAT, Manifest, ManifestCrop, Split, splits, write_dataset,
+};
+pub use error::{Result, SynthError};
+pub use rng::{Rng, value_noise};
+pub use scan::{Pass, ScanStats, plan_passes, scan_world};
+pub use stats::{PaintStats, SurfaceStats, paint_statistics, surface_statistics};
+pub use surface::Surface;
+pub use world::{Lane, Paint, World, WorldSource};
