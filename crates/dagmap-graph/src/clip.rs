@@ -176,6 +176,27 @@ impl LaneGraph {
     }
 }
 
+impl LaneGraph {
+    /// A graph given in `grid`'s continuous pixel frame (a crop's ground truth or a prediction
+    /// on it) moved back into the world frame (metres).
+    pub fn world_from_grid_pixels(&self, grid: &BevGrid) -> Result<LaneGraph> {
+        let moved: Vec<LaneBoundary> = self
+            .to_boundaries()
+            .into_iter()
+            .filter_map(|mut b| {
+                b.polyline = b.polyline.map_points(|p| grid.world_from_pixel(p)).ok()?;
+                Some(b)
+            })
+            .collect();
+        LaneGraph::from_boundaries(
+            &moved,
+            &AttachOptions {
+                tolerance_m: f64::MAX,
+            },
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -47,7 +47,14 @@ pub fn make_area(
 ) -> Result<AreaOutput> {
     config.validate()?;
     let surface = Surface::build(world, config, seed)?;
-    let crops = crops_along(&world.crop_path, &world.boundary_points(), &config.crop)?;
+    // The crop's height follows the road beside the drive: boundary points within 30 m of it
+    // (ramps leaving farther do not widen it).
+    let road: Vec<_> = world
+        .boundary_points()
+        .into_iter()
+        .filter(|&p| world.crop_path.nearest(p).distance <= 30.0)
+        .collect();
+    let crops = crops_along(&world.crop_path, &road, &config.crop)?;
     let floor = world
         .crop_path
         .points()

@@ -65,12 +65,20 @@ pub fn plan_passes(world: &World, config: &SynthConfig, seed: u64) -> Vec<Pass> 
     let d = &config.drive;
     let mut rng = Rng::new(seed).derive(30, 0);
     let n = rng.int(d.min_passes, d.max_passes) as usize;
-    let mut order: Vec<usize> = (0..world.lanes.len()).collect();
-    // The first pass drives lane 0 (the crops follow it); the others shuffled.
-    for i in (2..order.len()).rev() {
-        let j = 1 + (rng.next_u64() as usize) % i;
-        order.swap(i, j);
+    // The first pass drives lane 0 (the crops follow it), the second the lane nearest the
+    // ramps, the others the remaining lanes in random order.
+    let mut order: Vec<usize> = vec![0];
+    if world.rightmost_lane != 0 {
+        order.push(world.rightmost_lane);
     }
+    let mut rest: Vec<usize> = (1..world.lanes.len())
+        .filter(|&l| l != world.rightmost_lane)
+        .collect();
+    for i in (1..rest.len()).rev() {
+        let j = (rng.next_u64() as usize) % (i + 1);
+        rest.swap(i, j);
+    }
+    order.extend(rest);
     (0..n)
         .map(|p| {
             let lane = order[p % order.len()];

@@ -63,6 +63,8 @@ pub struct World {
     pub barrier_height_m: f64,
     /// Lanes the mapping vehicle and traffic drive.
     pub lanes: Vec<Lane>,
+    /// The lane nearest the exits and entries (a second pass drives it, so ramps are seen).
+    pub rightmost_lane: usize,
     /// The stretch crops are cut along: the middle of the first lane, the leads removed.
     pub crop_path: Polyline,
     /// Distance (metres) from any boundary up to which the ground is paved.
@@ -209,6 +211,9 @@ fn reference_line(rng: &mut Rng, length: f64, min_radius: f64) -> Result<Polylin
     Ok(Polyline::new(pts)?)
 }
 
+/// How far (metres) ramps diverge from the carriageway before they end: beyond a 60 m crop.
+const RAMP_AWAY_M: f64 = 40.0;
+
 /// Events along the right side of the main carriageway.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Event {
@@ -271,6 +276,9 @@ impl World {
         } else {
             (merge_kind, fork_kind)
         };
+        // An entry whose ramp would cross an earlier exit's ramp becomes a lane drop when it
+        // does not fit after it (no grade separation is modelled).
+        let mut ramp_clear = f64::NEG_INFINITY;
         let window = config.crop.length_m;
         let events = [
             (a, lead + rng.range(0.08, 0.18) * window),
@@ -284,13 +292,31 @@ impl World {
         // Lane lines whose ends events may decide: the rightmost lane line (index into profiles).
         let mut rightmost_line = if n >= 2 { Some(n - 1) } else { None };
         let mut lane_count = n;
+        let mut dropped_original = false;
         for (event, s_e) in events {
             let lt = rng.range(40.0, 60.0); // taper
             let le = rng.range(40.0, 70.0); // parallel lane
+            let rr = rng.range(150.0, 250.0); // ramp divergence radius
+            let ramp = (2.0 * rr * RAMP_AWAY_M).sqrt(); // length until it is far away
             // Keep 40 m clear after the previous event.
-            let s_e = s_e.max(cursor + 40.0);
-            let rr = rng.range(250.0, 450.0); // ramp divergence radius
-            let ramp = (2.0 * rr * 30.0).sqrt(); // length until 30 m away
+            let mut s_e = s_e.max(cursor + 40.0);
+            let mut event = event;
+            if event == Event::Entry && ramp_clear.is_finite() {
+                s_e = s_e.max(ramp_clear + 10.0 + ramp);
+                if s_e > lead + window - 20.0 {
+                    event = Event::LaneDrop;
+                    s_e = (cursor + 40.0).max(lead + 0.5 * window);
+                }
+            }
+            // An event that does not fit before the road's end is left out.
+            let span = match event {
+                Event::Exit => lt + le + 30.0,
+                Event::LaneAdd | Event::LaneDrop => lt + 10.0,
+                Event::Entry => le + lt + 10.0,
+            };
+            if s_e + span > total - 2.0 {
+                continue;
+            }
             match event {
                 Event::Exit | Event::LaneAdd => {
                     let st = s_e;
@@ -329,6 +355,7 @@ impl World {
                         });
                         profiles.push(gp);
                         chevrons.push((sg, 1.0, rr, o));
+                        ramp_clear = end;
                         edge = b_idx;
                         edge_p = std::mem::take(&mut profiles[b_idx]);
                         cursor = sg;
@@ -408,6 +435,7 @@ impl World {
                         // The last stretch before the drop is solid.
                         lp.extend(last_s, st + lt, Marking::Solid, |_| ol);
                         lp.merges_into = Some(edge);
+                        dropped_original |= line == n - 1;
                         o_edge = o + w;
                         lane_count -= 1;
                         rightmost_line = None;
@@ -517,10 +545,11 @@ impl World {
                 )
             })
             .collect::<std::result::Result<Vec<_>, _>>()?;
-        // Lanes: the main carriageway's through lanes (not the rightmost, which a lane drop may
-        // end), then the opposite ones (reversed).
+        // Lanes: the main carriageway's through lanes (not the rightmost if a lane drop ended
+        // it), then the opposite ones (reversed).
         let mut lanes = Vec::new();
-        for k in 0..n.saturating_sub(1).max(1) {
+        let through = if dropped_original { n - 1 } else { n }.max(1);
+        for k in 0..through {
             let o = -(k as f64 + 0.5) * w;
             let pts: Vec<Point2> = (0..=((total / 2.0) as usize))
                 .map(|i| to_world((i as f64 * 2.0).min(total), o))
@@ -550,6 +579,7 @@ impl World {
             barriers,
             barrier_height_m: 0.9,
             lanes,
+            rightmost_lane: through - 1,
             crop_path,
             paved_within_m: h.shoulder_m.max(w / 2.0 + 0.2),
             grade: rng.range(-0.03, 0.03),
@@ -658,8 +688,10 @@ impl World {
             .iter()
             .flat_map(|b| paint_of(b, line_w, style, &mut rng, config.highway.worn_share))
             .collect();
+        let rightmost_lane = lanes.len() - 1;
         Ok(World {
             source: WorldSource::Map { name: name.into() },
+            rightmost_lane,
             boundaries,
             paint,
             barriers: Vec::new(),

@@ -17,9 +17,11 @@ pub mod maps;
 pub mod overlay;
 pub mod rasterize;
 pub mod score;
+pub mod synth;
 
 pub use dagmap_cloud as cloud;
 pub use dagmap_geom as geom;
 pub use dagmap_graph as graph;
 pub use dagmap_maps as maps_io;
 pub use dagmap_metrics as metrics;
+pub use dagmap_synth as synth_lib;

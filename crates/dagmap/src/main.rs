@@ -22,6 +22,9 @@ enum Command {
     RenderMap(dagmap::maps::RenderArgs),
     /// A LAS/LAZ point cloud to the lowest-return BEV intensity image (PNG + JSON sidecar).
     Rasterize(dagmap::rasterize::Args),
+    /// Synthetic fork/merge datasets: procedural highways and real maps scanned by a simulated
+    /// multi-beam LiDAR, rasterized and cut into the paper's crops, with a manifest and splits.
+    Synth(dagmap::synth::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -47,5 +50,6 @@ fn run(cli: Cli) -> Result<()> {
         Command::Convert(args) => dagmap::maps::convert(&args),
         Command::RenderMap(args) => dagmap::maps::render(&args),
         Command::Rasterize(args) => dagmap::rasterize::run(&args),
+        Command::Synth(args) => dagmap::synth::run(&args),
     }
 }

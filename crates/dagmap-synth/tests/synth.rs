@@ -1,0 +1,296 @@
+//! Synthetic drives: configuration errors, intensity statistics against Argoverse 2, paint
+//! where the ground truth is, determinism, splits, and worlds from the real exiD maps.
+
+use dagmap_geom::{Point2, Polyline, Vector2};
+use dagmap_graph::{AttachOptions, LaneBoundary, LaneGraph, Marking, VisibilityOptions};
+use dagmap_synth::*;
+use std::path::Path;
+use std::sync::OnceLock;
+
+/// One 400 m procedural area, two passes of the 64-beam sensor (shared by the tests below).
+fn area() -> &'static (World, AreaOutput) {
+    static AREA: OnceLock<(World, AreaOutput)> = OnceLock::new();
+    AREA.get_or_init(|| {
+        let mut cfg = SynthConfig::default();
+        cfg.drive.min_passes = 2;
+        cfg.drive.max_passes = 2;
+        let world = World::procedural(&cfg, 1).expect("world");
+        let out = make_area(&world, &cfg, 1, None).expect("area");
+        (world, out)
+    })
+}
+
+#[test]
+fn bad_configs_get_clear_errors() {
+    let mut c = SynthConfig::default();
+    c.highway.min_lanes = 0;
+    let e = World::procedural(&c, 1).err().expect("zero lanes");
+    assert!(e.to_string().contains("highway.min_lanes"), "{e}");
+    let mut c = SynthConfig::default();
+    c.highway.min_lane_width_m = -3.5;
+    let e = World::procedural(&c, 1).err().expect("negative width");
+    assert!(e.to_string().contains("lane widths"), "{e}");
+    let mut c = SynthConfig::default();
+    c.sensor.beams = 0;
+    assert!(matches!(
+        make_area(
+            &World::procedural(&SynthConfig::default(), 1).unwrap(),
+            &c,
+            1,
+            None
+        ),
+        Err(SynthError::Config {
+            field: "sensor.beams",
+            ..
+        })
+    ));
+    let mut c = SynthConfig::default();
+    c.drive.min_passes = 5;
+    c.drive.max_passes = 2;
+    assert!(World::procedural(&c, 1).is_err());
+    // A map whose boundaries are all unpainted.
+    let mut bs = Vec::new();
+    for k in 0..3 {
+        let y = k as f64 * 3.5;
+        let mut b = LaneBoundary::new(k, Polyline::from_xy(&[(0.0, y), (200.0, y)]).expect("line"));
+        b.marking = Marking::None;
+        bs.push(b);
+    }
+    let g = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("graph");
+    let e = World::from_lane_graph(&g, "blank.xml", &SynthConfig::default(), 1)
+        .err()
+        .expect("no markings");
+    assert!(
+        matches!(e, SynthError::Map { .. }) && e.to_string().contains("blank.xml"),
+        "{e}"
+    );
+}
+
+/// The Argoverse 2 figures (0-255): asphalt about 6-7, paint median about 17, 90th percentile
+/// about 112. Tolerances: asphalt 4-10, paint median 10-40, paint p90 60-230 (paint wear is drawn
+/// per boundary, so one area varies; docs/synth.md lists more areas).
+#[test]
+fn intensity_statistics_match_argoverse2() {
+    let (_, out) = area();
+    let s = out.surface_stats[0].expect("paint and asphalt in the crop");
+    eprintln!("{s:?}");
+    assert!(
+        s.paint_pixels > 10_000 && s.asphalt_pixels > 1_000_000,
+        "{s:?}"
+    );
+    assert!((4..=10).contains(&s.asphalt_median), "{s:?}");
+    assert!((10..=40).contains(&s.paint_median), "{s:?}");
+    assert!((60..=230).contains(&s.paint_p90), "{s:?}");
+}
+
+/// Forks and merges of the ground truth are where the paint is: along every marked boundary of
+/// the crop the bright tail (90th percentile of covered pixels on it) stands well above the
+/// middle of the lanes beside it.
+#[test]
+fn raster_is_bright_along_marked_boundaries_and_dark_mid_lane() {
+    let (_, out) = area();
+    let crop = &out.crops[0];
+    let g = crop.grid;
+    let img = &crop.image;
+    let value = |p_px: Point2| -> Option<u16> {
+        let (c, r) = g.cell_of_pixel(p_px)?;
+        let k = r * g.width + c;
+        (!img.min_z.data()[k].is_nan()).then(|| img.intensity.data()[k])
+    };
+    let gt = &crop.ground_truth;
+    assert!(gt.forks().count() >= 1 && gt.merges().count() >= 1);
+    let mut checked = 0;
+    for b in gt.to_boundaries() {
+        if b.is_unmarked() || b.polyline.length() < 400.0 {
+            continue; // stubs at the crop's edge
+        }
+        let (mut on, mut mid) = (Vec::new(), Vec::new());
+        let mut s = 0.0;
+        while s < b.polyline.length() {
+            let p = b.polyline.point_at(s);
+            let t = b.polyline.tangent_at(s);
+            let n = Vector2::new(-t.y, t.x);
+            on.extend(value(p));
+            // 1.75 m to either side, in pixels (the middle of the lanes beside).
+            for side in [-35.0, 35.0] {
+                mid.extend(value(p + n * side));
+            }
+            s += 2.0;
+        }
+        if on.len() < 100 || mid.len() < 100 {
+            continue;
+        }
+        on.sort_unstable();
+        mid.sort_unstable();
+        let p90 = on[on.len() * 9 / 10];
+        let m = mid[mid.len() / 2];
+        assert!(
+            p90 >= 2 * m.max(1) && p90 >= 12,
+            "boundary {:?}: p90 on the line {p90}, median mid-lane {m}",
+            b.id
+        );
+        checked += 1;
+    }
+    assert!(checked >= 4, "only {checked} boundaries checked");
+    // And the world-frame paint statistics the real-data test uses are sane.
+    let ps = paint_statistics(img, &out.ground_truth_world).expect("stats");
+    assert!(ps.paint_median >= ps.road_median, "{ps:?}");
+}
+
+#[test]
+fn ground_truth_in_the_crop_is_the_visible_world_graph() {
+    let (world, out) = area();
+    let visible = world
+        .graph()
+        .unwrap()
+        .visible(&VisibilityOptions::default())
+        .unwrap();
+    assert_eq!(
+        visible.num_vertices(),
+        out.ground_truth_world.num_vertices()
+    );
+    let crop = &out.crops[0];
+    let back = crop
+        .ground_truth
+        .world_from_grid_pixels(&crop.grid)
+        .unwrap();
+    for v in back.vertices() {
+        let d = visible
+            .to_boundaries()
+            .iter()
+            .map(|b| b.polyline.nearest(v.position).distance)
+            .fold(f64::INFINITY, f64::min);
+        assert!(d < 1e-6, "a crop vertex is {d} m off the world graph");
+    }
+}
+
+fn small() -> SynthConfig {
+    let mut c = SynthConfig::default();
+    c.highway.length_m = 180.0;
+    c.crop.length_m = 100.0;
+    c.drive.min_passes = 1;
+    c.drive.max_passes = 1;
+    c.sensor = SensorConfig::beams_32();
+    c
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().display().to_string();
+                out.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn the_same_seed_gives_identical_bytes_and_resume_keeps_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let opts = |out: &Path| DatasetOptions {
+        out: out.to_path_buf(),
+        areas: 2,
+        seed: 42,
+        maps: Vec::new(),
+        clouds: true,
+        resume: false,
+        config: small(),
+    };
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let ma = write_dataset(&opts(&a), |_, _| {}).unwrap();
+    write_dataset(&opts(&b), |_, _| {}).unwrap();
+    let (fa, fb) = (files(&a), files(&b));
+    assert!(fa.len() >= 2 * 4 + 1, "{} files", fa.len());
+    assert_eq!(fa.len(), fb.len());
+    for ((na, da), (nb, db)) in fa.iter().zip(&fb) {
+        assert_eq!(na, nb);
+        assert!(da == db, "{na} differs between two runs");
+    }
+    // The manifest reads back; the cloud and trajectory are there.
+    assert_eq!(Manifest::read(&a).unwrap(), ma);
+    assert!(a.join("clouds/area0000.laz").exists());
+    let traj = std::fs::read_to_string(a.join("clouds/area0000_trajectory.csv")).unwrap();
+    assert!(traj.starts_with("t,x,y,z,qw,qx,qy,qz\n") && traj.lines().count() > 10);
+    // Resume: an area marked done is kept, the rest remade; the bytes stay the same.
+    std::fs::remove_file(a.join("areas/area0001.json")).unwrap();
+    std::fs::remove_file(a.join("manifest.json")).unwrap();
+    let mut o = opts(&a);
+    o.resume = true;
+    write_dataset(&o, |_, _| {}).unwrap();
+    let again = files(&a);
+    assert_eq!(again.len(), fa.len());
+    for ((na, da), (nb, db)) in again.iter().zip(&fa) {
+        assert_eq!(na, nb);
+        assert!(da == db, "{na} differs after resume");
+    }
+}
+
+#[test]
+fn splits_are_area_disjoint_70_15_15() {
+    let ids: Vec<String> = (0..20).map(|k| format!("area{k:04}")).collect();
+    let s = splits(&ids, 3);
+    assert_eq!(s.len(), 3);
+    for sp in &s {
+        assert_eq!((sp.train.len(), sp.val.len(), sp.test.len()), (14, 3, 3));
+        let mut all: Vec<&String> = sp.train.iter().chain(&sp.val).chain(&sp.test).collect();
+        all.sort();
+        all.dedup();
+        assert_eq!(all.len(), 20, "an area in two parts of split {}", sp.index);
+    }
+    assert_ne!(s[0].test, s[1].test);
+}
+
+#[test]
+fn every_exid_map_gives_a_world_and_crops() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/commonroad/exiD");
+    if !dir.exists() {
+        eprintln!(
+            "skipped: {} not found (../shared/data is absent)",
+            dir.display()
+        );
+        return;
+    }
+    let mut cfg = SynthConfig::default();
+    cfg.drive.min_passes = 1;
+    cfg.drive.max_passes = 1;
+    cfg.sensor = SensorConfig::beams_32();
+    let mut maps: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "xml"))
+        .collect();
+    maps.sort();
+    assert_eq!(maps.len(), 5);
+    for m in maps {
+        let name = m.file_name().unwrap().to_string_lossy().into_owned();
+        let map = dagmap_maps::CommonRoadMap::read(&m).unwrap();
+        let (graph, _) = map
+            .to_lane_graph(&dagmap_maps::CommonRoadOptions::default(), &name)
+            .unwrap();
+        let world = World::from_lane_graph(&graph, &name, &cfg, 5).unwrap();
+        assert_eq!(world.style, MarkingStyle::European, "{name}");
+        let out = make_area(&world, &cfg, 5, None).unwrap();
+        assert!(!out.crops.is_empty(), "{name}");
+        for c in &out.crops {
+            assert!(c.image.covered() > 100_000, "{name}: {}", c.image.covered());
+            assert!(c.ground_truth.boundary_metas().len() >= 3, "{name}");
+        }
+        eprintln!(
+            "{name}: {} lanes, {} crops, gt {} boundaries, {} forks, {} merges",
+            world.lanes.len(),
+            out.crops.len(),
+            out.crops[0].ground_truth.boundary_metas().len(),
+            out.crops[0].ground_truth.forks().count(),
+            out.crops[0].ground_truth.merges().count()
+        );
+    }
+}

@@ -1,0 +1,125 @@
+//! `dagmap synth`: synthetic fork/merge datasets (procedural highways and real maps, scanned
+//! by a simulated multi-beam LiDAR), cut into the paper's crops.
+
+use anyhow::{Context, Result, bail};
+use dagmap_geom::Raster;
+use dagmap_synth::{DatasetOptions, Manifest, SynthConfig, write_dataset};
+use std::path::{Path, PathBuf};
+
+/// Flags of `dagmap synth`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Output directory (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Procedural fork/merge areas.
+    #[arg(long, default_value_t = 10)]
+    pub areas: usize,
+    /// Seed of everything: the same seed gives identical bytes.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// A real map (any format `dagmap convert` reads) to make one more area from; repeat.
+    #[arg(long)]
+    pub map: Vec<PathBuf>,
+    /// A JSON configuration (`SynthConfig`; missing fields take their defaults).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Passes per area (overrides the configuration's 1-4).
+    #[arg(long)]
+    pub passes: Option<u32>,
+    /// Write PNGs of the crops with the ground truth drawn over them to `OUT/preview/`.
+    #[arg(long)]
+    pub preview: bool,
+    /// Also write each area's aggregated cloud (LAZ, GPS time) and trajectory (CSV): about
+    /// 100 MB per area.
+    #[arg(long)]
+    pub clouds: bool,
+    /// Keep areas that an interrupted run already finished.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// Make the dataset.
+pub fn run(args: &Args) -> Result<()> {
+    let mut config: SynthConfig = match &args.config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?
+        }
+        None => SynthConfig::default(),
+    };
+    if let Some(p) = args.passes {
+        if p == 0 {
+            bail!("--passes must be at least 1");
+        }
+        config.drive.min_passes = p;
+        config.drive.max_passes = p;
+    }
+    let mut maps = Vec::new();
+    for m in &args.map {
+        let graph =
+            crate::maps::load(m, None).with_context(|| format!("reading {}", m.display()))?;
+        let name = m
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| m.display().to_string());
+        maps.push((name, graph));
+    }
+    let options = DatasetOptions {
+        out: args.out.clone(),
+        areas: args.areas,
+        seed: args.seed,
+        maps,
+        clouds: args.clouds,
+        resume: args.resume,
+        config,
+    };
+    let total = args.areas + args.map.len();
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {bar:40} {pos}/{len} areas ({eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let manifest = write_dataset(&options, |done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    if args.preview {
+        write_previews(&args.out, &manifest)?;
+    }
+    let forks: usize = manifest.crops.iter().map(|c| c.forks).sum();
+    let merges: usize = manifest.crops.iter().map(|c| c.merges).sum();
+    println!(
+        "wrote {} crops of {} areas ({forks} forks, {merges} merges in the ground truth) to {}; manifest: {}",
+        manifest.crops.len(),
+        total,
+        args.out.display(),
+        args.out.join("manifest.json").display()
+    );
+    Ok(())
+}
+
+/// `OUT/preview/<crop>.png`: the crop's intensity (x3, for the eye) with the ground truth.
+pub fn write_previews(out: &Path, manifest: &Manifest) -> Result<()> {
+    let dir = out.join("preview");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    for c in &manifest.crops {
+        let png = out.join(&c.raster);
+        let image = Raster::<u8>::read_png(&png, c.grid)?;
+        let gt_path = out.join(&c.ground_truth);
+        let text = std::fs::read_to_string(&gt_path)
+            .with_context(|| format!("reading {}", gt_path.display()))?;
+        let gt: dagmap_graph::LaneGraph = serde_json::from_str(&text)
+            .with_context(|| format!("parsing {}", gt_path.display()))?;
+        let world = gt.world_from_grid_pixels(&c.grid)?;
+        let mut o = crate::overlay::Overlay::on_gray(&image.map(|&v| v.saturating_mul(3)));
+        o.draw_graph(
+            &world,
+            crate::overlay::GraphStyle {
+                colour: [40, 220, 90],
+                radius_px: 0.6,
+            },
+        );
+        o.write_png(&dir.join(format!("{}.png", c.id)))?;
+    }
+    Ok(())
+}
