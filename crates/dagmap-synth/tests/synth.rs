@@ -24,11 +24,11 @@ fn area() -> &'static (World, AreaOutput) {
 fn bad_configs_get_clear_errors() {
     let mut c = SynthConfig::default();
     c.highway.min_lanes = 0;
-    let e = World::procedural(&c, 1).err().expect("zero lanes");
+    let e = World::procedural(&c, 1).expect_err("zero lanes");
     assert!(e.to_string().contains("highway.min_lanes"), "{e}");
     let mut c = SynthConfig::default();
     c.highway.min_lane_width_m = -3.5;
-    let e = World::procedural(&c, 1).err().expect("negative width");
+    let e = World::procedural(&c, 1).expect_err("negative width");
     assert!(e.to_string().contains("lane widths"), "{e}");
     let mut c = SynthConfig::default();
     c.sensor.beams = 0;
@@ -58,8 +58,7 @@ fn bad_configs_get_clear_errors() {
     }
     let g = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("graph");
     let e = World::from_lane_graph(&g, "blank.xml", &SynthConfig::default(), 1)
-        .err()
-        .expect("no markings");
+        .expect_err("no markings");
     assert!(
         matches!(e, SynthError::Map { .. }) && e.to_string().contains("blank.xml"),
         "{e}"
@@ -208,7 +207,7 @@ fn the_same_seed_gives_identical_bytes_and_resume_keeps_them() {
     let ma = write_dataset(&opts(&a), |_, _| {}).unwrap();
     write_dataset(&opts(&b), |_, _| {}).unwrap();
     let (fa, fb) = (files(&a), files(&b));
-    assert!(fa.len() >= 2 * 4 + 1, "{} files", fa.len());
+    assert!(fa.len() > 2 * 4, "{} files", fa.len());
     assert_eq!(fa.len(), fb.len());
     for ((na, da), (nb, db)) in fa.iter().zip(&fb) {
         assert_eq!(na, nb);
