@@ -33,8 +33,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // 400 sweeps (1 km at 2.5 m per sweep) per pass, alternating direction.
         let pass = sweep / 400;
         let along = (sweep % 400) as f64 * 2.5;
-        let car_x = if pass % 2 == 0 { along } else { 1000.0 - along };
-        let car_y = if pass % 2 == 0 { -1.75 } else { 1.75 };
+        let car_x = if pass.is_multiple_of(2) {
+            along
+        } else {
+            1000.0 - along
+        };
+        let car_y = if pass.is_multiple_of(2) { -1.75 } else { 1.75 };
         for step in 0..1800 {
             let a = f64::from(step) * 0.2_f64.to_radians();
             let t = sweep as f64 * 0.1 + f64::from(step) / 18_000.0;
