@@ -682,3 +682,115 @@ fn rasterize_moves_a_sensor_frame_cloud_with_its_trajectory() {
         text(&out.stderr)
     );
 }
+
+/// A short road (180 m, one 100 m crop), one pass of a 32-beam head: a dataset in seconds.
+const SMALL_SYNTH: &str = r#"{
+  "highway": { "length_m": 180.0 },
+  "crop": { "length_m": 100.0 },
+  "drive": { "min_passes": 1, "max_passes": 1 },
+  "sensor": { "beams": 32, "max_elevation_deg": 15.0, "min_elevation_deg": -25.0 }
+}"#;
+
+#[test]
+fn synth_writes_a_dataset_with_manifest_splits_and_previews() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg = dir.path().join("small.json");
+    std::fs::write(&cfg, SMALL_SYNTH).expect("write config");
+    let out = dir.path().join("ds");
+    let a9 = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fixtures/commonroad/DEU_A9-3_1_T-1.xml");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--areas",
+        "3",
+        "--seed",
+        "5",
+        "--config",
+        cfg.to_str().expect("utf-8"),
+        "--map",
+        a9.to_str().expect("utf-8"),
+        "--preview",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("manifest"), "{}", text(&o.stdout));
+    let m = dagmap::synth_lib::Manifest::read(&out).expect("manifest");
+    assert_eq!(m.crops.len(), 4);
+    assert!(matches!(
+        &m.crops[3].source,
+        dagmap::synth_lib::WorldSource::Map { name } if name == "DEU_A9-3_1_T-1.xml"
+    ));
+    for c in &m.crops {
+        assert!(out.join(&c.raster).exists() && out.join(&c.ground_truth).exists());
+        assert!(out.join("preview").join(format!("{}.png", c.id)).exists());
+        let side = dagmap::geom::RasterSidecar::read_for(&out.join(&c.raster)).expect("sidecar");
+        assert_eq!(side.grid, c.grid);
+    }
+    assert_eq!(m.splits.len(), 3);
+    for s in &m.splits {
+        assert_eq!(s.train.len() + s.val.len() + s.test.len(), 4);
+    }
+}
+
+#[test]
+fn synth_refuses_bad_configs_and_unpainted_maps() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg = dir.path().join("bad.json");
+    std::fs::write(&cfg, r#"{ "highway": { "min_lanes": 0 } }"#).expect("write");
+    let out = dir.path().join("ds");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--config",
+        cfg.to_str().expect("utf-8"),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("highway.min_lanes"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(!out.join("manifest.json").exists());
+    std::fs::write(&cfg, r#"{ "highway": { "min_lane_width_m": -3.5 } }"#).expect("write");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--config",
+        cfg.to_str().expect("utf-8"),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("lane widths"),
+        "{}",
+        text(&o.stderr)
+    );
+    // A GeoJSON map whose boundaries are all unpainted.
+    let map = dir.path().join("blank.geojson");
+    let mut features = Vec::new();
+    for k in 0..3 {
+        let y = k as f64 * 3.5;
+        features.push(format!(
+            r#"{{"type":"Feature","geometry":{{"type":"LineString","coordinates":[[0,{y}],[200,{y}]]}},"properties":{{"kind":"lane_boundary","id":{k},"marking":"none"}}}}"#
+        ));
+    }
+    std::fs::write(
+        &map,
+        format!(r#"{{"type":"FeatureCollection","properties":{{"local_metric":true}},"features":[{}]}}"#, features.join(",")),
+    )
+    .expect("write");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--areas",
+        "0",
+        "--map",
+        map.to_str().expect("utf-8"),
+    ]);
+    assert!(!o.status.success());
+    let e = text(&o.stderr);
+    assert!(e.contains("blank.geojson") && e.contains("painted"), "{e}");
+}
