@@ -28,3 +28,7 @@ render-map map out="map.png" res="0.5":
 # Convert a lane map to GeoJSON
 convert map out:
     cargo run --release -- convert {{map}} -o {{out}}
+
+# Make a synthetic fork/merge dataset (procedural highways scanned by the LiDAR simulator)
+synth out="datasets/synth-s0" areas="10" seed="0":
+    cargo run --release -- synth --out {{out}} --areas {{areas}} --seed {{seed}} --preview

@@ -350,7 +350,7 @@ impl Default for IntensityModel {
     fn default() -> Self {
         Self {
             asphalt: 0.08,
-            paint: 1.1,
+            paint: 0.8,
             vegetation: 0.09,
             vehicle: 0.12,
             barrier: 0.15,
