@@ -119,7 +119,7 @@ impl LowestReturnRaster {
     /// Add points (world frame, metres); points outside the grid are skipped. Returns how many
     /// fell inside. Uses every thread of the current rayon pool.
     ///
-    /// Points go through in chunks of [`CHUNK`] in two phases: first every thread turns its
+    /// Points go through in chunks of 2^20 in two phases: first every thread turns its
     /// share of the chunk into (cell, key) pairs (a branch-light loop over the columns), then
     /// every thread applies the pairs that fall in its own band of rows. Splitting the pixel
     /// arithmetic from the scattered memory access is about 1.6x faster than one fused loop here
@@ -220,7 +220,7 @@ impl LowestReturnRaster {
 }
 
 /// Points per chunk of [`LowestReturnRaster::add`]: 12 bytes each of scratch.
-pub const CHUNK: usize = 1 << 20;
+const CHUNK: usize = 1 << 20;
 
 /// A cell index that no grid has: the point is outside (or outside the ground band).
 const OUTSIDE: u32 = u32::MAX;

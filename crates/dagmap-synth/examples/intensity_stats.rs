@@ -14,7 +14,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = SynthConfig::default();
     cfg.drive.min_passes = passes;
     cfg.drive.max_passes = passes;
-    println!("| seed | asphalt median | paint median | paint p90 | band: paint median | band: road median |");
+    println!(
+        "| seed | asphalt median | paint median | paint p90 | band: paint median | band: road median |"
+    );
     println!("|---:|---:|---:|---:|---:|---:|");
     let mut cols: [Vec<u16>; 5] = Default::default();
     for seed in 1..=areas {
