@@ -1,0 +1,149 @@
+//! Network and training configuration (TOML files in `configs/`).
+
+use crate::error::{NnError, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The network's shape (DAGMapper appendix "Network Architecture").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NetConfig {
+    /// Base width `w` of the backbone: stages have `w, 2w, 4w, 4w` channels.
+    pub width: usize,
+    /// Residual blocks per encoder stage.
+    pub blocks: usize,
+    /// Channels `C` of the global feature map F at H/4.
+    pub feature_channels: usize,
+    /// Residual blocks of the distance-transform header.
+    pub dt_blocks: usize,
+    /// Hidden channels of the ConvRNNs.
+    pub rnn_hidden: usize,
+    /// Side (feature pixels at H/4) of the axis-aligned crop of the direction and state headers.
+    pub crop: usize,
+    /// Rows (across the boundary) of the position header's rotated RoI, feature pixels.
+    pub roi_height: usize,
+    /// Columns (ahead along the direction) of the rotated RoI, feature pixels.
+    pub roi_width: usize,
+}
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        Self {
+            width: 16,
+            blocks: 2,
+            feature_channels: 16,
+            dt_blocks: 2,
+            rnn_hidden: 16,
+            crop: 16,
+            roi_height: 12,
+            roi_width: 16,
+        }
+    }
+}
+
+impl NetConfig {
+    /// Check ranges.
+    pub fn validate(&self) -> Result<()> {
+        let err = |field, reason: &str| NnError::Config {
+            field,
+            reason: reason.into(),
+        };
+        if self.width == 0 || self.width > 256 {
+            return Err(err("net.width", "must be 1..=256"));
+        }
+        if self.blocks == 0 || self.blocks > 8 {
+            return Err(err("net.blocks", "must be 1..=8"));
+        }
+        if self.feature_channels == 0 || self.rnn_hidden == 0 {
+            return Err(err("net.feature_channels", "channels must be positive"));
+        }
+        if self.crop < 4 || self.roi_height < 4 || self.roi_width < 4 {
+            return Err(err(
+                "net.crop",
+                "crops and RoIs need at least 4 pixels a side",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Training settings (DAGMapper appendix "Training Details").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// AMSGrad learning rate (the paper: 1e-3).
+    pub lr: f64,
+    /// Metres per pixel the crops are resampled to before the network.
+    pub metres_per_pixel: f64,
+    /// Training windows: rows x columns (input pixels), cut from the resampled crops.
+    pub window: [usize; 2],
+    /// Step between vertices along a boundary (input pixels).
+    pub step_px: f64,
+    /// Most rollout steps per boundary (the paper: 30).
+    pub max_steps: usize,
+    /// Truncated backpropagation through this many steps (the paper: 5).
+    pub tbptt: usize,
+    /// Use the GT direction when the parent is farther than this from the GT (the paper: 30 px).
+    pub teacher_px: f64,
+    /// Standard deviation of the Gaussian perturbation of GT initial vertices (input pixels).
+    pub init_noise_px: f64,
+    /// Boundaries rolled out per training step.
+    pub boundaries_per_step: usize,
+    /// Loss weights: Chamfer, direction, state, DT (the paper: 1, 100, 10, 10).
+    pub weights: [f64; 4],
+    /// Focal loss gamma.
+    pub focal_gamma: f64,
+    /// Training steps.
+    pub steps: usize,
+    /// Seconds between checkpoints.
+    pub checkpoint_every_s: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            lr: 1e-3,
+            metres_per_pixel: 0.1,
+            window: [256, 512],
+            step_px: 16.0,
+            max_steps: 30,
+            tbptt: 5,
+            teacher_px: 30.0,
+            init_noise_px: 1.0,
+            boundaries_per_step: 2,
+            weights: [1.0, 100.0, 10.0, 10.0],
+            focal_gamma: 2.0,
+            steps: 2000,
+            checkpoint_every_s: 120.0,
+            seed: 0,
+        }
+    }
+}
+
+/// A configuration file: `[net]` and `[train]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// The network.
+    pub net: NetConfig,
+    /// Training.
+    pub train: TrainConfig,
+}
+
+impl Config {
+    /// Read a TOML file; unknown keys are refused, missing ones default.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| NnError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let c: Config = toml::from_str(&text).map_err(|e| NnError::Config {
+            field: "file",
+            reason: format!("{}: {e}", path.display()),
+        })?;
+        c.net.validate()?;
+        Ok(c)
+    }
+}

@@ -1,0 +1,229 @@
+//! The headers on the global features (DAGMapper, "Network Design"): the distance transform D,
+//! and the recurrent direction, position and state headers.
+
+use crate::backbone::{ResBlock, res_block};
+use crate::config::NetConfig;
+use crate::roi::bilinear_sample;
+use candle_core::{D, Module, Result, Tensor};
+use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder};
+
+fn conv3(cin: usize, cout: usize, vb: VarBuilder<'_>) -> Result<Conv2d> {
+    candle_nn::conv2d(
+        cin,
+        cout,
+        3,
+        Conv2dConfig {
+            padding: 1,
+            ..Default::default()
+        },
+        vb,
+    )
+}
+
+/// The distance-transform header: residual blocks on F, then a 3x3 convolution to one channel,
+/// ReLU and a clip to `[0, 10]`: the thresholded inverse DT (section "Network Design").
+pub struct DtHeader {
+    blocks: Vec<ResBlock>,
+    out: Conv2d,
+}
+
+/// Build the DT header.
+pub fn dt_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<DtHeader> {
+    let c = cfg.feature_channels;
+    Ok(DtHeader {
+        blocks: (0..cfg.dt_blocks)
+            .map(|i| res_block(c, c, 1, vb.pp(format!("res{i}"))))
+            .collect::<Result<_>>()?,
+        out: conv3(c, 1, vb.pp("out"))?,
+    })
+}
+
+impl Module for DtHeader {
+    fn forward(&self, f: &Tensor) -> Result<Tensor> {
+        let mut h = f.clone(); // [1, C, H/4, W/4]
+        for b in &self.blocks {
+            h = b.forward(&h)?;
+        }
+        self.out.forward(&h)?.relu()?.clamp(0f32, 10f32) // [1, 1, H/4, W/4]
+    }
+}
+
+/// A vanilla RNN with convolutions and ReLU: `h' = relu(conv_x(x) + conv_h(h))`.
+pub struct ConvRnn {
+    wx: Conv2d,
+    wh: Conv2d,
+    hidden: usize,
+}
+
+/// Build a ConvRNN of `cin` input and `hidden` state channels.
+pub fn conv_rnn(cin: usize, hidden: usize, vb: VarBuilder<'_>) -> Result<ConvRnn> {
+    Ok(ConvRnn {
+        wx: conv3(cin, hidden, vb.pp("wx"))?,
+        wh: candle_nn::conv2d_no_bias(
+            hidden,
+            hidden,
+            3,
+            Conv2dConfig {
+                padding: 1,
+                ..Default::default()
+            },
+            vb.pp("wh"),
+        )?,
+        hidden,
+    })
+}
+
+impl ConvRnn {
+    /// One step; `h` is `None` at the start of a boundary.
+    pub fn step(&self, x: &Tensor, h: Option<&Tensor>) -> Result<Tensor> {
+        let a = self.wx.forward(x)?; // [1, hidden, h, w]
+        match h {
+            Some(h) => (a + self.wh.forward(h)?)?.relu(),
+            None => a.relu(),
+        }
+    }
+
+    /// Hidden channels.
+    pub fn hidden(&self) -> usize {
+        self.hidden
+    }
+}
+
+/// `[1, C + 1 + 3, rows, cols]`: concat(F, D) sampled at the RoI points, plus the one-hot parent
+/// state as constant channels.
+pub fn roi_input(
+    fd: &Tensor,
+    gx: &Tensor,
+    gy: &Tensor,
+    rows: usize,
+    cols: usize,
+    state: [f32; 3],
+) -> Result<Tensor> {
+    let s = bilinear_sample(&fd.squeeze(0)?, gx, gy)?; // [C+1, rows*cols]
+    let c = s.dim(0)?;
+    let s = s.reshape((1, c, rows, cols))?;
+    let dev = fd.device();
+    let planes: Vec<Tensor> = state
+        .iter()
+        .map(|&v| Tensor::full(v, (1, 1, rows, cols), dev))
+        .collect::<Result<_>>()?;
+    let mut all = vec![s];
+    all.extend(planes);
+    Tensor::cat(&all, 1)
+}
+
+/// Direction header: axis-aligned crop around `x_P(i)` -> ConvRNN -> global max pool -> linear
+/// -> a unit direction `(cos, sin)` in the pixel frame.
+pub struct DirectionHeader {
+    /// Its ConvRNN.
+    pub rnn: ConvRnn,
+    out: Linear,
+}
+
+/// Build the direction header.
+pub fn direction_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<DirectionHeader> {
+    Ok(DirectionHeader {
+        rnn: conv_rnn(cfg.feature_channels + 4, cfg.rnn_hidden, vb.pp("rnn"))?,
+        out: candle_nn::linear(cfg.rnn_hidden, 2, vb.pp("out"))?,
+    })
+}
+
+impl DirectionHeader {
+    /// From the crop input (`roi_input`) and the previous hidden state: (direction `[2]`, unit
+    /// length; new hidden state).
+    pub fn step(&self, x: &Tensor, h: Option<&Tensor>) -> Result<(Tensor, Tensor)> {
+        let h = self.rnn.step(x, h)?; // [1, hidden, S, S]
+        let pooled = h
+            .flatten_from(2)?
+            .max_keepdim(D::Minus1)?
+            .squeeze(D::Minus1)?; // [1, hidden]
+        let d = self.out.forward(&pooled)?.squeeze(0)?; // [2]
+        let n = (d.sqr()?.sum_all()? + 1e-8)?.sqrt()?;
+        Ok((d.broadcast_div(&n)?, h))
+    }
+}
+
+/// State header: as the direction header with global average pooling -> logits over
+/// {Normal, Fork, Terminate}.
+pub struct StateHeader {
+    /// Its ConvRNN.
+    pub rnn: ConvRnn,
+    out: Linear,
+}
+
+/// Build the state header.
+pub fn state_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<StateHeader> {
+    Ok(StateHeader {
+        rnn: conv_rnn(cfg.feature_channels + 4, cfg.rnn_hidden, vb.pp("rnn"))?,
+        out: candle_nn::linear(cfg.rnn_hidden, 3, vb.pp("out"))?,
+    })
+}
+
+impl StateHeader {
+    /// (logits `[3]`, new hidden state).
+    pub fn step(&self, x: &Tensor, h: Option<&Tensor>) -> Result<(Tensor, Tensor)> {
+        let h = self.rnn.step(x, h)?; // [1, hidden, S, S]
+        let pooled = h
+            .flatten_from(2)?
+            .mean_keepdim(D::Minus1)?
+            .squeeze(D::Minus1)?; // [1, hidden]
+        Ok((self.out.forward(&pooled)?.squeeze(0)?, h))
+    }
+}
+
+/// Position header: the rotated RoI ahead of `x_P(i)` -> ConvRNN -> a light encoder-decoder ->
+/// softmax over the RoI -> the expected position (soft-argmax), differentiable.
+pub struct PositionHeader {
+    /// Its ConvRNN.
+    pub rnn: ConvRnn,
+    down: Conv2d,
+    mid: Conv2d,
+    up: Conv2d,
+    out: Conv2d,
+}
+
+/// Build the position header.
+pub fn position_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<PositionHeader> {
+    let h = cfg.rnn_hidden;
+    Ok(PositionHeader {
+        rnn: conv_rnn(cfg.feature_channels + 4, h, vb.pp("rnn"))?,
+        down: candle_nn::conv2d(
+            h,
+            h,
+            3,
+            Conv2dConfig {
+                padding: 1,
+                stride: 2,
+                ..Default::default()
+            },
+            vb.pp("down"),
+        )?,
+        mid: conv3(h, h, vb.pp("mid"))?,
+        up: conv3(2 * h, h, vb.pp("up"))?,
+        out: conv3(h, 1, vb.pp("out"))?,
+    })
+}
+
+impl PositionHeader {
+    /// From the RoI input and points: (expected position `[2]` in feature pixels, probabilities
+    /// `[P]`, new hidden state).
+    pub fn step(
+        &self,
+        x: &Tensor,
+        h: Option<&Tensor>,
+        gx: &Tensor,
+        gy: &Tensor,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
+        let h = self.rnn.step(x, h)?; // [1, hidden, rows, cols]
+        let (_, _, rows, cols) = h.dims4()?;
+        let d = self.down.forward(&h)?.relu()?; // [1, hidden, rows/2, cols/2]
+        let d = self.mid.forward(&d)?.relu()?;
+        let u = d.affine(1.0, 0.0)?.upsample_nearest2d(rows, cols)?; // [1, hidden, rows, cols]
+        let u = self.up.forward(&Tensor::cat(&[&u, &h], 1)?)?.relu()?;
+        let logits = self.out.forward(&u)?.flatten_all()?; // [rows * cols]
+        let p = candle_nn::ops::softmax(&logits, D::Minus1)?; // composed softmax: has a backward
+        let x = (&p * gx)?.sum_all()?;
+        let y = (&p * gy)?.sum_all()?;
+        Ok((Tensor::stack(&[x, y], 0)?, p, h))
+    }
+}

@@ -1,0 +1,43 @@
+//! # dagmap-nn
+//!
+//! The DAGMapper network in candle (Homayounfar et al., ICCV 2019, "Network Design",
+//! "Learning", appendix "Network Architecture" and "Training Details"):
+//!
+//! - [`Backbone`]: the global feature network, an encoder-decoder of residual blocks with
+//!   instance norm, output F at H/4;
+//! - [`DtHeader`]: the thresholded inverse distance transform D, clipped to `[0, 10]`;
+//! - [`DirectionHeader`], [`PositionHeader`], [`StateHeader`]: ConvRNN headers on crops of
+//!   concat(F, D) ([`bilinear_sample`], differentiable in the features and the points);
+//! - losses ([`chamfer`], [`cosine`], [`focal`], [`l2`]), [`AmsGrad`], [`train_step`], and
+//!   atomic checkpoints ([`save_checkpoint`], [`load_checkpoint`]).
+//!
+//! It owns candle: nothing below it depends on candle. It does not read datasets or know about
+//! run directories (the driver does).
+
+mod amsgrad;
+mod backbone;
+mod checkpoint;
+mod config;
+mod error;
+mod heads;
+mod loss;
+mod model;
+mod roi;
+mod train;
+
+pub use amsgrad::{AmsGrad, AmsGradConfig, sorted_vars};
+pub use backbone::{Backbone, ConvIn, INPUT_MULTIPLE, ResBlock, backbone, conv_in, res_block};
+pub use checkpoint::{CheckpointState, load_checkpoint, read_checkpoint_config, save_checkpoint};
+pub use config::{Config, NetConfig, TrainConfig};
+pub use error::{NnError, Result};
+pub use heads::{
+    ConvRnn, DirectionHeader, DtHeader, PositionHeader, StateHeader, conv_rnn, direction_header,
+    dt_header, position_header, roi_input, state_header,
+};
+pub use loss::{chamfer, cosine, focal, l2, log_sigmoid};
+pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper};
+pub use roi::{bilinear_sample, roi_points};
+pub use train::{Losses, Sample, dt_target, image_tensor, train_step};
+
+pub use candle_core;
+pub use candle_nn;

@@ -1,0 +1,135 @@
+//! The whole network: backbone, DT header, and the three recurrent headers.
+
+use crate::backbone::{Backbone, INPUT_MULTIPLE, backbone};
+use crate::config::NetConfig;
+use crate::heads::{
+    DirectionHeader, DtHeader, PositionHeader, StateHeader, direction_header, dt_header,
+    position_header, roi_input, state_header,
+};
+use crate::roi::roi_points;
+use candle_core::{Module, Result, Tensor};
+use candle_nn::VarBuilder;
+use dagmap_graph::VertexState;
+
+/// Feature pixels per input pixel side: F and D are at H/4.
+pub const FEATURE_STRIDE: f64 = 4.0;
+
+/// DAGMapper's network.
+pub struct DagMapperNet {
+    /// Its configuration.
+    pub config: NetConfig,
+    backbone: Backbone,
+    dt: DtHeader,
+    direction: DirectionHeader,
+    position: PositionHeader,
+    state: StateHeader,
+}
+
+/// The hidden states of the three ConvRNNs along one boundary.
+#[derive(Clone, Default)]
+pub struct Hidden {
+    direction: Option<Tensor>,
+    position: Option<Tensor>,
+    state: Option<Tensor>,
+}
+
+impl Hidden {
+    /// Cut the graph here (truncated backpropagation through time).
+    pub fn detach(&mut self) {
+        for h in [&mut self.direction, &mut self.position, &mut self.state] {
+            if let Some(t) = h.take() {
+                *h = Some(t.detach());
+            }
+        }
+    }
+}
+
+/// What the global network computes once per image.
+pub struct Features {
+    /// F: `[1, C, H/4, W/4]`.
+    pub f: Tensor,
+    /// D: `[1, 1, H/4, W/4]`, the thresholded inverse DT in `[0, 10]`.
+    pub d: Tensor,
+    /// concat(F, D): `[1, C + 1, H/4, W/4]`, what the headers sample.
+    pub fd: Tensor,
+}
+
+/// Build the network under `vb` (names: `backbone.*`, `dt.*`, `direction.*`, `position.*`,
+/// `state.*`).
+pub fn dagmapper(config: &NetConfig, vb: VarBuilder<'_>) -> Result<DagMapperNet> {
+    Ok(DagMapperNet {
+        config: config.clone(),
+        backbone: backbone(config, vb.pp("backbone"))?,
+        dt: dt_header(config, vb.pp("dt"))?,
+        direction: direction_header(config, vb.pp("direction"))?,
+        position: position_header(config, vb.pp("position"))?,
+        state: state_header(config, vb.pp("state"))?,
+    })
+}
+
+impl DagMapperNet {
+    /// F and D for an image `[1, 1, H, W]` whose sides are multiples of [`INPUT_MULTIPLE`].
+    pub fn features(&self, image: &Tensor) -> Result<Features> {
+        let (_, _, h, w) = image.dims4()?;
+        if h % INPUT_MULTIPLE != 0 || w % INPUT_MULTIPLE != 0 {
+            candle_core::bail!(
+                "input {h} x {w}: both sides must be multiples of {INPUT_MULTIPLE} (pad the image)"
+            );
+        }
+        let f = self.backbone.forward(image)?; // [1, C, H/4, W/4]
+        let d = self.dt.forward(&f)?; // [1, 1, H/4, W/4]
+        let fd = Tensor::cat(&[&f, &d], 1)?; // [1, C + 1, H/4, W/4]
+        Ok(Features { f, d, fd })
+    }
+
+    /// The direction of the next RoI from the parent vertex `parent` (`[2]`, feature pixels) and
+    /// its state: a unit `[2]` in the pixel frame.
+    pub fn direction(
+        &self,
+        feats: &Features,
+        parent: &Tensor,
+        parent_state: VertexState,
+        hidden: &mut Hidden,
+    ) -> Result<Tensor> {
+        let s = self.config.crop;
+        let (gx, gy) = roi_points(parent, 0.0, s, s, false)?;
+        let x = roi_input(&feats.fd, &gx, &gy, s, s, parent_state.one_hot())?; // [1, C+4, S, S]
+        let (d, h) = self.direction.step(&x, hidden.direction.as_ref())?;
+        hidden.direction = Some(h);
+        Ok(d)
+    }
+
+    /// The next vertex: the soft-argmax over the rotated RoI ahead of `parent` along `theta`
+    /// (radians, pixel frame). Returns (position `[2]` in feature pixels, RoI probabilities).
+    pub fn position(
+        &self,
+        feats: &Features,
+        parent: &Tensor,
+        theta: f64,
+        parent_state: VertexState,
+        hidden: &mut Hidden,
+    ) -> Result<(Tensor, Tensor)> {
+        let (rows, cols) = (self.config.roi_height, self.config.roi_width);
+        let (gx, gy) = roi_points(parent, theta, rows, cols, true)?;
+        let x = roi_input(&feats.fd, &gx, &gy, rows, cols, parent_state.one_hot())?;
+        let (p, probs, h) = self.position.step(&x, hidden.position.as_ref(), &gx, &gy)?;
+        hidden.position = Some(h);
+        Ok((p, probs))
+    }
+
+    /// State logits (Normal, Fork, Terminate) of the vertex at `at` (`[2]`, feature pixels).
+    pub fn state(
+        &self,
+        feats: &Features,
+        at: &Tensor,
+        parent_state: VertexState,
+        hidden: &mut Hidden,
+    ) -> Result<Tensor> {
+        let s = self.config.crop;
+        let (gx, gy) = roi_points(at, 0.0, s, s, false)?;
+        let x = roi_input(&feats.fd, &gx, &gy, s, s, parent_state.one_hot())?;
+        let (l, h) = self.state.step(&x, hidden.state.as_ref())?;
+        hidden.state = Some(h);
+        Ok(l)
+    }
+}

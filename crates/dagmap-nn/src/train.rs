@@ -1,0 +1,264 @@
+//! One training step as in DAGMapper's "Training Details": the DT loss on the whole window, and
+//! for a few ground-truth boundaries a rollout from a perturbed GT initial vertex, with the
+//! predicted direction unless the parent strays more than `teacher_px` from the GT, GT states
+//! fed to the headers, truncated backpropagation every `tbptt` steps, and the four losses.
+
+use crate::amsgrad::AmsGrad;
+use crate::config::TrainConfig;
+use crate::loss::{chamfer, cosine, focal, l2};
+use crate::model::{DagMapperNet, FEATURE_STRIDE, Hidden};
+use candle_core::{Result, Tensor};
+use dagmap_geom::{BevGrid, InverseDtConfig, Point2, Polyline, lane_boundary_dt_target};
+use dagmap_graph::{LaneBoundary, LaneGraph, VertexState};
+use serde::{Deserialize, Serialize};
+
+/// A training window: the image and its ground truth in the window's pixel frame.
+pub struct Sample {
+    /// `[1, 1, H, W]`, intensity / 255.
+    pub image: Tensor,
+    /// Visible ground truth, input pixels.
+    pub graph: LaneGraph,
+}
+
+/// The losses of one step (unweighted) and their weighted total.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Losses {
+    /// Symmetric Chamfer distance (feature pixels), mean over rolled-out boundaries.
+    pub chamfer: f64,
+    /// Cosine direction loss, mean over steps.
+    pub direction: f64,
+    /// Focal state loss, normalised by the sum of focal weights.
+    pub state: f64,
+    /// L2 on the DT.
+    pub dt: f64,
+    /// Weighted total.
+    pub total: f64,
+    /// Rollout steps taken.
+    pub steps: usize,
+}
+
+/// The DT target at H/4 for a graph in input pixels: `[1, 1, H/4, W/4]`.
+pub fn dt_target(
+    graph: &LaneGraph,
+    h4: usize,
+    w4: usize,
+    dev: &candle_core::Device,
+) -> crate::Result<Tensor> {
+    // An identity-like grid: world (x, -y) in feature pixels is pixel (x, y).
+    let grid = BevGrid::new(Point2::new(0.0, 0.0), 1.0, w4, h4)?;
+    let lines: Vec<Polyline> = graph
+        .to_boundaries()
+        .iter()
+        .filter_map(|b| {
+            b.polyline
+                .map_points(|p| Point2::new(p.x / FEATURE_STRIDE, -p.y / FEATURE_STRIDE))
+                .ok()
+        })
+        .collect();
+    let t = lane_boundary_dt_target(&grid, &lines, &InverseDtConfig::default())?;
+    Ok(Tensor::from_vec(t.into_vec(), (1, 1, h4, w4), dev)?)
+}
+
+/// Target vertices along one boundary, feature pixels: positions every `step` and their states
+/// (Fork where a child starts within half a step, Terminate at a merge or a real end).
+fn targets(
+    graph: &LaneGraph,
+    b: &LaneBoundary,
+    step: f64,
+    h4: f64,
+    w4: f64,
+) -> Vec<(Point2, VertexState)> {
+    let line = match b
+        .polyline
+        .map_points(|p| Point2::new(p.x / FEATURE_STRIDE, p.y / FEATURE_STRIDE))
+    {
+        Ok(l) => l,
+        Err(_) => return Vec::new(),
+    };
+    let len = line.length();
+    let forks: Vec<f64> = graph
+        .to_boundaries()
+        .iter()
+        .filter(|c| c.parent == Some(b.id))
+        .map(|c| {
+            line.nearest(Point2::new(
+                c.polyline.start().x / FEATURE_STRIDE,
+                c.polyline.start().y / FEATURE_STRIDE,
+            ))
+            .arc
+        })
+        .collect();
+    let end = line.end();
+    let ends_inside = end.x > 1.0 && end.y > 1.0 && end.x < w4 - 1.0 && end.y < h4 - 1.0;
+    let n = (len / step).floor() as usize;
+    let mut out = Vec::with_capacity(n + 1);
+    for k in 0..=n {
+        let s = k as f64 * step;
+        let state = if forks.iter().any(|&f| (f - s).abs() <= step / 2.0) {
+            VertexState::Fork
+        } else if k == n && (ends_inside || b.merges_into.is_some()) {
+            VertexState::Terminate
+        } else {
+            VertexState::Normal
+        };
+        out.push((line.point_at(s), state));
+    }
+    out
+}
+
+/// One step: forward, losses, backward, AMSGrad update. `normal()` draws N(0, 1) (the caller
+/// owns the random stream, so runs are reproducible). Boundaries are taken in turn from
+/// `first_boundary` on.
+pub fn train_step(
+    net: &DagMapperNet,
+    opt: &mut AmsGrad,
+    sample: &Sample,
+    cfg: &TrainConfig,
+    first_boundary: usize,
+    normal: &mut impl FnMut() -> f64,
+) -> crate::Result<Losses> {
+    let dev = sample.image.device().clone();
+    let feats = net.features(&sample.image)?;
+    let (_, _, h4, w4) = feats.d.dims4()?;
+    let target = dt_target(&sample.graph, h4, w4, &dev)?;
+    let dt_loss = l2(&feats.d, &target)?;
+    let [wc, wd, ws, wdt] = cfg.weights;
+    let mut total = dt_loss.affine(wdt, 0.0)?;
+    let mut out = Losses {
+        dt: dt_loss.to_scalar::<f32>()? as f64,
+        ..Losses::default()
+    };
+    let boundaries: Vec<LaneBoundary> = sample
+        .graph
+        .to_boundaries()
+        .into_iter()
+        .filter(|b| b.polyline.length() > 3.0 * cfg.step_px)
+        .collect();
+    let step4 = cfg.step_px / FEATURE_STRIDE;
+    let teacher4 = cfg.teacher_px / FEATURE_STRIDE;
+    let (mut n_dir, mut n_cham) = (0usize, 0usize);
+    let (mut focal_sum, mut focal_w): (Option<Tensor>, f64) = (None, 0.0);
+    let mut dir_sum: Option<Tensor> = None;
+    let mut cham_sum: Option<Tensor> = None;
+    for k in 0..cfg.boundaries_per_step.min(boundaries.len()) {
+        let b = &boundaries[(first_boundary + k) % boundaries.len()];
+        let tg = targets(&sample.graph, b, step4, h4 as f64, w4 as f64);
+        if tg.len() < 3 {
+            continue;
+        }
+        let gt_line = Polyline::new(tg.iter().map(|t| t.0).collect())?;
+        let noise = cfg.init_noise_px / FEATURE_STRIDE;
+        let start = tg[0].0;
+        let mut parent = Tensor::new(
+            &[
+                (start.x + noise * normal()) as f32,
+                (start.y + noise * normal()) as f32,
+            ],
+            &dev,
+        )?;
+        let mut hidden = Hidden::default();
+        let mut preds: Vec<Tensor> = Vec::new();
+        let mut reached = 0;
+        for i in 1..tg.len().min(cfg.max_steps + 1) {
+            let parent_state = tg[i - 1].1;
+            let d = net.direction(&feats, &parent, parent_state, &mut hidden)?;
+            let g = tg[i].0 - tg[i - 1].0;
+            let g = g / g.norm().max(1e-9);
+            let gt_dir = Tensor::new(&[g.x as f32, g.y as f32], &dev)?;
+            let c = cosine(&d, &gt_dir)?;
+            dir_sum = Some(match dir_sum {
+                None => c,
+                Some(s) => (s + c)?,
+            });
+            n_dir += 1;
+            // The predicted direction, unless the parent strayed from the GT.
+            let pv: Vec<f32> = parent.to_vec1()?;
+            let p = Point2::new(f64::from(pv[0]), f64::from(pv[1]));
+            let theta = if gt_line.nearest(p).distance > teacher4 {
+                g.y.atan2(g.x)
+            } else {
+                let dv: Vec<f32> = d.to_vec1()?;
+                f64::from(dv[1]).atan2(f64::from(dv[0]))
+            };
+            let (pos, _) = net.position(&feats, &parent, theta, parent_state, &mut hidden)?;
+            let logits = net.state(&feats, &pos, parent_state, &mut hidden)?;
+            let (fl, fw) = focal(&logits, tg[i].1.index(), cfg.focal_gamma)?;
+            focal_w += fw.to_scalar::<f32>()? as f64;
+            focal_sum = Some(match focal_sum {
+                None => fl,
+                Some(s) => (s + fl)?,
+            });
+            preds.push(pos.clone());
+            reached = i;
+            parent = pos;
+            if i % cfg.tbptt.max(1) == 0 {
+                parent = parent.detach();
+                hidden.detach();
+            }
+            let pv: Vec<f32> = parent.to_vec1()?;
+            let outside = pv[0] < 0.0 || pv[1] < 0.0 || pv[0] >= w4 as f32 || pv[1] >= h4 as f32;
+            if outside || tg[i].1 == VertexState::Terminate {
+                break;
+            }
+        }
+        if preds.is_empty() {
+            continue;
+        }
+        // Chamfer against the GT up to where the rollout got, densely (every feature pixel).
+        let reach = (reached as f64 * step4).min(gt_line.length());
+        let dense = gt_line
+            .slice(0.0, reach.max(step4))
+            .unwrap_or_else(|| gt_line.clone())
+            .resample(1.0)?;
+        let gt_pts: Vec<f32> = dense
+            .points()
+            .iter()
+            .flat_map(|p| [p.x as f32, p.y as f32])
+            .collect();
+        let gt = Tensor::from_vec(gt_pts, (dense.num_points(), 2), &dev)?;
+        let pred = Tensor::stack(&preds, 0)?; // [N, 2]
+        let ch = chamfer(&pred, &gt)?;
+        cham_sum = Some(match cham_sum {
+            None => ch,
+            Some(s) => (s + ch)?,
+        });
+        n_cham += 1;
+        out.steps += preds.len();
+    }
+    if let Some(c) = cham_sum {
+        let c = c.affine(1.0 / n_cham as f64, 0.0)?;
+        out.chamfer = c.to_scalar::<f32>()? as f64;
+        total = (total + c.affine(wc, 0.0)?)?;
+    }
+    if let Some(d) = dir_sum {
+        let d = d.affine(1.0 / n_dir as f64, 0.0)?;
+        out.direction = d.to_scalar::<f32>()? as f64;
+        total = (total + d.affine(wd, 0.0)?)?;
+    }
+    if let Some(f) = focal_sum {
+        let f = f.affine(1.0 / focal_w.max(1e-6), 0.0)?;
+        out.state = f.to_scalar::<f32>()? as f64;
+        total = (total + f.affine(ws, 0.0)?)?;
+    }
+    out.total = total.to_scalar::<f32>()? as f64;
+    let grads = total.backward()?;
+    opt.step(&grads)?;
+    Ok(out)
+}
+
+/// Pad an image `[H, W]` (row-major, values in 0..1) with zeros to multiples of 32 and make the
+/// input tensor `[1, 1, H', W']`.
+pub fn image_tensor(
+    pixels: &[f32],
+    width: usize,
+    height: usize,
+    dev: &candle_core::Device,
+) -> Result<Tensor> {
+    let m = crate::backbone::INPUT_MULTIPLE;
+    let (w2, h2) = (width.div_ceil(m) * m, height.div_ceil(m) * m);
+    let mut v = vec![0f32; w2 * h2];
+    for r in 0..height {
+        v[r * w2..r * w2 + width].copy_from_slice(&pixels[r * width..(r + 1) * width]);
+    }
+    Tensor::from_vec(v, (1, 1, h2, w2), dev)
+}

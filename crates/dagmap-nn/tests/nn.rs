@@ -1,0 +1,396 @@
+//! The network's parts: AMSGrad against its published rule, gradient checks of the bilinear
+//! sampler, regressions for the candle bugs we work around, shapes, checkpoints, and an overfit.
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{VarBuilder, VarMap};
+use dagmap_geom::Polyline;
+use dagmap_graph::{AttachOptions, LaneBoundary, LaneGraph};
+use dagmap_nn::*;
+
+fn cpu() -> Device {
+    Device::Cpu
+}
+
+#[test]
+fn amsgrad_follows_the_published_update_rule() {
+    let x = Var::new(&[1.0f32, -2.0], &cpu()).unwrap();
+    let cfg = AmsGradConfig {
+        lr: 0.1,
+        ..AmsGradConfig::default()
+    };
+    let mut opt = AmsGrad::new(vec![x.clone()], cfg).unwrap();
+    // Gradients chosen so that v_t falls after step 2: vmax must keep the maximum.
+    let grads = [[0.5f64, -1.0], [3.0, 0.2], [0.1, 0.1], [-0.4, 2.0]];
+    let (mut m, mut v, mut vmax, mut theta) =
+        ([0.0f64; 2], [0.0f64; 2], [0.0f64; 2], [1.0f64, -2.0]);
+    for (t, g) in grads.iter().enumerate() {
+        let gt = Tensor::new(&[g[0] as f32, g[1] as f32], &cpu()).unwrap();
+        let loss = (x.as_tensor() * &gt).unwrap().sum_all().unwrap();
+        opt.step(&loss.backward().unwrap()).unwrap();
+        let t = (t + 1) as i32;
+        for i in 0..2 {
+            m[i] = 0.9 * m[i] + 0.1 * g[i];
+            v[i] = 0.999 * v[i] + 0.001 * g[i] * g[i];
+            vmax[i] = vmax[i].max(v[i]);
+            let mhat = m[i] / (1.0 - 0.9f64.powi(t));
+            let vhat = vmax[i] / (1.0 - 0.999f64.powi(t));
+            theta[i] -= 0.1 * mhat / (vhat.sqrt() + 1e-8);
+        }
+        let got: Vec<f32> = x.as_tensor().to_vec1().unwrap();
+        for i in 0..2 {
+            assert!(
+                (f64::from(got[i]) - theta[i]).abs() < 1e-5,
+                "step {t}: {got:?} vs {theta:?}"
+            );
+        }
+    }
+    assert_eq!(opt.t, 4);
+}
+
+/// A loss of the sampled values with fixed random weights, for finite differences.
+fn sampled_loss(f: &Tensor, gx: &Tensor, gy: &Tensor, w: &Tensor) -> Tensor {
+    (bilinear_sample(f, gx, gy).unwrap() * w)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+}
+
+fn pseudo(n: usize, seed: u32) -> Vec<f32> {
+    (0..n)
+        .map(|k| {
+            let x = ((k as u32).wrapping_mul(2_654_435_761) ^ seed.wrapping_mul(40503)) % 1000;
+            x as f32 / 1000.0 - 0.5
+        })
+        .collect()
+}
+
+#[test]
+fn bilinear_sampler_gradients_match_finite_differences() {
+    let (c, h, w, p) = (2, 5, 6, 7);
+    let f = Var::from_tensor(&Tensor::from_vec(pseudo(c * h * w, 1), (c, h, w), &cpu()).unwrap())
+        .unwrap();
+    // Points inside, near the edge and one outside (zero padding), none on a pixel centre.
+    let xs = vec![1.3f32, 2.7, 0.2, 5.9, 3.33, -0.4, 4.1];
+    let ys = vec![1.1f32, 3.6, 0.7, 4.2, 2.21, 2.0, 5.3];
+    let gx = Var::from_tensor(&Tensor::new(xs.as_slice(), &cpu()).unwrap()).unwrap();
+    let gy = Var::from_tensor(&Tensor::new(ys.as_slice(), &cpu()).unwrap()).unwrap();
+    let wt = Tensor::from_vec(pseudo(c * p, 2), (c, p), &cpu()).unwrap();
+    let loss = sampled_loss(f.as_tensor(), gx.as_tensor(), gy.as_tensor(), &wt);
+    let grads = loss.backward().unwrap();
+    let eps = 1e-3f32;
+    let eval = |f: &Tensor, gx: &Tensor, gy: &Tensor| -> f64 {
+        f64::from(sampled_loss(f, gx, gy, &wt).to_scalar::<f32>().unwrap())
+    };
+    // d/d features, every entry.
+    let gf: Vec<f32> = grads
+        .get(f.as_tensor())
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    let base: Vec<f32> = f.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+    for k in 0..base.len() {
+        let mut a = base.clone();
+        let mut b = base.clone();
+        a[k] += eps;
+        b[k] -= eps;
+        let ta = Tensor::from_vec(a, (c, h, w), &cpu()).unwrap();
+        let tb = Tensor::from_vec(b, (c, h, w), &cpu()).unwrap();
+        let num = (eval(&ta, gx.as_tensor(), gy.as_tensor())
+            - eval(&tb, gx.as_tensor(), gy.as_tensor()))
+            / (2.0 * f64::from(eps));
+        assert!(
+            (num - f64::from(gf[k])).abs() < 2e-3,
+            "d/df[{k}]: {num} vs {}",
+            gf[k]
+        );
+    }
+    // d/d grid, every point and axis.
+    for (axis, var, vals) in [(0, &gx, &xs), (1, &gy, &ys)] {
+        let g: Vec<f32> = grads.get(var.as_tensor()).unwrap().to_vec1().unwrap();
+        for k in 0..p {
+            let mut a = vals.clone();
+            let mut b = vals.clone();
+            a[k] += eps;
+            b[k] -= eps;
+            let (ta, tb) = (
+                Tensor::new(a.as_slice(), &cpu()).unwrap(),
+                Tensor::new(b.as_slice(), &cpu()).unwrap(),
+            );
+            let num = if axis == 0 {
+                (eval(f.as_tensor(), &ta, gy.as_tensor())
+                    - eval(f.as_tensor(), &tb, gy.as_tensor()))
+                    / (2.0 * f64::from(eps))
+            } else {
+                (eval(f.as_tensor(), gx.as_tensor(), &ta)
+                    - eval(f.as_tensor(), gx.as_tensor(), &tb))
+                    / (2.0 * f64::from(eps))
+            };
+            assert!(
+                (num - f64::from(g[k])).abs() < 5e-3,
+                "d/dg{axis}[{k}]: {num} vs {}",
+                g[k]
+            );
+        }
+    }
+}
+
+#[test]
+fn rotated_roi_samples_a_linear_field_exactly() {
+    // f(x, y) = x + 2 y at pixel centres: bilinear interpolation reproduces it inside.
+    let (h, w) = (20, 30);
+    let v: Vec<f32> = (0..h * w)
+        .map(|k| ((k % w) as f32 + 0.5) + 2.0 * ((k / w) as f32 + 0.5))
+        .collect();
+    let f = Tensor::from_vec(v, (1, h, w), &cpu()).unwrap();
+    let anchor = Tensor::new(&[10.0f32, 9.0], &cpu()).unwrap();
+    let theta = 0.6f64;
+    let (gx, gy) = roi_points(&anchor, theta, 4, 6, true).unwrap();
+    let s: Vec<f32> = bilinear_sample(&f, &gx, &gy)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    let (xs, ys): (Vec<f32>, Vec<f32>) = (gx.to_vec1().unwrap(), gy.to_vec1().unwrap());
+    for k in 0..s.len() {
+        assert!((s[k] - (xs[k] + 2.0 * ys[k])).abs() < 1e-3, "{k}");
+    }
+    // The first column starts half a pixel ahead of the anchor, along theta.
+    let dx = xs[0] - 10.0;
+    let dy = ys[0] - 9.0;
+    let along = dx * theta.cos() as f32 + dy * theta.sin() as f32;
+    assert!((along - 0.5).abs() < 1e-5, "{along}");
+}
+
+#[test]
+fn candle_workarounds_hold() {
+    // 1. upsample_nearest2d backward assigns instead of adding: we upsample a copy.
+    let x = Var::new(&[[[[1.0f32, 2.0], [3.0, 4.0]]]], &cpu()).unwrap();
+    let up = x
+        .as_tensor()
+        .affine(1.0, 0.0)
+        .unwrap()
+        .upsample_nearest2d(4, 4)
+        .unwrap();
+    let loss = (up.sum_all().unwrap() + (x.as_tensor() * 2.0).unwrap().sum_all().unwrap()).unwrap();
+    let g: Vec<f32> = loss
+        .backward()
+        .unwrap()
+        .get(x.as_tensor())
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    assert_eq!(
+        g,
+        vec![6.0; 4],
+        "each input feeds 4 outputs and itself twice"
+    );
+    // 2. softmax_last_dim has no backward: the composed softmax we use has one.
+    let l = Var::new(&[0.3f32, -1.0, 2.0], &cpu()).unwrap();
+    let wts = Tensor::new(&[1.0f32, 2.0, 3.0], &cpu()).unwrap();
+    let s = candle_nn::ops::softmax(l.as_tensor(), 0).unwrap();
+    let loss = (s * &wts).unwrap().sum_all().unwrap();
+    let g: Vec<f32> = loss
+        .backward()
+        .unwrap()
+        .get(l.as_tensor())
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    assert!(g.iter().map(|v| v.abs()).sum::<f32>() > 0.1, "{g:?}");
+    // 3. BCE with logits overflows: our log-sigmoid and focal loss stay finite.
+    let big = Tensor::new(&[-40.0f32, 40.0], &cpu()).unwrap();
+    let ls: Vec<f32> = log_sigmoid(&big).unwrap().to_vec1().unwrap();
+    assert!(
+        ls.iter().all(|v| v.is_finite()) && (ls[0] + 40.0).abs() < 1e-3 && ls[1].abs() < 1e-6,
+        "{ls:?}"
+    );
+    let logits = Tensor::new(&[60.0f32, -60.0, 0.0], &cpu()).unwrap();
+    let (fl, fw) = focal(&logits, 1, 2.0).unwrap();
+    assert!(
+        fl.to_scalar::<f32>().unwrap().is_finite() && fw.to_scalar::<f32>().unwrap().is_finite()
+    );
+    // 4. conv2d backward fails on odd-parity sides: the network refuses them, image_tensor pads.
+    let cfg = NetConfig {
+        width: 4,
+        feature_channels: 4,
+        rnn_hidden: 4,
+        ..NetConfig::default()
+    };
+    let vm = VarMap::new();
+    let net = dagmapper(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    let odd = Tensor::zeros((1, 1, 36, 64), DType::F32, &cpu()).unwrap();
+    assert!(net.features(&odd).is_err());
+    let padded = image_tensor(&vec![0.5; 36 * 50], 50, 36, &cpu()).unwrap();
+    assert_eq!(padded.dims(), &[1, 1, 64, 64]);
+    let f = net.features(&padded).unwrap();
+    let loss = f.fd.sum_all().unwrap();
+    assert!(loss.backward().is_ok());
+}
+
+fn two_lines(w: usize) -> LaneGraph {
+    let b = |id: u32, y: f64| {
+        LaneBoundary::new(
+            id,
+            Polyline::from_xy(&[(2.0, y), (w as f64 - 2.0, y)]).unwrap(),
+        )
+    };
+    LaneGraph::from_boundaries(&[b(0, 20.0), b(1, 44.0)], &AttachOptions::default()).unwrap()
+}
+
+fn two_line_image(w: usize, h: usize) -> Vec<f32> {
+    (0..w * h)
+        .map(|k| {
+            let r = k / w;
+            if r == 20 || r == 44 { 1.0 } else { 0.05 }
+        })
+        .collect()
+}
+
+#[test]
+fn shapes_and_checkpoints() {
+    let cfg = Config {
+        net: NetConfig {
+            width: 4,
+            feature_channels: 4,
+            rnn_hidden: 4,
+            ..NetConfig::default()
+        },
+        ..Config::default()
+    };
+    let vm = VarMap::new();
+    let net = dagmapper(&cfg.net, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    let img = image_tensor(&two_line_image(128, 64), 128, 64, &cpu()).unwrap();
+    let f = net.features(&img).unwrap();
+    assert_eq!(f.f.dims(), &[1, 4, 16, 32]);
+    assert_eq!(f.d.dims(), &[1, 1, 16, 32]);
+    let d: Vec<f32> = f.d.flatten_all().unwrap().to_vec1().unwrap();
+    assert!(d.iter().all(|v| (0.0..=10.0).contains(v)));
+    // A checkpoint round trip, then bad ones.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ckpt");
+    let mut opt = AmsGrad::new(sorted_vars(&vm), AmsGradConfig::default()).unwrap();
+    let mut n = {
+        let mut k = 0u32;
+        move || {
+            k += 1;
+            ((k * 7919) % 100) as f64 / 50.0 - 1.0
+        }
+    };
+    let sample = Sample {
+        image: img.clone(),
+        graph: two_lines(128),
+    };
+    train_step(&net, &mut opt, &sample, &cfg.train, 0, &mut n).unwrap();
+    save_checkpoint(&dir, &vm, &opt, &cfg, 1).unwrap();
+    let vm2 = VarMap::new();
+    let _net2 = dagmapper(&cfg.net, VarBuilder::from_varmap(&vm2, DType::F32, &cpu())).unwrap();
+    let mut opt2 = AmsGrad::new(sorted_vars(&vm2), AmsGradConfig::default()).unwrap();
+    let st = load_checkpoint(&dir, &vm2, &cfg, Some(&mut opt2), &cpu()).unwrap();
+    assert_eq!((st.step, opt2.t), (1, 1));
+    for (name, v) in vm.data().lock().unwrap().iter() {
+        let a: Vec<f32> = v.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+        let b: Vec<f32> = vm2.data().lock().unwrap()[name]
+            .as_tensor()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        assert_eq!(a, b, "{name}");
+    }
+    // Another configuration.
+    let other = Config {
+        net: NetConfig {
+            width: 8,
+            ..cfg.net.clone()
+        },
+        ..cfg.clone()
+    };
+    let vm3 = VarMap::new();
+    let _ = dagmapper(
+        &other.net,
+        VarBuilder::from_varmap(&vm3, DType::F32, &cpu()),
+    )
+    .unwrap();
+    let e = load_checkpoint(&dir, &vm3, &other, None, &cpu()).unwrap_err();
+    assert!(
+        e.to_string().contains("another network configuration"),
+        "{e}"
+    );
+    // Truncated weights.
+    let wpath = dir.join("weights.safetensors");
+    let bytes = std::fs::read(&wpath).unwrap();
+    std::fs::write(&wpath, &bytes[..bytes.len() / 2]).unwrap();
+    let e = load_checkpoint(&dir, &vm2, &cfg, None, &cpu()).unwrap_err();
+    assert!(
+        e.to_string().contains("weights.safetensors") && e.to_string().contains("ckpt"),
+        "{e}"
+    );
+    // Missing directory.
+    let e = load_checkpoint(&tmp.path().join("nope"), &vm2, &cfg, None, &cpu()).unwrap_err();
+    assert!(matches!(e, NnError::Checkpoint { .. }), "{e}");
+}
+
+/// Overfit one tiny window (two straight painted lines, 64 x 128 px): the total loss must fall
+/// to under 40 % of its first value within 80 steps.
+#[test]
+fn overfits_one_tiny_crop() {
+    let t0 = std::time::Instant::now();
+    let cfg = Config {
+        net: NetConfig {
+            width: 8,
+            feature_channels: 8,
+            rnn_hidden: 8,
+            dt_blocks: 1,
+            blocks: 1,
+            ..NetConfig::default()
+        },
+        train: TrainConfig {
+            lr: 3e-3,
+            step_px: 16.0,
+            boundaries_per_step: 2,
+            init_noise_px: 0.5,
+            ..TrainConfig::default()
+        },
+    };
+    let vm = VarMap::new();
+    let net = dagmapper(&cfg.net, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    let mut opt = AmsGrad::new(
+        vm.all_vars(),
+        AmsGradConfig {
+            lr: cfg.train.lr,
+            ..AmsGradConfig::default()
+        },
+    )
+    .unwrap();
+    let img = image_tensor(&two_line_image(256, 64), 256, 64, &cpu()).unwrap();
+    let sample = Sample {
+        image: img,
+        graph: two_lines(256),
+    };
+    let mut n = {
+        let mut k = 0u32;
+        move || {
+            k += 1;
+            ((k * 7919) % 100) as f64 / 50.0 - 1.0
+        }
+    };
+    let mut first = None;
+    let mut last = Vec::new();
+    for step in 0..80 {
+        let l = train_step(&net, &mut opt, &sample, &cfg.train, step, &mut n).unwrap();
+        first.get_or_insert(l.total);
+        last.push(l.total);
+    }
+    let first = first.unwrap();
+    let tail: f64 = last[last.len() - 10..].iter().sum::<f64>() / 10.0;
+    eprintln!(
+        "overfit: first {first:.3}, mean of the last 10 {tail:.3}, {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(tail < 0.4 * first, "first {first:.3}, last {tail:.3}");
+}
