@@ -32,3 +32,8 @@ convert map out:
 # Make a synthetic fork/merge dataset (procedural highways scanned by the LiDAR simulator)
 synth out="datasets/synth-s0" areas="10" seed="0":
     cargo run --release -- synth --out {{out}} --areas {{areas}} --seed {{seed}} --preview
+
+# Train the CPU configuration on a synthetic dataset (made first if missing): about an hour on 2 cores
+train data="datasets/synth-s0" out="runs/cpu":
+    test -f {{data}}/manifest.json || cargo run --release -- synth --out {{data}} --areas 12 --seed 0 --passes 2
+    cargo run --release -- train --config configs/cpu.toml --data {{data}} --out {{out}} {{ if path_exists(out / "checkpoint") == "true" { "--resume" } else { "" } }}

@@ -794,3 +794,115 @@ fn synth_refuses_bad_configs_and_unpainted_maps() {
     let e = text(&o.stderr);
     assert!(e.contains("blank.geojson") && e.contains("painted"), "{e}");
 }
+
+/// A network small enough to train in seconds.
+const TINY_NET: &str = r#"
+[net]
+width = 4
+blocks = 1
+feature_channels = 4
+dt_blocks = 1
+rnn_hidden = 4
+crop = 8
+roi_height = 6
+roi_width = 8
+
+[train]
+window = [64, 128]
+steps = 6
+max_steps = 6
+checkpoint_every_s = 100000.0
+"#;
+
+#[test]
+fn train_checkpoints_and_resumes_exactly() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg = dir.path().join("small.json");
+    std::fs::write(&cfg, SMALL_SYNTH).expect("write");
+    let data = dir.path().join("ds");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        data.to_str().unwrap(),
+        "--areas",
+        "1",
+        "--seed",
+        "2",
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let net = dir.path().join("tiny.toml");
+    std::fs::write(&net, TINY_NET).expect("write");
+    let train = |out: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "train",
+            "--config",
+            net.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        dagmap(&a)
+    };
+    // Straight through: 6 steps.
+    let a = dir.path().join("a");
+    let o = train(&a, &[]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    // 3 steps, then resumed to 6.
+    let b = dir.path().join("b");
+    assert!(train(&b, &["--steps", "3"]).status.success());
+    let o = train(&b, &[]);
+    assert!(
+        !o.status.success(),
+        "a second run without --resume must refuse the checkpoint"
+    );
+    assert!(text(&o.stderr).contains("--resume"), "{}", text(&o.stderr));
+    let o = train(&b, &["--resume"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("resuming at step 3"),
+        "{}",
+        text(&o.stdout)
+    );
+    let losses = |d: &Path| -> Vec<String> {
+        std::fs::read_to_string(d.join("losses.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string()) // without the seconds column
+            .collect()
+    };
+    let (la, lb) = (losses(&a), losses(&b));
+    assert_eq!(la.len(), 7);
+    assert_eq!(la, lb, "a resumed run must continue exactly");
+    for f in [
+        "weights.safetensors",
+        "optimizer.safetensors",
+        "config.toml",
+        "state.json",
+    ] {
+        assert!(a.join("checkpoint").join(f).exists(), "{f}");
+    }
+    assert!(a.join("losses.png").exists());
+    // A checkpoint for another network is refused, naming it.
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, TINY_NET.replace("width = 4", "width = 8")).expect("write");
+    let o = dagmap(&[
+        "train",
+        "--config",
+        other.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "--resume",
+    ]);
+    assert!(!o.status.success());
+    let e = text(&o.stderr);
+    assert!(
+        e.contains("checkpoint") && e.contains("another network configuration"),
+        "{e}"
+    );
+}

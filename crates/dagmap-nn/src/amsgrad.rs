@@ -46,6 +46,35 @@ pub fn sorted_vars(varmap: &candle_nn::VarMap) -> Vec<Var> {
     named.into_iter().map(|(_, v)| v.clone()).collect()
 }
 
+/// Re-initialise every variable of `varmap` from `uniform()` (values in `[0, 1)`, drawn in
+/// variable-name order), so that a seed fixes the initial network: candle's CPU initialisers
+/// cannot be seeded. Convolution and linear weights (2-D and up) become Kaiming-uniform
+/// (`U(-b, b)`, `b = 1 / sqrt(fan_in)`, candle's default bound); 1-D variables named `*.n.weight`
+/// (instance-norm scales) become 1, every other 1-D variable (biases, norm shifts) 0.
+pub fn reinit(varmap: &candle_nn::VarMap, mut uniform: impl FnMut() -> f64) -> Result<()> {
+    let data = varmap.data().lock().expect("variable map lock");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for name in names {
+        let var = &data[name];
+        let dims = var.dims().to_vec();
+        let n: usize = dims.iter().product();
+        let values: Vec<f32> = if dims.len() >= 2 {
+            let fan_in: usize = dims[1..].iter().product();
+            let b = 1.0 / (fan_in.max(1) as f64).sqrt();
+            (0..n)
+                .map(|_| ((uniform() * 2.0 - 1.0) * b) as f32)
+                .collect()
+        } else if name.ends_with(".n.weight") {
+            vec![1.0; n]
+        } else {
+            vec![0.0; n]
+        };
+        var.set(&Tensor::from_vec(values, dims, var.device())?)?;
+    }
+    Ok(())
+}
+
 /// The optimizer over a list of variables, with its state (moments per variable, step count).
 pub struct AmsGrad {
     /// Hyper-parameters.

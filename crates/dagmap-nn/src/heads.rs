@@ -143,7 +143,8 @@ impl DirectionHeader {
     }
 }
 
-/// State header: as the direction header with global average pooling -> logits over
+/// State header: the direction header's architecture with global average pooling, on the
+/// position header's rotated RoI (appendix, "State Header") -> logits over
 /// {Normal, Fork, Terminate}.
 pub struct StateHeader {
     /// Its ConvRNN.

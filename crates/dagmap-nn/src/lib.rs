@@ -25,7 +25,7 @@ mod model;
 mod roi;
 mod train;
 
-pub use amsgrad::{AmsGrad, AmsGradConfig, sorted_vars};
+pub use amsgrad::{AmsGrad, AmsGradConfig, reinit, sorted_vars};
 pub use backbone::{Backbone, ConvIn, INPUT_MULTIPLE, ResBlock, backbone, conv_in, res_block};
 pub use checkpoint::{CheckpointState, load_checkpoint, read_checkpoint_config, save_checkpoint};
 pub use config::{Config, NetConfig, TrainConfig};

@@ -99,37 +99,25 @@ impl DagMapperNet {
         Ok(d)
     }
 
-    /// The next vertex: the soft-argmax over the rotated RoI ahead of `parent` along `theta`
-    /// (radians, pixel frame). Returns (position `[2]` in feature pixels, RoI probabilities).
-    pub fn position(
+    /// The next vertex and its state from the rotated RoI ahead of `parent` along `theta`
+    /// (radians, pixel frame): the position header's soft-argmax over the RoI and the state
+    /// header's logits (Normal, Fork, Terminate) from the same RoI (appendix, "State Header").
+    /// Returns (position `[2]` in feature pixels, RoI probabilities, state logits `[3]`).
+    pub fn position_and_state(
         &self,
         feats: &Features,
         parent: &Tensor,
         theta: f64,
         parent_state: VertexState,
         hidden: &mut Hidden,
-    ) -> Result<(Tensor, Tensor)> {
+    ) -> Result<(Tensor, Tensor, Tensor)> {
         let (rows, cols) = (self.config.roi_height, self.config.roi_width);
         let (gx, gy) = roi_points(parent, theta, rows, cols, true)?;
-        let x = roi_input(&feats.fd, &gx, &gy, rows, cols, parent_state.one_hot())?;
+        let x = roi_input(&feats.fd, &gx, &gy, rows, cols, parent_state.one_hot())?; // [1, C+4, h, w]
         let (p, probs, h) = self.position.step(&x, hidden.position.as_ref(), &gx, &gy)?;
         hidden.position = Some(h);
-        Ok((p, probs))
-    }
-
-    /// State logits (Normal, Fork, Terminate) of the vertex at `at` (`[2]`, feature pixels).
-    pub fn state(
-        &self,
-        feats: &Features,
-        at: &Tensor,
-        parent_state: VertexState,
-        hidden: &mut Hidden,
-    ) -> Result<Tensor> {
-        let s = self.config.crop;
-        let (gx, gy) = roi_points(at, 0.0, s, s, false)?;
-        let x = roi_input(&feats.fd, &gx, &gy, s, s, parent_state.one_hot())?;
         let (l, h) = self.state.step(&x, hidden.state.as_ref())?;
         hidden.state = Some(h);
-        Ok(l)
+        Ok((p, probs, l))
     }
 }

@@ -180,8 +180,8 @@ pub fn train_step(
                 let dv: Vec<f32> = d.to_vec1()?;
                 f64::from(dv[1]).atan2(f64::from(dv[0]))
             };
-            let (pos, _) = net.position(&feats, &parent, theta, parent_state, &mut hidden)?;
-            let logits = net.state(&feats, &pos, parent_state, &mut hidden)?;
+            let (pos, _, logits) =
+                net.position_and_state(&feats, &parent, theta, parent_state, &mut hidden)?;
             let (fl, fw) = focal(&logits, tg[i].1.index(), cfg.focal_gamma)?;
             focal_w += fw.to_scalar::<f32>()? as f64;
             focal_sum = Some(match focal_sum {

@@ -18,6 +18,7 @@ pub mod overlay;
 pub mod rasterize;
 pub mod score;
 pub mod synth;
+pub mod train;
 
 pub use dagmap_cloud as cloud;
 pub use dagmap_geom as geom;

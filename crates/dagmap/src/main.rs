@@ -25,6 +25,8 @@ enum Command {
     /// Synthetic fork/merge datasets: procedural highways and real maps scanned by a simulated
     /// multi-beam LiDAR, rasterized and cut into the paper's crops, with a manifest and splits.
     Synth(dagmap::synth::Args),
+    /// Train the DAGMapper network on a synthetic dataset, with checkpoints and resume.
+    Train(dagmap::train::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -51,5 +53,6 @@ fn run(cli: Cli) -> Result<()> {
         Command::RenderMap(args) => dagmap::maps::render(&args),
         Command::Rasterize(args) => dagmap::rasterize::run(&args),
         Command::Synth(args) => dagmap::synth::run(&args),
+        Command::Train(args) => dagmap::train::run(&args),
     }
 }

@@ -1,0 +1,276 @@
+//! `dagmap train`: train the network on a synthetic dataset (`dagmap synth`), with checkpoints,
+//! resume, a loss CSV and a loss plot.
+
+use anyhow::{Context, Result, bail};
+use dagmap_geom::{BevGrid, Point2, Polyline, Raster, draw_polyline_with};
+use dagmap_graph::LaneGraph;
+use dagmap_nn::candle_core::{DType, Device};
+use dagmap_nn::candle_nn::{VarBuilder, VarMap};
+use dagmap_nn::{
+    AmsGrad, AmsGradConfig, Config, Losses, Sample, dagmapper, image_tensor, load_checkpoint,
+    reinit, save_checkpoint, sorted_vars, train_step,
+};
+use dagmap_synth::{Manifest, Rng};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Flags of `dagmap train`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Configuration (`configs/cpu.toml`, `configs/paper.toml`).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Dataset directory written by `dagmap synth`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Run directory: `checkpoint/`, `losses.csv`, `losses.png`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue from `OUT/checkpoint`.
+    #[arg(long)]
+    pub resume: bool,
+    /// Stop after this many steps in total (default: the configuration's).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Which of the dataset's three splits to train on (its `train` part).
+    #[arg(long, default_value_t = 0)]
+    pub split: usize,
+}
+
+/// A training crop in memory, at the configured resolution.
+struct Crop {
+    grid: BevGrid,
+    pixels: Vec<f32>,
+    world: LaneGraph,
+}
+
+fn load_crops(data: &Path, manifest: &Manifest, split: usize, mpp: f64) -> Result<Vec<Crop>> {
+    let crops = manifest.crops_in(split, "train");
+    if crops.is_empty() {
+        bail!(
+            "{}: split {split} has no training crops (the dataset has {} crops)",
+            data.display(),
+            manifest.crops.len()
+        );
+    }
+    let mut out = Vec::new();
+    for c in crops {
+        let png = data.join(&c.raster);
+        let img = Raster::<u8>::read_png(&png, c.grid)
+            .with_context(|| format!("reading {}", png.display()))?;
+        let factor = (mpp / c.grid.metres_per_pixel).round().max(1.0) as usize;
+        let grid = c.grid.downsampled(factor);
+        let mut pixels = vec![0f32; grid.num_cells()];
+        let mut counts = vec![0u16; grid.num_cells()];
+        for r in 0..c.grid.height {
+            for col in 0..c.grid.width {
+                let k = (r / factor) * grid.width + col / factor;
+                pixels[k] += f32::from(img.data()[r * c.grid.width + col]) / 255.0;
+                counts[k] += 1;
+            }
+        }
+        for (p, n) in pixels.iter_mut().zip(&counts) {
+            *p /= f32::from((*n).max(1));
+        }
+        let gt_path = data.join(&c.ground_truth);
+        let text = std::fs::read_to_string(&gt_path)
+            .with_context(|| format!("reading {}", gt_path.display()))?;
+        let gt: LaneGraph = serde_json::from_str(&text)
+            .with_context(|| format!("parsing {}", gt_path.display()))?;
+        out.push(Crop {
+            grid,
+            pixels,
+            world: gt.world_from_grid_pixels(&c.grid)?,
+        });
+    }
+    Ok(out)
+}
+
+/// The window of step `step`: a crop and a position, drawn from a stream derived from the seed
+/// and the step, so a resumed run sees the same windows as an uninterrupted one.
+fn window(crops: &[Crop], cfg: &Config, step: usize, dev: &Device) -> Result<Sample> {
+    let mut rng = Rng::new(cfg.train.seed).derive(60, step as u64);
+    let crop = &crops[(rng.next_u64() % crops.len() as u64) as usize];
+    let [rows, cols] = cfg.train.window;
+    let (w, h) = (cols.min(crop.grid.width), rows.min(crop.grid.height));
+    let c0 = (rng.f64() * (crop.grid.width - w) as f64) as usize;
+    let r0 = (rng.f64() * (crop.grid.height - h) as f64) as usize;
+    let mut px = Vec::with_capacity(w * h);
+    for r in r0..r0 + h {
+        px.extend_from_slice(&crop.pixels[r * crop.grid.width + c0..r * crop.grid.width + c0 + w]);
+    }
+    let grid = crop.grid.sub_grid(c0, r0, w, h);
+    Ok(Sample {
+        image: image_tensor(&px, w, h, dev)?,
+        graph: crop.world.clipped_to_grid(&grid)?,
+    })
+}
+
+/// Train.
+pub fn run(args: &Args) -> Result<()> {
+    let cfg = Config::read(&args.config)?;
+    let manifest = Manifest::read(&args.data)?;
+    let crops = load_crops(
+        &args.data,
+        &manifest,
+        args.split,
+        cfg.train.metres_per_pixel,
+    )?;
+    let dev = Device::Cpu;
+    let varmap = VarMap::new();
+    let net = dagmapper(&cfg.net, VarBuilder::from_varmap(&varmap, DType::F32, &dev))?;
+    let mut init = Rng::new(cfg.train.seed).derive(62, 0);
+    reinit(&varmap, || init.f64())?;
+    let mut opt = AmsGrad::new(
+        sorted_vars(&varmap),
+        AmsGradConfig {
+            lr: cfg.train.lr,
+            ..AmsGradConfig::default()
+        },
+    )?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let ckpt = args.out.join("checkpoint");
+    let csv_path = args.out.join("losses.csv");
+    let mut start = 0usize;
+    let mut rows: Vec<String> = Vec::new();
+    if args.resume {
+        let st = load_checkpoint(&ckpt, &varmap, &cfg, Some(&mut opt), &dev)?;
+        start = st.step as usize;
+        // Keep the CSV rows up to the checkpoint.
+        if let Ok(text) = std::fs::read_to_string(&csv_path) {
+            rows = text
+                .lines()
+                .skip(1)
+                .filter(|l| {
+                    l.split(',')
+                        .next()
+                        .and_then(|s| s.parse::<usize>().ok())
+                        .is_some_and(|s| s < start)
+                })
+                .map(String::from)
+                .collect();
+        }
+        println!("resuming at step {start} from {}", ckpt.display());
+    } else if ckpt.exists() {
+        bail!(
+            "{} already holds a checkpoint: pass --resume to continue it, or choose another --out",
+            ckpt.display()
+        );
+    }
+    let total = args.steps.unwrap_or(cfg.train.steps);
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {bar:40} {pos}/{len} steps ({per_sec}, {eta}) {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_position(start as u64);
+    let t0 = std::time::Instant::now();
+    let mut last_ckpt = std::time::Instant::now();
+    for step in start..total {
+        let sample = window(&crops, &cfg, step, &dev)?;
+        let mut rng = Rng::new(cfg.train.seed).derive(61, step as u64);
+        let mut normal = || rng.normal();
+        let l: Losses = train_step(&net, &mut opt, &sample, &cfg.train, step, &mut normal)?;
+        rows.push(format!(
+            "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3}",
+            l.total,
+            l.chamfer,
+            l.direction,
+            l.state,
+            l.dt,
+            l.steps,
+            t0.elapsed().as_secs_f64()
+        ));
+        bar.set_position(step as u64 + 1);
+        bar.set_message(format!("loss {:.3}", l.total));
+        let done = step + 1;
+        if last_ckpt.elapsed().as_secs_f64() >= cfg.train.checkpoint_every_s || done == total {
+            save_checkpoint(&ckpt, &varmap, &opt, &cfg, done as u64)?;
+            write_csv(&csv_path, &rows)?;
+            last_ckpt = std::time::Instant::now();
+        }
+    }
+    bar.finish_and_clear();
+    write_csv(&csv_path, &rows)?;
+    plot_losses(&rows, &args.out.join("losses.png"))?;
+    println!(
+        "trained to step {total}; checkpoint {}, losses {} and losses.png",
+        ckpt.display(),
+        csv_path.display()
+    );
+    Ok(())
+}
+
+fn write_csv(path: &Path, rows: &[String]) -> Result<()> {
+    dagmap_geom::write_atomically(path, |w| {
+        writeln!(
+            w,
+            "step,total,chamfer,direction,state,dt,rollout_steps,seconds"
+        )?;
+        for r in rows {
+            writeln!(w, "{r}")?;
+        }
+        Ok(())
+    })
+    .with_context(|| format!("writing {}", path.display()))
+}
+
+/// A PNG of the loss curves (log scale, running mean over 20 steps): total black, Chamfer red,
+/// direction x100 green, state x10 blue, DT x10 orange.
+fn plot_losses(rows: &[String], path: &Path) -> Result<()> {
+    let (w, h) = (900usize, 400usize);
+    let grid = BevGrid::new(Point2::new(0.0, 0.0), 1.0, w, h)?;
+    let mut canvas = Raster::new(grid, [255u8, 255, 255])?;
+    let parsed: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| r.split(',').filter_map(|v| v.parse().ok()).collect())
+        .filter(|v: &Vec<f64>| v.len() >= 6)
+        .collect();
+    if parsed.len() < 2 {
+        canvas.write_png(path)?;
+        return Ok(());
+    }
+    let series: [(usize, f64, [u8; 3]); 5] = [
+        (1, 1.0, [0, 0, 0]),
+        (2, 1.0, [220, 40, 40]),
+        (3, 100.0, [40, 160, 60]),
+        (4, 10.0, [40, 80, 220]),
+        (5, 10.0, [240, 150, 30]),
+    ];
+    let smooth = |col: usize, scale: f64| -> Vec<f64> {
+        let v: Vec<f64> = parsed.iter().map(|r| (r[col] * scale).max(1e-4)).collect();
+        (0..v.len())
+            .map(|i| {
+                let a = i.saturating_sub(19);
+                v[a..=i].iter().sum::<f64>() / (i - a + 1) as f64
+            })
+            .collect()
+    };
+    let all: Vec<Vec<f64>> = series.iter().map(|&(c, s, _)| smooth(c, s)).collect();
+    let (lo, hi) = all
+        .iter()
+        .flatten()
+        .fold((f64::MAX, f64::MIN), |(l, h), &v| {
+            (l.min(v.log10()), h.max(v.log10()))
+        });
+    let n = parsed.len();
+    for (vals, &(_, _, colour)) in all.iter().zip(&series) {
+        let pts: Vec<Point2> = vals
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                let x = 20.0 + (w as f64 - 40.0) * i as f64 / (n - 1) as f64;
+                let y = 20.0 + (h as f64 - 40.0) * (1.0 - (v.log10() - lo) / (hi - lo).max(1e-9));
+                Point2::new(x, -y)
+            })
+            .collect();
+        if let Ok(line) = Polyline::new(pts) {
+            draw_polyline_with(&mut canvas, &line, 0.8, |px| *px = colour);
+        }
+    }
+    canvas.write_png(path)?;
+    Ok(())
+}
