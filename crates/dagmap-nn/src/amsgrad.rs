@@ -115,15 +115,18 @@ impl AmsGrad {
             let Some(g) = grads.get(var.as_tensor()) else {
                 continue;
             };
+            // Gradients carry the graph that made them: detach, or the moments would keep
+            // every step's graph alive (memory grows without bound).
+            let g = &g.detach();
             let m = ((&self.m[i] * c.beta1)? + (g * (1.0 - c.beta1))?)?;
             let v = ((&self.v[i] * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?;
             let vmax = self.vmax[i].maximum(&v)?;
             let denom = ((&vmax / bc2)?.sqrt()? + c.eps)?;
             let update = ((&m / bc1)? / denom)?;
-            var.set(&(var.as_tensor() - (update * c.lr)?)?)?;
-            self.m[i] = m;
-            self.v[i] = v;
-            self.vmax[i] = vmax;
+            var.set(&(var.as_tensor().detach() - (update * c.lr)?)?)?;
+            self.m[i] = m.detach();
+            self.v[i] = v.detach();
+            self.vmax[i] = vmax.detach();
         }
         Ok(())
     }
