@@ -56,6 +56,8 @@ pub struct HighwayConfig {
     pub line_width_m: (f64, f64),
     /// Share of the paint that is worn (default 0.3): worn strokes are dimmer and patchy.
     pub worn_share: f64,
+    /// Share of boundaries with a stretch of old, ground-off paint beside them (default 0.15).
+    pub repainted_share: f64,
 }
 
 impl Default for HighwayConfig {
@@ -73,6 +75,7 @@ impl Default for HighwayConfig {
             style: None,
             line_width_m: (0.10, 0.15),
             worn_share: 0.3,
+            repainted_share: 0.15,
         }
     }
 }
@@ -130,6 +133,7 @@ impl HighwayConfig {
         for (f, v) in [
             ("highway.opposite_carriageway", self.opposite_carriageway),
             ("highway.worn_share", self.worn_share),
+            ("highway.repainted_share", self.repainted_share),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(config_err(f, format!("a probability, got {v}")));

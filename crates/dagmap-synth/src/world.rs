@@ -512,6 +512,42 @@ impl World {
             .iter()
             .flat_map(|b| paint_of(b, line_w, style, &mut prng, h.worn_share))
             .collect();
+        // Repainted lines: the old paint, ground off but still faintly reflective, beside a
+        // stretch of some boundaries (lanes re-striped after widening): paint that is not a
+        // boundary, as on real highways.
+        for b in &boundaries {
+            if !prng.chance(h.repainted_share) || b.polyline.length() < 80.0 {
+                continue;
+            }
+            let len = b.polyline.length();
+            let s0 = prng.range(0.0, len - 60.0);
+            let s1 = (s0 + prng.range(40.0, 150.0)).min(len);
+            let off = prng.range(0.25, 0.6) * if prng.chance(0.5) { 1.0 } else { -1.0 };
+            if let Some(piece) = b.polyline.slice(s0, s1)
+                && let Ok(dense) = piece.resample(2.0)
+            {
+                let pts: Vec<Point2> = dense
+                    .arc_lengths()
+                    .iter()
+                    .map(|&s| {
+                        let t = dense.tangent_at(s);
+                        dense.point_at(s) + Vector2::new(-t.y, t.x) * off
+                    })
+                    .collect();
+                if let Ok(line) = Polyline::new(pts) {
+                    let (dash, gap) = style.dash_gap_m();
+                    paint.push(Paint {
+                        line,
+                        width_m: line_w,
+                        brightness: prng.range(0.1, 0.25),
+                        wear: prng.range(0.3, 0.6),
+                        dashes: prng
+                            .chance(0.5)
+                            .then(|| (dash, gap, prng.range(0.0, dash + gap))),
+                    });
+                }
+            }
+        }
         // Gore chevrons: stripes across the first 45 m of each gore every 6 m, where it is
         // over 0.5 m wide (paint that is not a lane boundary).
         for (apex, dir, rr, o) in chevrons {
@@ -592,8 +628,9 @@ impl World {
 impl World {
     /// A world from a real map's lane graph (world frame, metres, boundaries in the direction of
     /// travel, with markings): the map's own boundaries and paint (`Unknown` markings painted
-    /// solid), lanes found beside the boundaries (a boundary shifted 1.8 m to its right that
-    /// keeps 1.2-2.6 m from every boundary is a lane centre), crops along the longest lane.
+    /// solid), lanes found beside the painted boundaries (a painted boundary shifted 1.8 m to its
+    /// right that keeps 1.2-2.6 m from every boundary is a lane centre), crops along the longest
+    /// lane.
     ///
     /// Errors: [`SynthError::Map`] when nothing is painted or no lane is long enough.
     pub fn from_lane_graph(
@@ -632,7 +669,9 @@ impl World {
         };
         // Candidate lane centres.
         let mut candidates: Vec<Polyline> = Vec::new();
-        for b in &boundaries {
+        // Lanes beside painted boundaries only: the crops follow them, and a crop along an
+        // unpainted one would hold no visible ground truth.
+        for b in boundaries.iter().filter(|b| !b.is_unmarked()) {
             let len = b.polyline.length();
             if len < 60.0 {
                 continue;

@@ -293,3 +293,46 @@ fn every_exid_map_gives_a_world_and_crops() {
         );
     }
 }
+
+#[test]
+fn lanelet2_and_argoverse2_maps_give_worlds_and_crops() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    let l2 = data.join("lanelet2/mapping_example.osm");
+    let av2 = data.join("argoverse2/adcf7d18-0510-35b0-a2fa-b4cea13a6d76");
+    if !l2.exists() || !av2.exists() {
+        eprintln!(
+            "skipped: {} or {} not found (../shared/data is absent)",
+            l2.display(),
+            av2.display()
+        );
+        return;
+    }
+    let mut cfg = SynthConfig::default();
+    cfg.drive.min_passes = 1;
+    cfg.drive.max_passes = 1;
+    cfg.sensor = SensorConfig::beams_32();
+    let (g1, _) = dagmap_maps::Lanelet2Map::read(&l2)
+        .unwrap()
+        .to_lane_graph(&dagmap_maps::AssembleOptions::default(), "lanelet2")
+        .unwrap();
+    let (g2, _) = dagmap_maps::Av2Map::read_log_or_file(&av2)
+        .unwrap()
+        .to_lane_graph(&dagmap_maps::Av2Options::default(), "av2")
+        .unwrap();
+    for (name, g) in [("mapping_example.osm", g1), ("adcf7d18", g2)] {
+        let world = World::from_lane_graph(&g, name, &cfg, 3).unwrap();
+        let out = make_area(&world, &cfg, 3, None).unwrap();
+        let c = &out.crops[0];
+        let (covered, n) = (c.image.covered(), c.ground_truth.boundary_metas().len());
+        eprintln!(
+            "{name}: crop {} x {} px, {covered} covered, {n} boundaries, {} in the world",
+            c.grid.width,
+            c.grid.height,
+            world.boundaries.len()
+        );
+        assert!(
+            covered > 50_000 && n >= 1,
+            "{name}: {covered} covered, {n} boundaries"
+        );
+    }
+}

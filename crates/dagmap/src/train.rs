@@ -167,6 +167,12 @@ pub fn run(args: &Args) -> Result<()> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_position(start as u64);
+    // Seconds continue from the last kept row on resume.
+    let offset_s = rows
+        .last()
+        .and_then(|r| r.rsplit(',').next())
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(0.0);
     let t0 = std::time::Instant::now();
     let mut last_ckpt = std::time::Instant::now();
     for step in start..total {
@@ -182,7 +188,7 @@ pub fn run(args: &Args) -> Result<()> {
             l.state,
             l.dt,
             l.steps,
-            t0.elapsed().as_secs_f64()
+            offset_s + t0.elapsed().as_secs_f64()
         ));
         bar.set_position(step as u64 + 1);
         bar.set_message(format!("loss {:.3}", l.total));
