@@ -90,6 +90,28 @@ impl LasSource {
         self.read
     }
 
+    /// The coordinate reference system the file declares: its OGC WKT (LAS 1.4 WKT VLR), or
+    /// `EPSG:<code>` from the GeoTIFF keys (projected, else geodetic); `None` when it declares
+    /// none.
+    pub fn crs(&self) -> Option<String> {
+        let h = self.header();
+        if let Some(wkt) = h.get_wkt_crs_bytes() {
+            let text = String::from_utf8_lossy(wkt)
+                .trim_end_matches('\0')
+                .trim()
+                .to_string();
+            if !text.is_empty() {
+                return Some(text);
+            }
+        }
+        let geotiff = h.get_geotiff_crs().ok().flatten()?;
+        geotiff
+            .get_projected_crs_geo_key_value()
+            .or_else(|| geotiff.get_geodetic_crs_geo_key_value())
+            .filter(|&code| (1024..=32766).contains(&code))
+            .map(|code| format!("EPSG:{code}"))
+    }
+
     /// Whether the point format carries GPS time.
     pub fn has_gps_time(&self) -> bool {
         self.header().point_format().has_gps_time
@@ -180,6 +202,17 @@ impl LasWriter {
     /// Start a file at `path`: point format 1 (with GPS time) when `gps_time`, else 0;
     /// millimetre scale, offsets at `origin` rounded to metres (keep it near the points).
     pub fn create(path: &Path, gps_time: bool, origin: [f64; 3]) -> Result<Self> {
+        Self::create_with_crs(path, gps_time, origin, None)
+    }
+
+    /// As [`LasWriter::create`], declaring the coordinate reference system `wkt` (OGC WKT, in
+    /// the LAS 1.4 WKT VLR).
+    pub fn create_with_crs(
+        path: &Path,
+        gps_time: bool,
+        origin: [f64; 3],
+        wkt: Option<&str>,
+    ) -> Result<Self> {
         let laz = path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("laz"));
@@ -214,9 +247,14 @@ impl LasWriter {
                 ..t
             },
         };
-        let header = builder
+        let mut header = builder
             .into_header()
             .map_err(las_err("building the header"))?;
+        if let Some(wkt) = wkt {
+            header
+                .set_wkt_crs(wkt.as_bytes().to_vec())
+                .map_err(las_err("declaring the CRS"))?;
+        }
         let tmp = path.with_extension(format!(
             "{}.tmp",
             path.extension().and_then(|e| e.to_str()).unwrap_or("las")

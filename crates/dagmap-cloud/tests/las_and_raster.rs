@@ -302,3 +302,22 @@ fn nan_coordinates_from_a_corrupt_header_are_a_typed_error() {
         other => panic!("expected a typed error, got {other:?}"),
     }
 }
+
+#[test]
+fn the_declared_crs_is_read_back() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let wkt = "PROJCS[\"ETRS89 / UTM zone 32N\",AUTHORITY[\"EPSG\",\"25832\"]]";
+    let path = dir.path().join("crs.laz");
+    let b = batch(100, true);
+    let mut w = LasWriter::create_with_crs(&path, true, [500_000.0, 5_400_000.0, 100.0], Some(wkt))
+        .expect("create");
+    w.write(&b).expect("write");
+    w.finish().expect("finish");
+    assert_eq!(
+        LasSource::open(&path).expect("open").crs().as_deref(),
+        Some(wkt)
+    );
+    let plain = dir.path().join("plain.las");
+    write_las(&plain, &b).expect("write");
+    assert_eq!(LasSource::open(&plain).expect("open").crs(), None);
+}

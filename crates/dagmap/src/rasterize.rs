@@ -163,6 +163,17 @@ pub fn run(args: &Args) -> Result<()> {
         .into());
     }
     let grid = BevGrid::covering(lo, hi, args.res, 0.0)?;
+    // The georeference: what the LAS declares, or the Argoverse 2 city frame.
+    let crs = match &src {
+        Source::Las(s) => s.crs(),
+        Source::Av2 { .. } => Some(format!(
+            "Argoverse 2 city frame of log {}",
+            args.input
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        )),
+    };
     tracing::info!(
         points = total,
         width = grid.width,
@@ -234,7 +245,7 @@ pub fn run(args: &Args) -> Result<()> {
     u8img.write_png(&args.output)?;
     RasterSidecar {
         grid,
-        crs: None,
+        crs: crs.clone(),
         values: Some(format!(
             "intensity of the lowest return per pixel, linearly scaled so that {p} (the {} percentile) is 255",
             args.percentile
