@@ -394,3 +394,20 @@ fn overfits_one_tiny_crop() {
     );
     assert!(tail < 0.4 * first, "first {first:.3}, last {tail:.3}");
 }
+
+/// The backbone has the layers of `../shared/bench/torch_backbone.py`: at w = 16 with 16 output
+/// channels that script's network has 395,904 parameters (counted layer by layer: convolutions
+/// without bias, affine instance norms, 1x1 laterals without bias, a 3x3 head with bias).
+#[test]
+fn backbone_has_the_reference_parameter_count() {
+    let cfg = NetConfig::default();
+    assert_eq!((cfg.width, cfg.blocks, cfg.feature_channels), (16, 2, 16));
+    let vm = VarMap::new();
+    let _ = backbone(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    let n: usize = vm
+        .all_vars()
+        .iter()
+        .map(|v| v.as_tensor().elem_count())
+        .sum();
+    assert_eq!(n, 395_904);
+}
