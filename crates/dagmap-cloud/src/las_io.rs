@@ -33,6 +33,30 @@ impl PointBatch {
         self.x.is_empty()
     }
 
+    /// Append the points of `other`. GPS time is kept when both batches have it (or this one
+    /// is empty), else dropped: a batch's times are all or nothing.
+    pub fn append(&mut self, other: &PointBatch) {
+        let times = match (
+            self.is_empty(),
+            self.gps_time.take(),
+            other.gps_time.as_ref(),
+        ) {
+            (true, _, Some(t)) => Some(t.clone()),
+            (false, Some(mut mine), Some(t)) => {
+                mine.extend(t);
+                Some(mine)
+            }
+            _ => None,
+        };
+        self.x.extend(&other.x);
+        self.y.extend(&other.y);
+        self.z.extend(&other.z);
+        self.intensity.extend(&other.intensity);
+        self.return_number.extend(&other.return_number);
+        self.classification.extend(&other.classification);
+        self.gps_time = times;
+    }
+
     fn clear(&mut self) {
         self.x.clear();
         self.y.clear();

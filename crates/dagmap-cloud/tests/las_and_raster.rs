@@ -36,15 +36,7 @@ fn read_all(path: &std::path::Path) -> PointBatch {
     let mut all = PointBatch::default();
     let mut b = PointBatch::default();
     while src.next_batch(1000, &mut b).expect("read") {
-        all.x.extend(&b.x);
-        all.y.extend(&b.y);
-        all.z.extend(&b.z);
-        all.intensity.extend(&b.intensity);
-        all.return_number.extend(&b.return_number);
-        all.classification.extend(&b.classification);
-        if let Some(t) = &b.gps_time {
-            all.gps_time.get_or_insert_with(Vec::new).extend(t);
-        }
+        all.append(&b);
     }
     assert_eq!(src.points_read(), src.total_points());
     all

@@ -137,12 +137,9 @@ pub fn scan_world(
                     )
                 })
                 .collect();
-            let mut batch = PointBatch {
-                gps_time: Some(Vec::new()),
-                ..PointBatch::default()
-            };
+            let mut batch = PointBatch::default();
             for (b, pose, s) in results {
-                append(&mut batch, &b);
+                batch.append(&b);
                 trajectory.extend(pose);
                 stats.sweeps += s.sweeps;
                 stats.rays += s.rays;
@@ -157,18 +154,6 @@ pub fn scan_world(
         }
     }
     Ok((trajectory, stats))
-}
-
-fn append(to: &mut PointBatch, from: &PointBatch) {
-    to.x.extend(&from.x);
-    to.y.extend(&from.y);
-    to.z.extend(&from.z);
-    to.intensity.extend(&from.intensity);
-    to.return_number.extend(&from.return_number);
-    to.classification.extend(&from.classification);
-    if let (Some(t), Some(f)) = (to.gps_time.as_mut(), from.gps_time.as_ref()) {
-        t.extend(f);
-    }
 }
 
 fn traffic(world: &World, config: &SynthConfig, rng: &Rng, pass: &Pass) -> Vec<Vehicle> {

@@ -60,11 +60,10 @@ pub fn paint_statistics(image: &BevImage, graph: &LaneGraph) -> Option<PaintStat
     }
     near.sort_unstable();
     road.sort_unstable();
-    let q = |v: &[u16], f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
     Some(PaintStats {
-        paint_median: q(&near, 0.5),
-        paint_p90: q(&near, 0.9),
-        road_median: q(&road, 0.5),
+        paint_median: quantile(&near, 0.5),
+        paint_p90: quantile(&near, 0.9),
+        road_median: quantile(&road, 0.5),
         paint_pixels: near.len(),
         road_pixels: road.len(),
     })
@@ -114,12 +113,16 @@ pub fn surface_statistics(image: &BevImage, surface: &Surface) -> Option<Surface
     }
     paint.sort_unstable();
     asphalt.sort_unstable();
-    let q = |v: &[u16], f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
     Some(SurfaceStats {
-        paint_median: q(&paint, 0.5),
-        paint_p90: q(&paint, 0.9),
-        asphalt_median: q(&asphalt, 0.5),
+        paint_median: quantile(&paint, 0.5),
+        paint_p90: quantile(&paint, 0.9),
+        asphalt_median: quantile(&asphalt, 0.5),
         paint_pixels: paint.len(),
         asphalt_pixels: asphalt.len(),
     })
+}
+
+/// The `f` quantile (0-1) of sorted, non-empty `v` (nearest rank).
+fn quantile(v: &[u16], f: f64) -> u16 {
+    v[((v.len() - 1) as f64 * f).round() as usize]
 }

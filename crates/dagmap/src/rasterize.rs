@@ -135,10 +135,7 @@ pub fn run(args: &Args) -> Result<()> {
             let mut one = PointBatch::default();
             for k in 0..log.sweeps.len() {
                 log.read_sweep(k, &mut one)?;
-                all.x.extend(&one.x);
-                all.y.extend(&one.y);
-                all.z.extend(&one.z);
-                all.intensity.extend(&one.intensity);
+                all.append(&one);
             }
             let fold =
                 |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().copied().fold(init, f);
