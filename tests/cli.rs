@@ -906,3 +906,216 @@ fn train_checkpoints_and_resumes_exactly() {
         "{e}"
     );
 }
+
+/// A tiny synthetic dataset and a tiny model trained on it for 3 steps: enough to run every
+/// path of `map` and `eval` (the predictions of such a model are not meant to be good).
+fn tiny_model(dir: &Path) -> (PathBuf, PathBuf) {
+    let cfg = dir.join("small.json");
+    std::fs::write(&cfg, SMALL_SYNTH).expect("write");
+    let data = dir.join("ds");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        data.to_str().unwrap(),
+        "--areas",
+        "1",
+        "--seed",
+        "5",
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let net = dir.join("tiny.toml");
+    std::fs::write(&net, TINY_NET).expect("write");
+    let run = dir.join("run");
+    let o = dagmap(&[
+        "train",
+        "--config",
+        net.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--steps",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    (data, run.join("checkpoint"))
+}
+
+#[test]
+fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (data, model) = tiny_model(dir.path());
+    let crop = data.join("crops/area0000_0.png");
+    let gt = data.join("gt/area0000_0.json");
+    let (geo, osm, png) = (
+        dir.path().join("out.geojson"),
+        dir.path().join("out.osm"),
+        dir.path().join("out.png"),
+    );
+    let o = dagmap(&[
+        "map",
+        "--model",
+        model.to_str().unwrap(),
+        crop.to_str().unwrap(),
+        "-o",
+        geo.to_str().unwrap(),
+        "--lanelet2",
+        osm.to_str().unwrap(),
+        "--overlay",
+        png.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let said = text(&o.stdout);
+    assert!(
+        said.contains("features") && said.contains("decoding"),
+        "{said}"
+    );
+    assert!(said.contains("| dagmap map |"), "{said}");
+    let fc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&geo).unwrap()).unwrap();
+    assert_eq!(fc["type"], "FeatureCollection");
+    assert!(std::fs::read_to_string(&osm).unwrap().contains("<osm"));
+    assert!(png.exists());
+
+    // eval: four methods in a Markdown section that a second run replaces, not repeats.
+    let results = dir.path().join("results.md");
+    std::fs::write(&results, "# Results\n\nProse stays.\n").unwrap();
+    let json = dir.path().join("eval.json");
+    for _ in 0..2 {
+        let o = dagmap(&[
+            "eval",
+            "--model",
+            model.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--part",
+            "all",
+            "--json",
+            json.to_str().unwrap(),
+            "--results",
+            results.to_str().unwrap(),
+            "--section",
+            "tiny",
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+    }
+    let md = std::fs::read_to_string(&results).unwrap();
+    assert!(md.starts_with("# Results\n\nProse stays.\n"), "{md}");
+    assert_eq!(md.matches("<!-- eval:tiny -->").count(), 1, "{md}");
+    for m in [
+        "DT baseline",
+        "HRAN-like",
+        "Ours without recovery",
+        "| Ours |",
+    ] {
+        assert!(md.contains(m), "{m} missing: {md}");
+    }
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(e["reports"].as_array().unwrap().len(), 4);
+
+    // Bad input: every refusal names the problem and writes nothing.
+    let never = dir.path().join("never.geojson");
+    let refuse = |args: &[&str], needle: &str| {
+        let mut a = args.to_vec();
+        a.extend_from_slice(&["-o", never.to_str().unwrap()]);
+        let o = dagmap(&a);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        let e = text(&o.stderr);
+        assert!(e.contains(needle), "{args:?}: expected {needle:?} in {e}");
+        assert!(!never.exists());
+    };
+    let missing = dir.path().join("no-such-model");
+    refuse(
+        &[
+            "map",
+            "--model",
+            missing.to_str().unwrap(),
+            crop.to_str().unwrap(),
+        ],
+        "no such model",
+    );
+    // A model whose weights are for another network configuration.
+    let other = dir.path().join("other-model");
+    std::fs::create_dir_all(&other).unwrap();
+    for f in std::fs::read_dir(&model).unwrap() {
+        let f = f.unwrap().path();
+        std::fs::copy(&f, other.join(f.file_name().unwrap())).unwrap();
+    }
+    let cfg = std::fs::read_to_string(other.join("config.toml")).unwrap();
+    std::fs::write(
+        other.join("config.toml"),
+        cfg.replace("width = 4", "width = 8"),
+    )
+    .unwrap();
+    refuse(
+        &[
+            "map",
+            "--model",
+            other.to_str().unwrap(),
+            crop.to_str().unwrap(),
+        ],
+        "checkpoint",
+    );
+    // A raster with no road.
+    let black = dir.path().join("black.png");
+    let grid = dagmap::geom::BevGrid::new(dagmap::geom::Point2::origin(), 0.05, 256, 128).unwrap();
+    dagmap::geom::Raster::new(grid, 0u8)
+        .unwrap()
+        .write_png(&black)
+        .unwrap();
+    dagmap::geom::RasterSidecar {
+        grid,
+        crs: None,
+        values: None,
+    }
+    .write_for(&black)
+    .unwrap();
+    refuse(
+        &[
+            "map",
+            "--model",
+            model.to_str().unwrap(),
+            black.to_str().unwrap(),
+        ],
+        "no road",
+    );
+    // A PNG without its sidecar.
+    let bare = dir.path().join("bare.png");
+    std::fs::copy(&black, &bare).unwrap();
+    refuse(
+        &[
+            "map",
+            "--model",
+            model.to_str().unwrap(),
+            bare.to_str().unwrap(),
+        ],
+        "sidecar",
+    );
+    // An empty point cloud.
+    let empty = dir.path().join("empty.las");
+    dagmap::cloud::write_las(&empty, &dagmap::cloud::PointBatch::default()).unwrap();
+    refuse(
+        &[
+            "map",
+            "--model",
+            model.to_str().unwrap(),
+            empty.to_str().unwrap(),
+        ],
+        "0 points",
+    );
+    // eval on a folder that is no dataset.
+    let o = dagmap(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("manifest"), "{}", text(&o.stderr));
+}

@@ -304,6 +304,28 @@ pub fn trace_skeleton(skeleton: &Raster<bool>, min_length_px: f64) -> Vec<Skelet
         let spur_or_isolated = p.start == NodeKind::End || p.end == NodeKind::End;
         !(spur_or_isolated && p.length_px() < min_length_px)
     });
+    // A junction whose other branches were all dropped as spurs is a free end of the path left.
+    let junction_of = |(c, r): (usize, usize)| cluster[idx(c, r)];
+    let mut ends_at = std::collections::HashMap::<u32, usize>::new();
+    for p in &paths {
+        for (kind, px) in [
+            (p.start, p.pixels[0]),
+            (p.end, p.pixels[p.pixels.len() - 1]),
+        ] {
+            if kind == NodeKind::Junction {
+                *ends_at.entry(junction_of(px)).or_default() += 1;
+            }
+        }
+    }
+    for p in &mut paths {
+        let (first, last) = (p.pixels[0], p.pixels[p.pixels.len() - 1]);
+        if p.start == NodeKind::Junction && ends_at.get(&junction_of(first)) == Some(&1) {
+            p.start = NodeKind::End;
+        }
+        if p.end == NodeKind::Junction && ends_at.get(&junction_of(last)) == Some(&1) {
+            p.end = NodeKind::End;
+        }
+    }
     paths
 }
 
@@ -413,6 +435,24 @@ mod tests {
                 .all(|p| p.start == NodeKind::Junction || p.end == NodeKind::Junction)
         );
         assert_eq!(skeleton_endpoints(&paths, &g, 5).len(), 3);
+    }
+
+    #[test]
+    fn a_line_whose_spurs_are_pruned_keeps_free_ends() {
+        // A line with a short spur near each end: once the spurs are dropped, the junctions
+        // they left are the line's ends, so it has two end points.
+        let g = grid(120, 40);
+        let main = Polyline::from_xy(&[(5.0, -20.0), (115.0, -20.0)]).expect("line");
+        let spur_a = Polyline::from_xy(&[(12.0, -20.0), (8.0, -26.0)]).expect("line");
+        let spur_b = Polyline::from_xy(&[(108.0, -20.0), (112.0, -14.0)]).expect("line");
+        let skel = skeletonize(&band(g, &[main, spur_a, spur_b], 1.0));
+        let paths = trace_skeleton(&skel, 10.0);
+        assert_eq!(paths.len(), 1, "{paths:?}");
+        assert_eq!(
+            (paths[0].start, paths[0].end),
+            (NodeKind::End, NodeKind::End)
+        );
+        assert_eq!(skeleton_endpoints(&paths, &g, 5).len(), 2);
     }
 
     #[test]

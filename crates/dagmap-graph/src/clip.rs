@@ -99,6 +99,17 @@ pub fn clip_boundaries_to_grid(boundaries: &[LaneBoundary], grid: &BevGrid) -> V
             },
         ));
     }
+    relink(boundaries, out, 1.0)
+}
+
+/// Give clipped pieces `(source index, holds the source's start, holds its end, piece)` the
+/// fork and merge links of their sources where both ends survive: the other boundary has a
+/// piece passing within `tolerance` of the link point (strictly inside it for a fork).
+fn relink(
+    boundaries: &[LaneBoundary],
+    out: Vec<(usize, bool, bool, LaneBoundary)>,
+    tolerance: f64,
+) -> Vec<LaneBoundary> {
     let by_source: HashMap<BoundaryId, Vec<usize>> =
         out.iter()
             .enumerate()
@@ -113,7 +124,7 @@ pub fn clip_boundaries_to_grid(boundaries: &[LaneBoundary], grid: &BevGrid) -> V
                 let line = &out[i].3.polyline;
                 let n = line.nearest(p);
                 let interior = !fork || n.arc < line.length() - 1e-3;
-                (n.distance <= 1.0 && interior).then_some(out[i].3.id)
+                (n.distance <= tolerance && interior).then_some(out[i].3.id)
             })
         };
     let links: Vec<(Option<BoundaryId>, Option<BoundaryId>)> = out
@@ -139,6 +150,58 @@ pub fn clip_boundaries_to_grid(boundaries: &[LaneBoundary], grid: &BevGrid) -> V
             b
         })
         .collect()
+}
+
+/// The parts of `boundaries` (world frame) where `observed(point)` holds, sampled every
+/// `spacing_m`: the ground truth a sensor could see (a synthetic crop's GT also holds the lines
+/// of road no pass scanned). Runs shorter than `min_length_m` are dropped; pieces get new ids
+/// `0..` and keep fork/merge links as [`clip_boundaries_to_grid`] does. Per-segment markings
+/// are dropped (each piece keeps its boundary's marking).
+pub fn clip_boundaries_to_observed(
+    boundaries: &[LaneBoundary],
+    observed: impl Fn(Point2) -> bool,
+    spacing_m: f64,
+    min_length_m: f64,
+) -> Vec<LaneBoundary> {
+    let mut out: Vec<(usize, bool, bool, LaneBoundary)> = Vec::new();
+    for (bi, b) in boundaries.iter().enumerate() {
+        let Ok(dense) = b.polyline.densify(spacing_m.max(1e-3)) else {
+            continue;
+        };
+        let pts = dense.points();
+        let mut k = 0;
+        while k < pts.len() {
+            if !observed(pts[k]) {
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < pts.len() && observed(pts[k]) {
+                k += 1;
+            }
+            let Ok(line) = Polyline::new(pts[start..k].to_vec()) else {
+                continue;
+            };
+            if line.length() < min_length_m {
+                continue;
+            }
+            let id = out.len() as u32;
+            out.push((
+                bi,
+                start == 0,
+                k == pts.len(),
+                LaneBoundary {
+                    id: BoundaryId(id),
+                    polyline: line,
+                    marking: b.marking,
+                    parent: None,
+                    merges_into: None,
+                    segment_markings: Vec::new(),
+                },
+            ));
+        }
+    }
+    relink(boundaries, out, spacing_m.max(1e-3))
 }
 
 /// Liang-Barsky: the parameter range `[t0, t1]` of segment `p -> q` inside `[0, w] x [0, h]`.
@@ -167,6 +230,25 @@ impl LaneGraph {
     /// the ground truth of one crop. See [`clip_boundaries_to_grid`].
     pub fn clipped_to_grid(&self, grid: &BevGrid) -> Result<LaneGraph> {
         let pieces = clip_boundaries_to_grid(&self.to_boundaries(), grid);
+        LaneGraph::from_boundaries(
+            &pieces,
+            &AttachOptions {
+                tolerance_m: f64::MAX,
+            },
+        )
+    }
+}
+
+impl LaneGraph {
+    /// This graph restricted to where `observed` holds; see [`clip_boundaries_to_observed`].
+    pub fn observed_only(
+        &self,
+        observed: impl Fn(Point2) -> bool,
+        spacing_m: f64,
+        min_length_m: f64,
+    ) -> Result<LaneGraph> {
+        let pieces =
+            clip_boundaries_to_observed(&self.to_boundaries(), observed, spacing_m, min_length_m);
         LaneGraph::from_boundaries(
             &pieces,
             &AttachOptions {

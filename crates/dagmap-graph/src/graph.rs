@@ -317,6 +317,41 @@ impl GraphBuilder {
 }
 
 impl LaneGraph {
+    /// Both graphs in one: `other`'s boundaries get ids after the largest of `self`'s, with their
+    /// fork and merge links renamed to match (a second decoding pass, the recovery of "Topology
+    /// Extraction", adds its traces this way).
+    pub fn union(&self, other: &LaneGraph) -> Result<LaneGraph> {
+        let offset = self
+            .boundaries
+            .iter()
+            .map(|m| m.id.0 + 1)
+            .max()
+            .unwrap_or(0);
+        let mut b = GraphBuilder::new();
+        for (g, shift) in [(self, 0u32), (other, offset)] {
+            let base_boundary = b.boundaries.len();
+            let base_vertex = b.vertices.len();
+            let rename = |id: BoundaryId| BoundaryId(id.0 + shift);
+            for m in &g.boundaries {
+                b.add_boundary(BoundaryMeta {
+                    id: rename(m.id),
+                    parent: m.parent.map(rename),
+                    merges_into: m.merges_into.map(rename),
+                    ..*m
+                });
+            }
+            for (v, &bi) in g.vertices.iter().zip(&g.boundary_of) {
+                b.add_vertex(*v, base_boundary + bi);
+            }
+            for (p, children) in g.children.iter().enumerate() {
+                for &c in children {
+                    b.add_edge(base_vertex + p, base_vertex + c);
+                }
+            }
+        }
+        b.build()
+    }
+
     /// The empty graph.
     pub fn empty() -> Self {
         Self {

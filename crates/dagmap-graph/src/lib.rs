@@ -28,7 +28,7 @@ mod geojson_io;
 mod graph;
 
 pub use boundary::{AttachOptions, LaneBoundary, VisibilityOptions, infer_topology};
-pub use clip::{MIN_CLIPPED_LENGTH_PX, clip_boundaries_to_grid};
+pub use clip::{MIN_CLIPPED_LENGTH_PX, clip_boundaries_to_grid, clip_boundaries_to_observed};
 pub use decoder::{
     DecodeStats, Decoded, DecoderConfig, Prediction, Step, TraceEnd, TraceStart, VertexPredictor,
     decode,

@@ -97,3 +97,40 @@ fn rotated_crop_maps_headings() {
         );
     }
 }
+
+#[test]
+fn observed_only_keeps_what_was_seen_with_its_links() {
+    let g = graph();
+    // Everything seen: the same topology.
+    let all = g.observed_only(|_| true, 0.5, 2.0).unwrap();
+    assert_eq!(
+        (
+            all.boundary_metas().len(),
+            all.forks().count(),
+            all.merges().count()
+        ),
+        (4, 1, 1)
+    );
+    // Only the carriageway (y > -1 m) seen: the ramps' far ends are gone; the exit keeps its
+    // fork (its start is seen), the entry keeps its merge (its end is seen).
+    let road = g.observed_only(|p| p.y > -1.0, 0.5, 2.0).unwrap();
+    assert_eq!(road.forks().count(), 1);
+    assert_eq!(road.merges().count(), 1);
+    for v in road.vertices() {
+        assert!(v.position.y > -1.0, "{v:?}");
+    }
+    // A gap in the scan (x in 100..200 m unseen) splits the long boundaries; the pieces after
+    // the gap start plainly.
+    let gap = g
+        .observed_only(|p| !(100.0..200.0).contains(&p.x), 0.5, 2.0)
+        .unwrap();
+    let n = gap.boundary_metas().len();
+    assert_eq!(n, 6, "{:?}", gap.boundary_metas());
+    assert_eq!(gap.forks().count(), 1);
+    assert_eq!(gap.merges().count(), 1);
+    // Nothing seen: the empty graph.
+    assert_eq!(
+        g.observed_only(|_| false, 0.5, 2.0).unwrap().num_vertices(),
+        0
+    );
+}

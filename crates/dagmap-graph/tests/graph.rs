@@ -293,3 +293,29 @@ fn visible_ground_truth_drops_unpainted_boundaries() {
         (3, 0, 0)
     );
 }
+
+#[test]
+fn union_renames_the_second_graph_and_keeps_both_topologies() {
+    let g =
+        LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
+    let u = g.union(&g).expect("union");
+    assert_eq!(u.boundary_metas().len(), 2 * g.boundary_metas().len());
+    assert_eq!(u.forks().count(), 2);
+    assert_eq!(u.merges().count(), 2);
+    assert_eq!(u.num_vertices(), 2 * g.num_vertices());
+    let max_id = g.boundary_metas().iter().map(|m| m.id.0).max().unwrap();
+    let second: Vec<&BoundaryMeta> = u.boundary_metas()[g.boundary_metas().len()..]
+        .iter()
+        .collect();
+    for (m, orig) in second.iter().zip(g.boundary_metas()) {
+        assert_eq!(m.id.0, orig.id.0 + max_id + 1);
+        assert_eq!(m.parent.map(|p| p.0), orig.parent.map(|p| p.0 + max_id + 1));
+        assert_eq!(
+            m.merges_into.map(|p| p.0),
+            orig.merges_into.map(|p| p.0 + max_id + 1)
+        );
+    }
+    // With the empty graph on either side it is the other graph.
+    assert_eq!(LaneGraph::empty().union(&g).expect("union"), g);
+    assert_eq!(g.union(&LaneGraph::empty()).expect("union"), g);
+}

@@ -93,6 +93,11 @@ pub struct TrainConfig {
     pub weights: [f64; 4],
     /// Focal loss gamma.
     pub focal_gamma: f64,
+    /// Weight of the per-step RoI cross-entropy: `-log p(x_i)` of the RoI cell holding the GT
+    /// vertex one step ahead of the parent's projection on the GT boundary. Not in the paper
+    /// (0 trains with its four losses only): with Chamfer alone our CPU runs collapsed, every
+    /// vertex bunching just ahead of its parent (docs/training.md).
+    pub roi_weight: f64,
     /// Training steps.
     pub steps: usize,
     /// Seconds between checkpoints.
@@ -115,6 +120,7 @@ impl Default for TrainConfig {
             boundaries_per_step: 2,
             weights: [1.0, 100.0, 10.0, 10.0],
             focal_gamma: 2.0,
+            roi_weight: 1.0,
             steps: 2000,
             checkpoint_every_s: 120.0,
             seed: 0,

@@ -20,6 +20,7 @@ mod checkpoint;
 mod config;
 mod error;
 mod heads;
+mod infer;
 mod loss;
 mod model;
 mod roi;
@@ -34,10 +35,14 @@ pub use heads::{
     ConvRnn, DirectionHeader, DtHeader, PositionHeader, StateHeader, conv_rnn, direction_header,
     dt_header, position_header, roi_input, state_header,
 };
+pub use infer::{
+    MapConfig, MapOutput, NetPredictor, StageTimes, dt_baseline, image_features, map_features,
+    map_image,
+};
 pub use loss::{chamfer, cosine, focal, l2, log_sigmoid};
 pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper};
 pub use roi::{bilinear_sample, roi_points};
-pub use train::{Losses, Sample, dt_target, image_tensor, train_step};
+pub use train::{Losses, Sample, dt_target, image_tensor, roi_cell, train_step};
 
 pub use candle_core;
 pub use candle_nn;

@@ -31,6 +31,9 @@ pub struct Losses {
     pub state: f64,
     /// L2 on the DT.
     pub dt: f64,
+    /// RoI cross-entropy (`TrainConfig::roi_weight`), mean over steps whose GT target lies in
+    /// the RoI.
+    pub roi: f64,
     /// Weighted total.
     pub total: f64,
     /// Rollout steps taken.
@@ -140,6 +143,8 @@ pub fn train_step(
     let (mut focal_sum, mut focal_w): (Option<Tensor>, f64) = (None, 0.0);
     let mut dir_sum: Option<Tensor> = None;
     let mut cham_sum: Option<Tensor> = None;
+    let mut roi_sum: Option<Tensor> = None;
+    let mut n_roi = 0usize;
     for k in 0..cfg.boundaries_per_step.min(boundaries.len()) {
         let b = &boundaries[(first_boundary + k) % boundaries.len()];
         let tg = targets(&sample.graph, b, step4, h4 as f64, w4 as f64);
@@ -180,8 +185,28 @@ pub fn train_step(
                 let dv: Vec<f32> = d.to_vec1()?;
                 f64::from(dv[1]).atan2(f64::from(dv[0]))
             };
-            let (pos, _, logits) =
+            let (pos, probs, logits) =
                 net.position_and_state(&feats, &parent, theta, parent_state, &mut hidden)?;
+            if cfg.roi_weight > 0.0 {
+                let along = gt_line.nearest(p).arc + step4;
+                let cell = roi_cell(
+                    p,
+                    theta,
+                    gt_line.point_at(along.min(gt_line.length())),
+                    net.config.roi_height,
+                    net.config.roi_width,
+                );
+                if let Some(idx) = cell {
+                    let lp = (probs.narrow(0, idx, 1)?.squeeze(0)? + 1e-8)?
+                        .log()?
+                        .neg()?;
+                    roi_sum = Some(match roi_sum {
+                        None => lp,
+                        Some(s) => (s + lp)?,
+                    });
+                    n_roi += 1;
+                }
+            }
             let (fl, fw) = focal(&logits, tg[i].1.index(), cfg.focal_gamma)?;
             focal_w += fw.to_scalar::<f32>()? as f64;
             focal_sum = Some(match focal_sum {
@@ -240,10 +265,36 @@ pub fn train_step(
         out.state = f.to_scalar::<f32>()? as f64;
         total = (total + f.affine(ws, 0.0)?)?;
     }
+    if let Some(r) = roi_sum {
+        let r = r.affine(1.0 / n_roi as f64, 0.0)?;
+        out.roi = r.to_scalar::<f32>()? as f64;
+        total = (total + r.affine(cfg.roi_weight, 0.0)?)?;
+    }
     out.total = total.to_scalar::<f32>()? as f64;
     let grads = total.backward()?;
     opt.step(&grads)?;
     Ok(out)
+}
+
+/// The row-major index of the RoI cell (of [`crate::roi_points`] with `ahead`) holding
+/// `target`, for a RoI of `rows x cols` anchored at `parent` along `theta`; `None` outside.
+pub fn roi_cell(
+    parent: Point2,
+    theta: f64,
+    target: Point2,
+    rows: usize,
+    cols: usize,
+) -> Option<usize> {
+    let v = target - parent;
+    let (c, s) = (theta.cos(), theta.sin());
+    let along = v.x * c + v.y * s;
+    let across = -v.x * s + v.y * c;
+    let col = (along - 0.5).round();
+    let row = (across + (rows as f64 - 1.0) / 2.0).round();
+    if col < 0.0 || row < 0.0 || col >= cols as f64 || row >= rows as f64 {
+        return None;
+    }
+    Some(row as usize * cols + col as usize)
 }
 
 /// Pad an image `[H, W]` (row-major, values in 0..1) with zeros to multiples of 32 and make the
@@ -261,4 +312,39 @@ pub fn image_tensor(
         v[r * w2..r * w2 + width].copy_from_slice(&pixels[r * width..(r + 1) * width]);
     }
     Tensor::from_vec(v, (1, 1, h2, w2), dev)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roi_cell_finds_the_target_along_any_heading() {
+        // Heading +x: the cell 4 px ahead on the centre row (rows 12: centre between 5 and 6).
+        let p = Point2::new(10.0, 10.0);
+        let idx = roi_cell(p, 0.0, Point2::new(14.5, 10.5), 12, 16).unwrap();
+        assert_eq!((idx / 16, idx % 16), (6, 4));
+        // Heading +y (down): along is +y, across is -x.
+        let idx = roi_cell(
+            p,
+            std::f64::consts::FRAC_PI_2,
+            Point2::new(10.0, 14.5),
+            12,
+            16,
+        )
+        .unwrap();
+        assert_eq!(idx % 16, 4);
+        // Behind the parent or beyond the RoI: no cell.
+        assert_eq!(roi_cell(p, 0.0, Point2::new(5.0, 10.0), 12, 16), None);
+        assert_eq!(roi_cell(p, 0.0, Point2::new(40.0, 10.0), 12, 16), None);
+        // The cell and the RoI's sample point agree.
+        let anchor = Tensor::new(&[10f32, 10.0], &candle_core::Device::Cpu).unwrap();
+        let theta = 0.7;
+        let (gx, gy) = crate::roi_points(&anchor, theta, 12, 16, true).unwrap();
+        let (gx, gy): (Vec<f32>, Vec<f32>) = (gx.to_vec1().unwrap(), gy.to_vec1().unwrap());
+        for k in [0usize, 17, 95, 191] {
+            let t = Point2::new(f64::from(gx[k]), f64::from(gy[k]));
+            assert_eq!(roi_cell(p, theta, t, 12, 16), Some(k));
+        }
+    }
 }

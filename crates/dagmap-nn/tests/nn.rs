@@ -359,8 +359,17 @@ fn overfits_one_tiny_crop() {
     };
     let vm = VarMap::new();
     let net = dagmapper(&cfg.net, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    // Seeded initialisation and a fixed variable order: the run is the same every time.
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    reinit(&vm, || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    })
+    .unwrap();
     let mut opt = AmsGrad::new(
-        vm.all_vars(),
+        sorted_vars(&vm),
         AmsGradConfig {
             lr: cfg.train.lr,
             ..AmsGradConfig::default()
@@ -393,6 +402,74 @@ fn overfits_one_tiny_crop() {
         t0.elapsed().as_secs_f64()
     );
     assert!(tail < 0.4 * first, "first {first:.3}, last {tail:.3}");
+
+    // Inference on the image it learned: the DT's skeleton ends start traces that follow both
+    // lines (world frame of an identity-like grid: pixel (x, y) is world (x, -y)).
+    let grid = dagmap_geom::BevGrid::new(dagmap_geom::Point2::new(0.0, 0.0), 1.0, 256, 64).unwrap();
+    let out = map_image(
+        &net,
+        &two_line_image(256, 64),
+        &grid,
+        &MapConfig {
+            min_path_px: 16.0,
+            recovery_min_px: 16.0,
+            ..MapConfig::default()
+        },
+        None,
+        &cpu(),
+    )
+    .unwrap();
+    let gt = two_lines(256).world_from_grid_pixels(&grid).unwrap();
+    let score = |g: &LaneGraph| {
+        let mut ev = dagmap_metrics::Evaluator::new(dagmap_metrics::MetricsConfig {
+            metres_per_pixel: 1.0,
+            thresholds_px: vec![3.0],
+            ..Default::default()
+        })
+        .unwrap();
+        ev.add(g, &gt).unwrap();
+        let r = ev.report();
+        let t = r.at(3.0).unwrap();
+        (t.precision.unwrap_or(0.0), t.recall.unwrap_or(0.0))
+    };
+    let (p, r) = score(&out.graph);
+    let (dp, dr) = score(&dt_baseline(&out.dt, 6.0, 16.0, 2.0).unwrap());
+    eprintln!(
+        "overfit map: {} boundaries, P {p:.2} R {r:.2} at 3 px; DT baseline P {dp:.2} R {dr:.2}; {} initial vertices",
+        out.graph.boundary_metas().len(),
+        out.initial.len()
+    );
+    assert!(p > 0.8 && r > 0.8, "P {p:.2}, R {r:.2}");
+}
+
+#[test]
+fn a_network_that_sees_no_line_maps_an_empty_graph() {
+    // All weights zero: D = 0 everywhere, so no skeleton, no initial vertex, no boundary.
+    let cfg = NetConfig {
+        width: 4,
+        feature_channels: 4,
+        rnn_hidden: 4,
+        ..NetConfig::default()
+    };
+    let net = dagmapper(&cfg, VarBuilder::zeros(DType::F32, &cpu())).unwrap();
+    let grid = dagmap_geom::BevGrid::new(dagmap_geom::Point2::new(0.0, 0.0), 0.1, 128, 64).unwrap();
+    let out = map_image(
+        &net,
+        &two_line_image(128, 64),
+        &grid,
+        &MapConfig::default(),
+        None,
+        &cpu(),
+    )
+    .unwrap();
+    assert_eq!(out.graph.num_vertices(), 0);
+    assert!(out.initial.is_empty());
+    assert_eq!(
+        dt_baseline(&out.dt, 6.0, 4.0, 1.0).unwrap().num_vertices(),
+        0
+    );
+    // A wrong-sized image is an error, not a panic.
+    assert!(map_image(&net, &[0.0; 10], &grid, &MapConfig::default(), None, &cpu()).is_err());
 }
 
 /// The backbone has the layers of `../shared/bench/torch_backbone.py`: at w = 16 with 16 output

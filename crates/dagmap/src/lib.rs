@@ -13,6 +13,9 @@
 //! - `dagmap convert`, `dagmap render-map`: lane maps in and out ([`maps`]);
 //! - `dagmap rasterize`: a LAS/LAZ cloud to the BEV intensity image ([`rasterize`]).
 
+pub mod demo;
+pub mod eval;
+pub mod map;
 pub mod maps;
 pub mod overlay;
 pub mod rasterize;

@@ -27,6 +27,15 @@ enum Command {
     Synth(dagmap::synth::Args),
     /// Train the DAGMapper network on a synthetic dataset, with checkpoints and resume.
     Train(dagmap::train::Args),
+    /// Map a BEV raster or a point cloud to a lane graph with a trained model (GeoJSON,
+    /// Lanelet2, overlay PNG; scored when a ground truth is given).
+    Map(dagmap::map::Args),
+    /// Evaluate a model on a synthetic dataset like the paper: ours, without recovery, the DT
+    /// and HRAN-like baselines; precision/recall/F1, topology, fork/merge events.
+    Eval(dagmap::eval::Args),
+    /// Synthesize one highway crop with a fork and a merge, map it with the bundled model, and
+    /// write the overlay, GeoJSON, Lanelet2 and scores to ./dagmap-demo/.
+    Demo(dagmap::demo::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -54,5 +63,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Rasterize(args) => dagmap::rasterize::run(&args),
         Command::Synth(args) => dagmap::synth::run(&args),
         Command::Train(args) => dagmap::train::run(&args),
+        Command::Map(args) => dagmap::map::run(&args),
+        Command::Eval(args) => dagmap::eval::run(&args).map(|_| ()),
+        Command::Demo(args) => dagmap::demo::run(&args),
     }
 }

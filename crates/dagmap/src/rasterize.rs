@@ -51,6 +51,27 @@ pub struct Args {
     pub overlay_out: Option<PathBuf>,
 }
 
+impl Args {
+    /// The defaults of the command line for `input` -> `output` at `res` m/px (what `dagmap map`
+    /// runs on a point cloud).
+    pub fn for_map(input: &std::path::Path, output: &std::path::Path, res: f64) -> Self {
+        Self {
+            input: input.to_path_buf(),
+            output: output.to_path_buf(),
+            res,
+            percentile: 99.5,
+            raw16: None,
+            coverage: None,
+            max_raster_bytes: dagmap_geom::DEFAULT_MAX_RASTER_BYTES,
+            batch: 1 << 20,
+            trajectory: None,
+            ground_band: None,
+            overlay: None,
+            overlay_out: None,
+        }
+    }
+}
+
 /// Where the points come from.
 enum Source {
     Las(LasSource),

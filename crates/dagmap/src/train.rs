@@ -58,20 +58,7 @@ fn load_crops(data: &Path, manifest: &Manifest, split: usize, mpp: f64) -> Resul
         let png = data.join(&c.raster);
         let img = Raster::<u8>::read_png(&png, c.grid)
             .with_context(|| format!("reading {}", png.display()))?;
-        let factor = (mpp / c.grid.metres_per_pixel).round().max(1.0) as usize;
-        let grid = c.grid.downsampled(factor);
-        let mut pixels = vec![0f32; grid.num_cells()];
-        let mut counts = vec![0u16; grid.num_cells()];
-        for r in 0..c.grid.height {
-            for col in 0..c.grid.width {
-                let k = (r / factor) * grid.width + col / factor;
-                pixels[k] += f32::from(img.data()[r * c.grid.width + col]) / 255.0;
-                counts[k] += 1;
-            }
-        }
-        for (p, n) in pixels.iter_mut().zip(&counts) {
-            *p /= f32::from((*n).max(1));
-        }
+        let (grid, pixels) = crate::map::downsample(&img, mpp);
         let gt_path = data.join(&c.ground_truth);
         let text = std::fs::read_to_string(&gt_path)
             .with_context(|| format!("reading {}", gt_path.display()))?;
@@ -181,12 +168,13 @@ pub fn run(args: &Args) -> Result<()> {
         let mut normal = || rng.normal();
         let l: Losses = train_step(&net, &mut opt, &sample, &cfg.train, step, &mut normal)?;
         rows.push(format!(
-            "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3}",
+            "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3}",
             l.total,
             l.chamfer,
             l.direction,
             l.state,
             l.dt,
+            l.roi,
             l.steps,
             offset_s + t0.elapsed().as_secs_f64()
         ));
@@ -214,7 +202,7 @@ fn write_csv(path: &Path, rows: &[String]) -> Result<()> {
     dagmap_geom::write_atomically(path, |w| {
         writeln!(
             w,
-            "step,total,chamfer,direction,state,dt,rollout_steps,seconds"
+            "step,total,chamfer,direction,state,dt,roi,rollout_steps,seconds"
         )?;
         for r in rows {
             writeln!(w, "{r}")?;
@@ -225,7 +213,7 @@ fn write_csv(path: &Path, rows: &[String]) -> Result<()> {
 }
 
 /// A PNG of the loss curves (log scale, running mean over 20 steps): total black, Chamfer red,
-/// direction x100 green, state x10 blue, DT x10 orange.
+/// direction x100 green, state x10 blue, DT x10 orange, RoI cross-entropy purple.
 fn plot_losses(rows: &[String], path: &Path) -> Result<()> {
     let (w, h) = (900usize, 400usize);
     let grid = BevGrid::new(Point2::new(0.0, 0.0), 1.0, w, h)?;
@@ -233,18 +221,19 @@ fn plot_losses(rows: &[String], path: &Path) -> Result<()> {
     let parsed: Vec<Vec<f64>> = rows
         .iter()
         .map(|r| r.split(',').filter_map(|v| v.parse().ok()).collect())
-        .filter(|v: &Vec<f64>| v.len() >= 6)
+        .filter(|v: &Vec<f64>| v.len() >= 7)
         .collect();
     if parsed.len() < 2 {
         canvas.write_png(path)?;
         return Ok(());
     }
-    let series: [(usize, f64, [u8; 3]); 5] = [
+    let series: [(usize, f64, [u8; 3]); 6] = [
         (1, 1.0, [0, 0, 0]),
         (2, 1.0, [220, 40, 40]),
         (3, 100.0, [40, 160, 60]),
         (4, 10.0, [40, 80, 220]),
         (5, 10.0, [240, 150, 30]),
+        (6, 1.0, [150, 60, 200]),
     ];
     let smooth = |col: usize, scale: f64| -> Vec<f64> {
         let v: Vec<f64> = parsed.iter().map(|r| (r[col] * scale).max(1e-4)).collect();

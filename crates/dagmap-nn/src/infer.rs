@@ -1,0 +1,413 @@
+//! Inference (DAGMapper, "Topology Extraction" and the DT header's three uses): the backbone and
+//! DT on the whole image, initial vertices from the DT's skeleton end points, the greedy
+//! discovery of Algorithm 1 driven by the learned headers ([`NetPredictor`]), and recovery: new
+//! traces from the DT regions the graph does not cover. Also the DT baseline of "Baselines"
+//! (threshold, binarize, skeletonize), from the same DT.
+
+use crate::model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden};
+use crate::train::image_tensor;
+use crate::{NnError, Result};
+use candle_core::{D, Device, Tensor};
+use dagmap_geom::{
+    BevGrid, NodeKind, Point2, Raster, draw_polyline_with, heading_of, skeleton_endpoints,
+    skeletonize, trace_skeleton,
+};
+use dagmap_graph::{
+    AttachOptions, DecodeStats, DecoderConfig, LaneBoundary, LaneGraph, Prediction, Step,
+    TraceStart, Vertex, VertexPredictor, VertexState, decode, infer_topology,
+};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Settings of [`map_image`]. Distances in pixels are pixels of the input image unless named
+/// otherwise.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct MapConfig {
+    /// D above this counts as "on a lane boundary" when binarizing (D is `8 - d` at H/4, so 6
+    /// keeps a band of 2 feature pixels on either side).
+    pub dt_threshold: f32,
+    /// Skeleton paths shorter than this (input pixels) are dropped as spurs.
+    pub min_path_px: f64,
+    /// Pixels over which a skeleton end point's heading is measured.
+    pub endpoint_lookahead_px: usize,
+    /// Keep only initial vertices heading along the image's columns (+u, the direction of travel
+    /// in crops cut along a drive). Off, both ends of every skeleton path start a trace.
+    pub forward_only: bool,
+    /// The R of the ablation: trace the DT regions the first pass missed.
+    pub recovery: bool,
+    /// A DT pixel within this distance of a traced boundary counts as covered.
+    pub recovery_radius_px: f64,
+    /// Uncovered skeleton paths shorter than this are not traced.
+    pub recovery_min_px: f64,
+    /// The S of the ablation: when off, every vertex is Normal and the headers are fed Normal
+    /// (no forks, no merges; traces end at the image border or where the DT ends).
+    pub use_state: bool,
+    /// A trace ends ([`Step::End`]) after this many consecutive vertices with D below
+    /// `end_dt` (it has left every lane boundary).
+    pub end_after: usize,
+    /// See `end_after`.
+    pub end_dt: f32,
+    /// The ConvRNNs' memory is cleared every this many steps: training rolls out at most
+    /// `TrainConfig::max_steps`, and a ReLU RNN run far past its training horizon can blow up.
+    pub memory_steps: usize,
+    /// Algorithm 1's settings.
+    pub decoder: DecoderConfig,
+}
+
+impl Default for MapConfig {
+    fn default() -> Self {
+        Self {
+            dt_threshold: 6.0,
+            min_path_px: 40.0,
+            endpoint_lookahead_px: 12,
+            forward_only: true,
+            recovery: true,
+            recovery_radius_px: 8.0,
+            recovery_min_px: 80.0,
+            use_state: true,
+            end_after: 2,
+            end_dt: 2.0,
+            memory_steps: 30,
+            decoder: DecoderConfig {
+                max_steps: 400,
+                max_boundaries: 200,
+                coverage_cell_px: 4.0,
+                loop_patience_m: 6.0,
+                fork_grace_steps: 4,
+                merge_tolerance_m: 1.0,
+            },
+        }
+    }
+}
+
+/// Seconds spent in each stage of [`map_image`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimes {
+    /// Backbone and DT header.
+    pub features_s: f64,
+    /// Upsampling, binarizing and skeletonizing D; initial vertices.
+    pub initial_s: f64,
+    /// Algorithm 1 from the initial vertices.
+    pub decode_s: f64,
+    /// Recovery (coverage, skeleton of the rest, second decoding).
+    pub recovery_s: f64,
+}
+
+/// What [`map_image`] returns.
+pub struct MapOutput {
+    /// The lane graph in the world frame of the image's grid.
+    pub graph: LaneGraph,
+    /// D bilinearly upsampled to the input grid.
+    pub dt: Raster<f32>,
+    /// The initial vertices the first pass started from.
+    pub initial: Vec<Vertex>,
+    /// Decoder statistics of the first pass and, with recovery, of the second.
+    pub stats: Vec<DecodeStats>,
+    /// Time per stage.
+    pub times: StageTimes,
+}
+
+/// The network's headers as Algorithm 1's [`VertexPredictor`]: vertices in the world frame of
+/// `grid` (the input image's grid), the network in feature pixels.
+pub struct NetPredictor<'a> {
+    net: &'a DagMapperNet,
+    feats: &'a Features,
+    grid: BevGrid,
+    dt: &'a Raster<f32>,
+    hidden: Hidden,
+    first_of_branch: bool,
+    low: usize,
+    steps: usize,
+    cfg: &'a MapConfig,
+}
+
+impl<'a> NetPredictor<'a> {
+    /// A predictor over computed features; `dt` is D on `grid` (see [`MapOutput::dt`]).
+    pub fn new(
+        net: &'a DagMapperNet,
+        feats: &'a Features,
+        grid: BevGrid,
+        dt: &'a Raster<f32>,
+        cfg: &'a MapConfig,
+    ) -> Self {
+        Self {
+            net,
+            feats,
+            grid,
+            dt,
+            hidden: Hidden::default(),
+            first_of_branch: false,
+            low: 0,
+            steps: 0,
+            cfg,
+        }
+    }
+
+    fn feature_px(&self, p_in_world: Point2) -> Result<Tensor> {
+        let p = self.grid.pixel_from_world(p_in_world);
+        let dev = self.feats.f.device();
+        Ok(Tensor::new(
+            &[(p.x / FEATURE_STRIDE) as f32, (p.y / FEATURE_STRIDE) as f32],
+            dev,
+        )?)
+    }
+}
+
+impl VertexPredictor for NetPredictor<'_> {
+    type Error = NnError;
+
+    fn begin(&mut self, _start: &Vertex, why: TraceStart) -> Result<()> {
+        self.hidden = Hidden::default();
+        // Training rolls a forked boundary out from its own first vertex, state Normal.
+        self.first_of_branch = why == TraceStart::ForkBranch;
+        self.low = 0;
+        self.steps = 0;
+        Ok(())
+    }
+
+    fn step(&mut self, parent: &Vertex) -> Result<Step> {
+        let state_in = if !self.cfg.use_state || self.first_of_branch {
+            VertexState::Normal
+        } else {
+            parent.state
+        };
+        self.first_of_branch = false;
+        self.steps += 1;
+        if self.steps > self.cfg.memory_steps.max(1) {
+            self.hidden = Hidden::default();
+            self.steps = 1;
+        }
+        let p = self.feature_px(parent.position)?;
+        let d: Vec<f32> = self
+            .net
+            .direction(self.feats, &p, state_in, &mut self.hidden)?
+            .to_vec1()?;
+        let theta_in_pixel = f64::from(d[1]).atan2(f64::from(d[0]));
+        let (pos, _, logits) = self.net.position_and_state(
+            self.feats,
+            &p,
+            theta_in_pixel,
+            state_in,
+            &mut self.hidden,
+        )?;
+        let pos: Vec<f32> = pos.to_vec1()?;
+        let probs: Vec<f32> = candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec1()?;
+        let (mut k, mut best) = (0usize, f32::MIN);
+        for (i, &v) in probs.iter().enumerate() {
+            if v > best {
+                (k, best) = (i, v);
+            }
+        }
+        let state = match (self.cfg.use_state, k) {
+            (false, _) | (_, 0) => VertexState::Normal,
+            (_, 1) => VertexState::Fork,
+            _ => VertexState::Terminate,
+        };
+        let p_in_pixel = Point2::new(
+            f64::from(pos[0]) * FEATURE_STRIDE,
+            f64::from(pos[1]) * FEATURE_STRIDE,
+        );
+        let position = self.grid.world_from_pixel(p_in_pixel);
+        if self.dt.sample_bilinear(p_in_pixel) < self.cfg.end_dt {
+            self.low += 1;
+            if self.low >= self.cfg.end_after.max(1) {
+                return Ok(Step::End);
+            }
+        } else {
+            self.low = 0;
+        }
+        let step = position - parent.position;
+        let direction = if step.norm() > 1e-9 {
+            heading_of(step)
+        } else {
+            self.grid.heading_in_world_from_pixel(theta_in_pixel)
+        };
+        Ok(Step::Vertex(Prediction {
+            direction,
+            position,
+            state,
+            confidence: if self.cfg.use_state { best } else { 1.0 },
+        }))
+    }
+}
+
+/// D (at H/4 on `grid.downsampled(4)`) bilinearly upsampled to `grid`.
+fn dt_on_input_grid(feats: &Features, grid: &BevGrid) -> Result<Raster<f32>> {
+    let (_, _, h4, w4) = feats.d.dims4()?;
+    let coarse = BevGrid {
+        width: w4,
+        height: h4,
+        ..grid.downsampled(FEATURE_STRIDE as usize)
+    };
+    let d: Vec<f32> = feats.d.flatten_all()?.to_vec1()?;
+    let coarse = Raster::from_vec(coarse, d)?;
+    Ok(coarse.resample_to(grid)?)
+}
+
+/// Skeleton paths of `mask`, in the world frame of its grid, longer than `min_px`.
+fn skeleton_paths(mask: &Raster<bool>, min_px: f64) -> Vec<dagmap_geom::SkeletonPath> {
+    trace_skeleton(&skeletonize(mask), min_px)
+}
+
+/// Initial vertices from the skeleton: the free ends of its paths with the heading into the path
+/// ("Distance Transform Network", use 2), forward-heading ones only when asked, upstream first.
+fn initial_from_paths(
+    paths: &[dagmap_geom::SkeletonPath],
+    grid: &BevGrid,
+    cfg: &MapConfig,
+) -> Vec<Vertex> {
+    let mut ends = skeleton_endpoints(paths, grid, cfg.endpoint_lookahead_px);
+    if cfg.forward_only {
+        ends.retain(|e| grid.heading_in_pixel_from_world(e.heading_in_world).cos() > 0.0);
+    }
+    ends.sort_by_key(|e| (e.pixel.0, e.pixel.1));
+    ends.iter()
+        .map(|e| Vertex {
+            confidence: 1.0,
+            ..Vertex::new(e.position_in_world, e.heading_in_world, VertexState::Normal)
+        })
+        .collect()
+}
+
+fn binarize(dt: &Raster<f32>, threshold: f32) -> Raster<bool> {
+    dt.map(|&v| v > threshold)
+}
+
+/// The global stage of [`map_image`]: F and D for `pixels` (`[height, width]` row-major,
+/// intensity / 255) on `grid`, and D upsampled to `grid`.
+pub fn image_features(
+    net: &DagMapperNet,
+    pixels: &[f32],
+    grid: &BevGrid,
+    dev: &Device,
+) -> Result<(Features, Raster<f32>)> {
+    if pixels.len() != grid.num_cells() {
+        return Err(NnError::Config {
+            field: "image",
+            reason: format!(
+                "{} pixels for a {} x {} grid",
+                pixels.len(),
+                grid.width,
+                grid.height
+            ),
+        });
+    }
+    let image = image_tensor(pixels, grid.width, grid.height, dev)?;
+    let feats = net.features(&image)?;
+    let dt = dt_on_input_grid(&feats, grid)?;
+    Ok((feats, dt))
+}
+
+/// Map one image: `pixels` (`[height, width]` row-major, intensity / 255) on `grid`.
+/// With `initial` the first pass starts from those vertices (the HRAN-like baseline's GT
+/// starts) instead of the DT's skeleton end points.
+pub fn map_image(
+    net: &DagMapperNet,
+    pixels: &[f32],
+    grid: &BevGrid,
+    cfg: &MapConfig,
+    initial: Option<&[Vertex]>,
+    dev: &Device,
+) -> Result<MapOutput> {
+    let t = Instant::now();
+    let (feats, dt) = image_features(net, pixels, grid, dev)?;
+    let features_s = t.elapsed().as_secs_f64();
+    let mut out = map_features(net, &feats, dt, grid, cfg, initial)?;
+    out.times.features_s = features_s;
+    Ok(out)
+}
+
+/// Everything after the global stage of [`map_image`]: initial vertices, Algorithm 1, recovery.
+/// `dt` is D on `grid` from [`image_features`].
+pub fn map_features(
+    net: &DagMapperNet,
+    feats: &Features,
+    dt: Raster<f32>,
+    grid: &BevGrid,
+    cfg: &MapConfig,
+    initial: Option<&[Vertex]>,
+) -> Result<MapOutput> {
+    let mut times = StageTimes::default();
+    let t = Instant::now();
+    let mask = binarize(&dt, cfg.dt_threshold);
+    let starts = match initial {
+        Some(v) => v.to_vec(),
+        None => initial_from_paths(&skeleton_paths(&mask, cfg.min_path_px), grid, cfg),
+    };
+    times.initial_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let mut predictor = NetPredictor::new(net, feats, *grid, &dt, cfg);
+    let first = decode(&mut predictor, grid, &starts, &cfg.decoder)?;
+    times.decode_s = t.elapsed().as_secs_f64();
+    let mut graph = first.graph;
+    let mut stats = vec![first.stats];
+
+    if cfg.recovery {
+        let t = Instant::now();
+        let mut rest = mask;
+        for b in graph.to_boundaries() {
+            draw_polyline_with(&mut rest, &b.polyline, cfg.recovery_radius_px, |v| {
+                *v = false
+            });
+        }
+        let paths = skeleton_paths(&rest, cfg.recovery_min_px);
+        let more = initial_from_paths(&paths, grid, cfg);
+        if !more.is_empty() {
+            let mut predictor = NetPredictor::new(net, feats, *grid, &dt, cfg);
+            let second = decode(&mut predictor, grid, &more, &cfg.decoder)?;
+            graph = graph.union(&second.graph)?;
+            stats.push(second.stats);
+        }
+        times.recovery_s = t.elapsed().as_secs_f64();
+    }
+    Ok(MapOutput {
+        graph,
+        dt,
+        initial: starts,
+        stats,
+        times,
+    })
+}
+
+/// The DT baseline ("Baselines", after Bai et al. 2018): binarize D at `dt_threshold`,
+/// skeletonize, and turn each skeleton path of at least `min_path_px` into a boundary running
+/// along +u of the grid; forks and merges are read from the geometry (a path starting or ending
+/// on another's interior within `attach_m`).
+///
+/// Ours differs from the paper's in one way: D comes from the DT header of the same trained
+/// network (at H/4, upsampled bilinearly), not from a separately trained full-resolution DT
+/// network.
+pub fn dt_baseline(
+    dt: &Raster<f32>,
+    dt_threshold: f32,
+    min_path_px: f64,
+    attach_m: f64,
+) -> Result<LaneGraph> {
+    let grid = *dt.grid();
+    let paths = skeleton_paths(&binarize(dt, dt_threshold), min_path_px);
+    let mut boundaries = Vec::new();
+    for p in paths {
+        let mut line = match p.to_polyline(&grid) {
+            Ok(l) => l,
+            Err(_) => continue,
+        };
+        if p.start == NodeKind::Loop {
+            continue;
+        }
+        let along = |q: Point2| grid.pixel_from_world(q).x;
+        if along(line.end()) < along(line.start()) {
+            line = line.reversed();
+        }
+        let line = line.simplify(0.5 * grid.metres_per_pixel)?;
+        boundaries.push(LaneBoundary::new(boundaries.len() as u32, line));
+    }
+    infer_topology(&mut boundaries, attach_m);
+    Ok(LaneGraph::from_boundaries(
+        &boundaries,
+        &AttachOptions {
+            tolerance_m: attach_m,
+        },
+    )?)
+}

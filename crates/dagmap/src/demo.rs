@@ -1,0 +1,125 @@
+//! `dagmap demo`: the whole pipeline on one synthetic highway crop with a fork and a merge,
+//! mapped by the bundled model; every output lands in one folder.
+
+use crate::eval::observed_gt;
+use crate::map::{load_model, map_raster, score_one, write_graph, write_overlay};
+use anyhow::{Context, Result, bail};
+use dagmap_geom::{Raster, RasterSidecar};
+use dagmap_nn::MapConfig;
+use dagmap_nn::candle_core::Device;
+use dagmap_synth::{SynthConfig, World, make_area};
+use std::path::PathBuf;
+
+/// The model `dagmap demo` uses unless told otherwise (committed to the repository).
+pub const BUNDLED_MODEL: &str = "models/cpu-s0";
+
+/// Flags of `dagmap demo`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Where the outputs go.
+    #[arg(long, default_value = "dagmap-demo")]
+    pub out: PathBuf,
+    /// The model (a checkpoint directory).
+    #[arg(long, default_value = BUNDLED_MODEL)]
+    pub model: PathBuf,
+    /// Seed of the synthetic highway (the bundled model was trained on seed 0's areas; the
+    /// default world is not among them).
+    #[arg(long, default_value_t = 2026)]
+    pub seed: u64,
+}
+
+/// Run the demo.
+pub fn run(args: &Args) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let dev = Device::Cpu;
+    let model = load_model(&args.model, &dev).with_context(|| {
+        format!(
+            "loading the model (run from the repository root, or pass --model; the bundled one is {BUNDLED_MODEL})"
+        )
+    })?;
+    let mut config = SynthConfig::default();
+    config.drive.min_passes = 2;
+    config.drive.max_passes = 2;
+    // The first world from the seed on whose first crop the ground truth forks and merges.
+    let mut found = None;
+    for k in 0..8u64 {
+        let seed = args.seed.wrapping_add(k);
+        let world = World::procedural(&config, seed)?;
+        println!(
+            "synthesizing a highway (seed {seed}): two LiDAR passes, rasterized at 5 cm/px ..."
+        );
+        let area = make_area(&world, &config, seed, None)?;
+        if let Some(c) = area.crops.into_iter().next()
+            && c.ground_truth.forks().count() > 0
+            && c.ground_truth.merges().count() > 0
+        {
+            found = Some((seed, c));
+            break;
+        }
+    }
+    let Some((seed, crop)) = found else {
+        bail!(
+            "no world with a fork and a merge among 8 seeds from {}",
+            args.seed
+        );
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let img: Raster<u8> = crop.image.intensity.map(|&v| v.min(255) as u8);
+    let input = args.out.join("input.png");
+    img.write_png(&input)?;
+    RasterSidecar {
+        grid: crop.grid,
+        crs: None,
+        values: Some(format!(
+            "synthetic (dagmap-synth seed {seed}): lowest-return intensity on 0-255"
+        )),
+    }
+    .write_for(&input)?;
+    let gt = observed_gt(&crop.ground_truth, &img)?;
+    gt.write_geojson(&args.out.join("ground_truth.geojson"))?;
+    println!(
+        "mapping {} x {} px ({:.0} m x {:.0} m) with {} ...",
+        img.width(),
+        img.height(),
+        img.width() as f64 * crop.grid.metres_per_pixel,
+        img.height() as f64 * crop.grid.metres_per_pixel,
+        model.path.display()
+    );
+    let out = map_raster(&model, &img, &MapConfig::default(), &input, &dev)?;
+    let geojson = args.out.join("prediction.geojson");
+    let osm = args.out.join("prediction.osm");
+    write_graph(&out.graph, &geojson, Some(&osm), None)?;
+    let overlay = args.out.join("overlay.png");
+    write_overlay(&img, &out.graph, Some(&gt), &overlay)?;
+    let report = score_one(&out.graph, &gt, crop.grid.metres_per_pixel)?;
+    let md = report.to_markdown("dagmap (bundled model, synthetic crop)");
+    let scores = args.out.join("scores.md");
+    dagmap_geom::write_atomically(&scores, |w| std::io::Write::write_all(w, md.as_bytes()))
+        .with_context(|| format!("writing {}", scores.display()))?;
+    let json = serde_json::to_vec_pretty(&report)?;
+    dagmap_geom::write_atomically(&args.out.join("scores.json"), |w| {
+        std::io::Write::write_all(w, &json)
+    })?;
+    println!("{md}");
+    let t = out.times;
+    println!(
+        "predicted {} boundaries ({} forks, {} merges; ground truth {} boundaries, {} forks, {} merges) in {:.1} s of mapping (features {:.1} s, decoding {:.1} s, recovery {:.1} s); {:.0} s in all",
+        out.graph.boundary_metas().len(),
+        out.graph.forks().count(),
+        out.graph.merges().count(),
+        gt.boundary_metas().len(),
+        gt.forks().count(),
+        gt.merges().count(),
+        t.features_s + t.initial_s + t.decode_s + t.recovery_s,
+        t.features_s,
+        t.decode_s,
+        t.recovery_s,
+        t0.elapsed().as_secs_f64()
+    );
+    println!(
+        "wrote to {}/: overlay.png (ground truth green, prediction magenta, forks blue, merges orange), prediction.geojson, prediction.osm (Lanelet2), ground_truth.geojson, input.png (+ .json), scores.md, scores.json",
+        args.out.display()
+    );
+    Ok(())
+}

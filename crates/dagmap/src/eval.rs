@@ -1,0 +1,298 @@
+//! `dagmap eval`: the paper's evaluation ("Experimental Evaluation") on a synthetic dataset:
+//! ours, the ablation without recovery, the DT baseline and the HRAN-like baseline, scored
+//! with the same metrics on the same crops; a Markdown section for docs/results.md.
+
+use crate::map::{Model, downsample, load_model, write_overlay};
+use anyhow::{Context, Result, bail};
+use dagmap_geom::{BevGrid, Point2, Raster, heading_of, write_atomically};
+use dagmap_graph::{LaneGraph, Vertex, VertexState};
+use dagmap_metrics::{Evaluator, MetricsConfig, Report, table1_markdown};
+use dagmap_nn::candle_core::Device;
+use dagmap_nn::{MapConfig, dt_baseline, image_features, map_features};
+use dagmap_synth::Manifest;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Flags of `dagmap eval`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// The model (a checkpoint directory).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// A dataset written by `dagmap synth`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Which of the dataset's cross-validation splits.
+    #[arg(long, default_value_t = 0)]
+    pub split: usize,
+    /// Which part of the split: `test`, `val`, `train`, or `all` (every crop, for a dataset
+    /// the model never saw, such as worlds built from real maps).
+    #[arg(long, default_value = "test")]
+    pub part: String,
+    /// At most this many crops (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub limit: usize,
+    /// Write every report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write (or replace) a section of this Markdown file, between `<!-- eval:NAME -->` and
+    /// `<!-- /eval:NAME -->` markers (appended when missing).
+    #[arg(long)]
+    pub results: Option<PathBuf>,
+    /// The section's name (see `--results`).
+    #[arg(long, default_value = "synthetic-test")]
+    pub section: String,
+    /// Write one overlay PNG per crop here (ours in magenta over the ground truth in green).
+    #[arg(long)]
+    pub overlays: Option<PathBuf>,
+    /// Inference settings as JSON (`MapConfig`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// The methods compared, in table order.
+const METHODS: [&str; 4] = [
+    "DT baseline",
+    "HRAN-like (GT starts, no state)",
+    "Ours without recovery (R off)",
+    "Ours",
+];
+
+#[derive(Serialize)]
+struct Output {
+    model: String,
+    data: String,
+    split: usize,
+    part: String,
+    crops: usize,
+    reports: Vec<(String, Report)>,
+    seconds_per_crop: f64,
+}
+
+/// The cells (0.5 m) of a 5 cm BEV image holding scanned road: at least a fifth of the pixels
+/// have a return. The ground truth is restricted to them (a synthetic crop's GT also holds the
+/// lines of road no pass scanned: the far carriageway, distant ramps).
+pub fn observed_cells(img: &Raster<u8>) -> impl Fn(Point2) -> bool + '_ {
+    let g = *img.grid();
+    let f = ((0.5 / g.metres_per_pixel).round() as usize).max(1);
+    let coarse = g.downsampled(f);
+    let mut hits = vec![0u32; coarse.num_cells()];
+    for r in 0..g.height {
+        for c in 0..g.width {
+            if img.data()[r * g.width + c] > 0 {
+                hits[(r / f) * coarse.width + c / f] += 1;
+            }
+        }
+    }
+    let need = (f * f / 5).max(1) as u32;
+    let seen: Vec<bool> = hits.iter().map(|&h| h >= need).collect();
+    move |p: Point2| {
+        coarse
+            .cell_of_pixel(coarse.pixel_from_world(p))
+            .is_some_and(|(c, r)| seen[r * coarse.width + c])
+    }
+}
+
+/// The ground truth of a crop as evaluated: world frame, observed road only.
+pub fn observed_gt(gt_in_pixels: &LaneGraph, img: &Raster<u8>) -> Result<LaneGraph> {
+    let world = gt_in_pixels.world_from_grid_pixels(img.grid())?;
+    Ok(world.observed_only(observed_cells(img), 0.5, 5.0)?)
+}
+
+/// The HRAN-like baseline's starts: the first vertex of every GT boundary, heading along it.
+fn gt_starts(gt: &LaneGraph) -> Vec<Vertex> {
+    gt.to_boundaries()
+        .iter()
+        .filter_map(|b| {
+            let p = b.polyline.points();
+            (p.len() >= 2).then(|| Vertex::new(p[0], heading_of(p[1] - p[0]), VertexState::Normal))
+        })
+        .collect()
+}
+
+/// Evaluate; returns the reports in [`METHODS`] order.
+pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
+    let dev = Device::Cpu;
+    let model = load_model(&args.model, &dev)?;
+    let manifest = Manifest::read(&args.data)?;
+    let mut crops = match args.part.as_str() {
+        "all" => manifest.crops.iter().collect::<Vec<_>>(),
+        part @ ("train" | "val" | "test") => manifest.crops_in(args.split, part),
+        other => bail!("--part {other}: expected test, val, train or all"),
+    };
+    if crops.is_empty() {
+        bail!(
+            "{}: split {} part {} holds no crops",
+            args.data.display(),
+            args.split,
+            args.part
+        );
+    }
+    if args.limit > 0 {
+        crops.truncate(args.limit);
+    }
+    let base = match &args.config {
+        Some(p) => serde_json::from_str::<MapConfig>(
+            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )
+        .with_context(|| format!("{}: not a MapConfig", p.display()))?,
+        None => MapConfig::default(),
+    };
+    let metrics = MetricsConfig {
+        metres_per_pixel: crops[0].grid.metres_per_pixel,
+        ..MetricsConfig::default()
+    };
+    let mut evs: Vec<Evaluator> = METHODS
+        .iter()
+        .map(|_| Evaluator::new(metrics.clone()))
+        .collect::<std::result::Result<_, _>>()?;
+    if let Some(dir) = &args.overlays {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let bar = indicatif::ProgressBar::new(crops.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {bar:40} {pos}/{len} crops ({eta}) {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let t0 = std::time::Instant::now();
+    for c in &crops {
+        bar.set_message(c.id.clone());
+        let png = args.data.join(&c.raster);
+        let img = Raster::<u8>::read_png(&png, c.grid)
+            .with_context(|| format!("reading {}", png.display()))?;
+        let gt_path = args.data.join(&c.ground_truth);
+        let gt: LaneGraph = serde_json::from_str(
+            &std::fs::read_to_string(&gt_path)
+                .with_context(|| format!("reading {}", gt_path.display()))?,
+        )
+        .with_context(|| format!("parsing {}", gt_path.display()))?;
+        let gt = observed_gt(&gt, &img)?;
+        let preds = predict_all(&model, &img, &gt, &base, &dev)?;
+        for (ev, p) in evs.iter_mut().zip(&preds) {
+            ev.add(p, &gt)?;
+        }
+        if let Some(dir) = &args.overlays {
+            write_overlay(
+                &img,
+                &preds[3],
+                Some(&gt),
+                &dir.join(format!("{}.png", c.id)),
+            )?;
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64() / crops.len() as f64;
+    let reports: Vec<(String, Report)> = METHODS
+        .iter()
+        .zip(&evs)
+        .map(|(m, e)| (m.to_string(), e.report()))
+        .collect();
+    let md = section_markdown(args, &reports, crops.len(), secs);
+    println!("{md}");
+    if let Some(path) = &args.json {
+        let out = Output {
+            model: args.model.display().to_string(),
+            data: args.data.display().to_string(),
+            split: args.split,
+            part: args.part.clone(),
+            crops: crops.len(),
+            reports: reports.clone(),
+            seconds_per_crop: secs,
+        };
+        let json = serde_json::to_vec_pretty(&out)?;
+        write_atomically(path, |w| std::io::Write::write_all(w, &json))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = &args.results {
+        replace_section(path, &args.section, &md)?;
+        println!("wrote section {:?} of {}", args.section, path.display());
+    }
+    Ok(reports)
+}
+
+/// The four methods' predictions on one crop, in [`METHODS`] order.
+fn predict_all(
+    model: &Model,
+    img: &Raster<u8>,
+    gt: &LaneGraph,
+    base: &MapConfig,
+    dev: &Device,
+) -> Result<Vec<LaneGraph>> {
+    let (grid, pixels): (BevGrid, Vec<f32>) = downsample(img, model.config.train.metres_per_pixel);
+    let (feats, dt) = image_features(&model.net, &pixels, &grid, dev)?;
+    let dt_graph = dt_baseline(&dt, base.dt_threshold, base.min_path_px, 1.0)?;
+    let hran_cfg = MapConfig {
+        use_state: false,
+        recovery: false,
+        ..base.clone()
+    };
+    let hran = map_features(
+        &model.net,
+        &feats,
+        dt.clone(),
+        &grid,
+        &hran_cfg,
+        Some(&gt_starts(gt)),
+    )?;
+    let no_r = MapConfig {
+        recovery: false,
+        ..base.clone()
+    };
+    let ours_no_r = map_features(&model.net, &feats, dt.clone(), &grid, &no_r, None)?;
+    let ours = map_features(&model.net, &feats, dt, &grid, base, None)?;
+    Ok(vec![dt_graph, hran.graph, ours_no_r.graph, ours.graph])
+}
+
+fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, secs: f64) -> String {
+    let rows: Vec<(&str, &Report)> = reports.iter().map(|(m, r)| (m.as_str(), r)).collect();
+    let mut md = format!(
+        "Command: `dagmap eval --model {} --data {} --split {} --part {}{}` ({crops} crops, {secs:.1} s per crop for all four methods on this machine; synthetic data)\n\n",
+        args.model.display(),
+        args.data.display(),
+        args.split,
+        args.part,
+        if args.limit > 0 {
+            format!(" --limit {}", args.limit)
+        } else {
+            String::new()
+        }
+    );
+    md.push_str(&table1_markdown(&rows));
+    md.push_str(
+        "\n\n| Method | Topology correct | Forks P / R | Merges P / R |\n|---|---:|---:|---:|\n",
+    );
+    let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v));
+    for (m, r) in reports {
+        md.push_str(&format!(
+            "| {m} | {} ({} of {}) | {} / {} | {} / {} |\n",
+            pct(r.topology.share_correct),
+            r.topology.correct,
+            r.topology.gt_boundaries,
+            pct(r.forks.rates.precision),
+            pct(r.forks.rates.recall),
+            pct(r.merges.rates.precision),
+            pct(r.merges.rates.recall),
+        ));
+    }
+    md
+}
+
+/// Replace the text between `<!-- eval:NAME -->` and `<!-- /eval:NAME -->` in `path` (append
+/// the section when the markers are missing; create the file when it is).
+pub fn replace_section(path: &Path, name: &str, body: &str) -> Result<()> {
+    let (open, close) = (
+        format!("<!-- eval:{name} -->"),
+        format!("<!-- /eval:{name} -->"),
+    );
+    let old = std::fs::read_to_string(path).unwrap_or_default();
+    let block = format!("{open}\n{body}\n{close}");
+    let new = match (old.find(&open), old.find(&close)) {
+        (Some(a), Some(b)) if b > a => format!("{}{block}{}", &old[..a], &old[b + close.len()..]),
+        _ => format!("{old}{}{block}\n", if old.is_empty() { "" } else { "\n" }),
+    };
+    write_atomically(path, |w| std::io::Write::write_all(w, new.as_bytes()))
+        .with_context(|| format!("writing {}", path.display()))
+}

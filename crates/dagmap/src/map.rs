@@ -1,0 +1,304 @@
+//! `dagmap map`: a BEV raster or a point cloud to a lane graph with a trained model (DAGMapper,
+//! "Topology Extraction"), written as GeoJSON, optionally Lanelet2 and an overlay PNG.
+
+use crate::overlay::{FORK_COLOUR, GROUND_TRUTH, GraphStyle, MERGE_COLOUR, Overlay, PREDICTION};
+use anyhow::{Context, Result, bail};
+use dagmap_geom::{BevGrid, Raster, RasterSidecar};
+use dagmap_graph::LaneGraph;
+use dagmap_maps::{GeoFrame, Lanelet2WriteOptions, write_lanelet2};
+use dagmap_metrics::{Evaluator, MetricsConfig, Report};
+use dagmap_nn::candle_core::{DType, Device};
+use dagmap_nn::candle_nn::{VarBuilder, VarMap};
+use dagmap_nn::{
+    Config, DagMapperNet, MapConfig, MapOutput, dagmapper, load_checkpoint, map_image,
+    read_checkpoint_config,
+};
+use std::path::{Path, PathBuf};
+
+/// Flags of `dagmap map`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// The model: a checkpoint directory (`weights.safetensors`, `config.toml`, ...), for
+    /// example `models/cpu-s0` or a run's `checkpoint/`.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// A BEV intensity PNG with its `.json` sidecar (from `dagmap rasterize` or a synthetic
+    /// crop), or a point cloud (LAS/LAZ, an Argoverse 2 sensor-log directory), rasterized first.
+    pub input: PathBuf,
+    /// The lane graph as GeoJSON (metres in the input's world frame; per-vertex `states` and
+    /// `confidence` in the properties).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Also write Lanelet2 OSM here (origin: `--origin`, or a default when the input has no
+    /// georeference).
+    #[arg(long)]
+    pub lanelet2: Option<PathBuf>,
+    /// Lat,lon of the local frame's origin for `--lanelet2`.
+    #[arg(long, value_delimiter = ',', num_args = 2)]
+    pub origin: Option<Vec<f64>>,
+    /// Write the input with the prediction (magenta; forks blue, merges orange) and, with
+    /// `--gt`, the ground truth (green) here.
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+    /// A ground-truth lane map (any format `dagmap convert` reads) to score against and draw.
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// Inference settings as JSON (`MapConfig`: thresholds, recovery, decoder limits).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Skip the recovery pass (the R of the ablation).
+    #[arg(long)]
+    pub no_recovery: bool,
+    /// Metres per pixel when rasterizing a point cloud (then averaged to the model's resolution).
+    #[arg(long, default_value_t = dagmap_geom::DEFAULT_METRES_PER_PIXEL)]
+    pub res: f64,
+}
+
+/// A loaded model.
+pub struct Model {
+    /// The network.
+    pub net: DagMapperNet,
+    /// Its configuration (the resolution it was trained at is `train.metres_per_pixel`).
+    pub config: Config,
+    /// Where it came from.
+    pub path: PathBuf,
+    _vars: VarMap,
+}
+
+/// Load a checkpoint directory for inference.
+pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
+    if !dir.exists() {
+        bail!(
+            "{}: no such model (a checkpoint directory holding weights.safetensors and config.toml, e.g. models/cpu-s0)",
+            dir.display()
+        );
+    }
+    let config = read_checkpoint_config(dir)?;
+    let vars = VarMap::new();
+    let net = dagmapper(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
+    load_checkpoint(dir, &vars, &config, None, dev)?;
+    Ok(Model {
+        net,
+        config,
+        path: dir.to_path_buf(),
+        _vars: vars,
+    })
+}
+
+/// An 8-bit BEV image averaged down to `mpp` (by a whole factor): the grid and intensities / 255.
+pub fn downsample(img: &Raster<u8>, mpp: f64) -> (BevGrid, Vec<f32>) {
+    let g = img.grid();
+    let factor = (mpp / g.metres_per_pixel).round().max(1.0) as usize;
+    let grid = g.downsampled(factor);
+    let mut pixels = vec![0f32; grid.num_cells()];
+    let mut counts = vec![0u16; grid.num_cells()];
+    for r in 0..g.height {
+        for col in 0..g.width {
+            let k = (r / factor) * grid.width + col / factor;
+            pixels[k] += f32::from(img.data()[r * g.width + col]) / 255.0;
+            counts[k] += 1;
+        }
+    }
+    for (p, n) in pixels.iter_mut().zip(&counts) {
+        *p /= f32::from((*n).max(1));
+    }
+    (grid, pixels)
+}
+
+/// Map an 8-bit BEV image with `model`: averaged to the model's resolution, then
+/// [`map_image`]. A raster without road (no bright pixel) is an error naming `what`.
+pub fn map_raster(
+    model: &Model,
+    img: &Raster<u8>,
+    cfg: &MapConfig,
+    what: &Path,
+    dev: &Device,
+) -> Result<MapOutput> {
+    let mpp = model.config.train.metres_per_pixel;
+    if img.grid().metres_per_pixel > mpp * 1.01 {
+        bail!(
+            "{}: {} m/px is coarser than the model's {} m/px",
+            what.display(),
+            img.grid().metres_per_pixel,
+            mpp
+        );
+    }
+    if img.data().iter().all(|&v| v == 0) {
+        bail!(
+            "{}: the raster is empty (every pixel 0): no road to map",
+            what.display()
+        );
+    }
+    let (grid, pixels) = downsample(img, mpp);
+    let m = dagmap_nn::INPUT_MULTIPLE;
+    if grid.width < m || grid.height < m {
+        bail!(
+            "{}: {} x {} px at {mpp} m/px is smaller than the network's {m} x {m} minimum",
+            what.display(),
+            grid.width,
+            grid.height
+        );
+    }
+    Ok(map_image(&model.net, &pixels, &grid, cfg, None, dev)?)
+}
+
+/// Read a BEV PNG with its sidecar.
+pub fn read_bev(png: &Path) -> Result<Raster<u8>> {
+    let side = RasterSidecar::read_for(png)
+        .with_context(|| format!("{}: a BEV PNG needs its .json sidecar", png.display()))?;
+    Ok(Raster::<u8>::read_png(png, side.grid)?)
+}
+
+/// Draw the input, the ground truth (if any) and the prediction with its forks and merges.
+pub fn write_overlay(
+    img: &Raster<u8>,
+    pred: &LaneGraph,
+    gt: Option<&LaneGraph>,
+    path: &Path,
+) -> Result<()> {
+    let mut o = Overlay::on_gray(img);
+    if let Some(gt) = gt {
+        o.draw_graph(gt, GROUND_TRUTH);
+    }
+    o.draw_graph(
+        pred,
+        GraphStyle {
+            radius_px: 1.5,
+            ..PREDICTION
+        },
+    );
+    for v in pred.forks() {
+        o.draw_dot(pred.vertex(v).position, 6.0, FORK_COLOUR);
+    }
+    for v in pred.merges() {
+        o.draw_dot(pred.vertex(v).position, 6.0, MERGE_COLOUR);
+    }
+    o.write_png(path)
+}
+
+/// The paper's metrics of one prediction at the raster's resolution (the pixel thresholds are
+/// pixels of `mpp`).
+pub fn score_one(pred: &LaneGraph, gt: &LaneGraph, mpp: f64) -> Result<Report> {
+    let mut ev = Evaluator::new(MetricsConfig {
+        metres_per_pixel: mpp,
+        ..MetricsConfig::default()
+    })?;
+    ev.add(pred, gt)?;
+    Ok(ev.report())
+}
+
+/// Write GeoJSON and, when asked, Lanelet2.
+pub fn write_graph(
+    graph: &LaneGraph,
+    geojson: &Path,
+    lanelet2: Option<&Path>,
+    origin: Option<(f64, f64)>,
+) -> Result<()> {
+    graph
+        .write_geojson(geojson)
+        .with_context(|| format!("writing {}", geojson.display()))?;
+    if let Some(path) = lanelet2 {
+        let (lat, lon) = origin.unwrap_or(crate::maps::DEFAULT_ORIGIN);
+        let stats = write_lanelet2(
+            graph,
+            &GeoFrame::at(lat, lon),
+            &Lanelet2WriteOptions::default(),
+            path,
+        )?;
+        println!(
+            "wrote {}: {} lanelets, {} line strings (local origin lat {lat}, lon {lon})",
+            path.display(),
+            stats.lanelets,
+            stats.linestrings
+        );
+    }
+    Ok(())
+}
+
+fn read_map_config(path: Option<&Path>) -> Result<MapConfig> {
+    match path {
+        None => Ok(MapConfig::default()),
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("{}: not a MapConfig", p.display()))
+        }
+    }
+}
+
+/// A ground-truth map: a synthetic crop's `gt/*.json` (a lane graph in the crop's pixel frame,
+/// placed with `grid`), or any map `dagmap convert` reads (world frame).
+pub fn load_gt(path: &Path, grid: &BevGrid) -> Result<LaneGraph> {
+    if path.extension().is_some_and(|e| e == "json")
+        && let Ok(text) = std::fs::read_to_string(path)
+        && let Ok(g) = serde_json::from_str::<LaneGraph>(&text)
+    {
+        return Ok(g.world_from_grid_pixels(grid)?);
+    }
+    crate::maps::load(path, None)
+}
+
+/// Run `dagmap map`.
+pub fn run(args: &Args) -> Result<()> {
+    let dev = Device::Cpu;
+    let model = load_model(&args.model, &dev)?;
+    let mut cfg = read_map_config(args.config.as_deref())?;
+    if args.no_recovery {
+        cfg.recovery = false;
+    }
+    let is_png = args
+        .input
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    let tmp;
+    let png = if is_png {
+        args.input.clone()
+    } else {
+        // A point cloud: rasterize it first (north-up, so both ends of every skeleton path may
+        // start a trace).
+        tmp = tempfile::tempdir()?;
+        let png = tmp.path().join("bev.png");
+        crate::rasterize::run(&crate::rasterize::Args::for_map(
+            &args.input,
+            &png,
+            args.res,
+        ))?;
+        cfg.forward_only = false;
+        png
+    };
+    let img = read_bev(&png)?;
+    let out = map_raster(&model, &img, &cfg, &args.input, &dev)?;
+    let t = out.times;
+    println!(
+        "{}: {} boundaries, {} forks, {} merges in {:.2} s (features {:.2} s, initial vertices {:.2} s, decoding {:.2} s, recovery {:.2} s)",
+        args.input.display(),
+        out.graph.boundary_metas().len(),
+        out.graph.forks().count(),
+        out.graph.merges().count(),
+        t.features_s + t.initial_s + t.decode_s + t.recovery_s,
+        t.features_s,
+        t.initial_s,
+        t.decode_s,
+        t.recovery_s
+    );
+    let origin = match args.origin.as_deref() {
+        Some([lat, lon]) => Some((*lat, *lon)),
+        Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
+        None => None,
+    };
+    write_graph(&out.graph, &args.output, args.lanelet2.as_deref(), origin)?;
+    println!("wrote {}", args.output.display());
+    let gt = match &args.gt {
+        Some(p) => Some(load_gt(p, img.grid())?),
+        None => None,
+    };
+    if let Some(gt) = &gt {
+        let r = score_one(&out.graph, gt, img.grid().metres_per_pixel)?;
+        println!("{}", r.to_markdown("dagmap map"));
+    }
+    if let Some(path) = &args.overlay {
+        write_overlay(&img, &out.graph, gt.as_ref(), path)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
