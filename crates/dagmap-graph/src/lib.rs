@@ -26,6 +26,7 @@ mod error;
 mod follow;
 mod geojson_io;
 mod graph;
+mod stitch;
 
 pub use boundary::{AttachOptions, LaneBoundary, VisibilityOptions, infer_topology};
 pub use clip::{MIN_CLIPPED_LENGTH_PX, clip_boundaries_to_grid, clip_boundaries_to_observed};
@@ -39,3 +40,4 @@ pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojs
 pub use graph::{
     BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
 };
+pub use stitch::StitchConfig;

@@ -319,3 +319,84 @@ fn union_renames_the_second_graph_and_keeps_both_topologies() {
     assert_eq!(LaneGraph::empty().union(&g).expect("union"), g);
     assert_eq!(g.union(&LaneGraph::empty()).expect("union"), g);
 }
+
+/// Data-driven: stitch decoded pieces and check (boundaries, forks, merges, vertices).
+fn check_stitch(graph: &LaneGraph, expect: (usize, usize, usize, usize)) -> LaneGraph {
+    let s = graph.stitched(&StitchConfig::default()).expect("stitched");
+    let got = (
+        s.boundary_metas().len(),
+        s.forks().count(),
+        s.merges().count(),
+        s.num_vertices(),
+    );
+    assert_eq!(got, expect, "(boundaries, forks, merges, vertices)");
+    s
+}
+
+#[test]
+fn stitching_joins_continuations_and_drops_stubs() {
+    let v = |x: f64, y: f64, s: VertexState| Vertex {
+        confidence: 0.5,
+        ..Vertex::new(Point2::new(x, y), 0.0, s)
+    };
+    let meta = |id: u32| BoundaryMeta {
+        id: BoundaryId(id),
+        marking: Marking::Unknown,
+        parent: None,
+        merges_into: None,
+    };
+    // A line cut in two by a false Terminate that "merges" into its own continuation 1 m on,
+    // plus a parallel line 3.5 m away (never stitched across) and a 3 m stub.
+    let mut b = GraphBuilder::new();
+    let a = b.add_boundary(BoundaryMeta {
+        merges_into: Some(BoundaryId(1)),
+        ..meta(0)
+    });
+    let c = b.add_boundary(meta(1));
+    let far = b.add_boundary(meta(2));
+    let stub = b.add_boundary(meta(3));
+    let ids: Vec<usize> = [
+        (0.0, VertexState::Normal),
+        (10.0, VertexState::Normal),
+        (20.0, VertexState::Terminate),
+    ]
+    .iter()
+    .map(|&(x, s)| b.add_vertex(v(x, 0.0, s), a))
+    .collect();
+    b.add_edge(ids[0], ids[1]);
+    b.add_edge(ids[1], ids[2]);
+    let ids: Vec<usize> = [21.0, 30.0, 40.0]
+        .iter()
+        .map(|&x| b.add_vertex(v(x, 0.0, VertexState::Normal), c))
+        .collect();
+    b.add_edge(ids[0], ids[1]);
+    b.add_edge(ids[1], ids[2]);
+    let ids: Vec<usize> = [0.0, 40.0]
+        .iter()
+        .map(|&x| b.add_vertex(v(x, 3.5, VertexState::Normal), far))
+        .collect();
+    b.add_edge(ids[0], ids[1]);
+    let ids: Vec<usize> = [50.0, 53.0]
+        .iter()
+        .map(|&x| b.add_vertex(v(x, -3.5, VertexState::Normal), stub))
+        .collect();
+    b.add_edge(ids[0], ids[1]);
+    let g = b.build().expect("graph");
+    assert_eq!(g.merges().count(), 1);
+    let s = check_stitch(&g, (2, 0, 0, 8));
+    // The joined boundary runs 0..40 m, keeps the first id and the confidences.
+    let joined = s.boundary_vertices(BoundaryId(0)).expect("boundary 0");
+    assert_eq!(joined.len(), 6);
+    assert_eq!(
+        s.vertex(*joined.last().unwrap()).position,
+        Point2::new(40.0, 0.0)
+    );
+    assert!(s.vertices().iter().all(|v| v.confidence == 0.5));
+    // A real fork and a real merge survive; the identity on a clean graph.
+    let clean =
+        LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
+    let again = check_stitch(&clean, (4, 1, 1, clean.num_vertices()));
+    assert_eq!(again, clean);
+    // Nothing in, nothing out.
+    check_stitch(&LaneGraph::empty(), (0, 0, 0, 0));
+}

@@ -14,7 +14,7 @@ use dagmap_geom::{
 };
 use dagmap_graph::{
     AttachOptions, DecodeStats, DecoderConfig, LaneBoundary, LaneGraph, Prediction, Step,
-    TraceStart, Vertex, VertexPredictor, VertexState, decode, infer_topology,
+    StitchConfig, TraceStart, Vertex, VertexPredictor, VertexState, decode, infer_topology,
 };
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -53,6 +53,9 @@ pub struct MapConfig {
     pub memory_steps: usize,
     /// Algorithm 1's settings.
     pub decoder: DecoderConfig,
+    /// Join traces that continue one another and drop short stubs, after recovery (ours, not
+    /// the paper's: a false Terminate or a recovery trace otherwise cuts one boundary in two).
+    pub stitch: Option<StitchConfig>,
 }
 
 impl Default for MapConfig {
@@ -63,8 +66,8 @@ impl Default for MapConfig {
             endpoint_lookahead_px: 12,
             forward_only: true,
             recovery: true,
-            recovery_radius_px: 8.0,
-            recovery_min_px: 80.0,
+            recovery_radius_px: 15.0,
+            recovery_min_px: 150.0,
             use_state: true,
             end_after: 2,
             end_dt: 2.0,
@@ -77,6 +80,7 @@ impl Default for MapConfig {
                 fork_grace_steps: 4,
                 merge_tolerance_m: 1.0,
             },
+            stitch: Some(StitchConfig::default()),
         }
     }
 }
@@ -361,6 +365,9 @@ pub fn map_features(
             stats.push(second.stats);
         }
         times.recovery_s = t.elapsed().as_secs_f64();
+    }
+    if let Some(st) = &cfg.stitch {
+        graph = graph.stitched(st)?;
     }
     Ok(MapOutput {
         graph,
