@@ -64,8 +64,7 @@ impl LaneGraph {
         };
         // Candidate joints (gap, tail boundary, head boundary).
         let mut joints = Vec::new();
-        for a in 0..n {
-            let pa = &paths[a];
+        for (a, pa) in paths.iter().enumerate() {
             if pa.len() < 2 {
                 continue;
             }
@@ -113,8 +112,8 @@ impl LaneGraph {
         // Chains from their first boundary.
         let mut chain_of = vec![usize::MAX; n];
         let mut chains: Vec<Vec<usize>> = Vec::new();
-        for s in 0..n {
-            if prev[s].is_some() {
+        for (s, p) in prev.iter().enumerate() {
+            if p.is_some() {
                 continue;
             }
             let mut c = vec![s];
