@@ -3,13 +3,17 @@
 //! `../shared/bench/torch_backbone.py`.
 
 use crate::config::NetConfig;
+use crate::ops::Conv;
 use candle_core::{Module, Result, Tensor};
-use candle_nn::{Conv2d, Conv2dConfig, GroupNorm, VarBuilder};
+use candle_nn::{Conv2dConfig, GroupNorm, VarBuilder};
 
-/// Convolution (no bias) followed by instance norm (`GroupNorm(C, C)`, affine).
+/// Convolution (no bias) followed by instance norm (`GroupNorm(C, C)`, affine). On the CPU both
+/// run as custom ops ([`crate::conv2d_im2col`], [`crate::instance_norm`]).
 pub struct ConvIn {
-    conv: Conv2d,
+    conv: Conv,
     norm: GroupNorm,
+    norm_weight: Tensor,
+    norm_bias: Tensor,
 }
 
 /// A `ConvIn` of `cin -> cout` channels, kernel `k`, stride `stride`, padding `k / 2`.
@@ -25,15 +29,29 @@ pub fn conv_in(
         stride,
         ..Default::default()
     };
+    // The parameters candle_nn::group_norm would create, under the same names.
+    let vn = vb.pp("n");
+    let norm_weight = vn.get_with_hints(cout, "weight", candle_nn::Init::Const(1.0))?;
+    let norm_bias = vn.get_with_hints(cout, "bias", candle_nn::Init::Const(0.0))?;
     Ok(ConvIn {
-        conv: candle_nn::conv2d_no_bias(cin, cout, k, cfg, vb.pp("c"))?,
-        norm: candle_nn::group_norm(cout, cout, 1e-5, vb.pp("n"))?,
+        conv: Conv::new(
+            candle_nn::conv2d_no_bias(cin, cout, k, cfg, vb.pp("c"))?,
+            &cfg,
+        ),
+        norm: GroupNorm::new(norm_weight.clone(), norm_bias.clone(), cout, cout, 1e-5)?,
+        norm_weight,
+        norm_bias,
     })
 }
 
 impl Module for ConvIn {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.norm.forward(&self.conv.forward(x)?)
+        let y = self.conv.forward(x)?;
+        if crate::ops::fast_ops_on(y.device()) && y.dim(0)? == 1 {
+            crate::ops::instance_norm(&y, &self.norm_weight, &self.norm_bias, 1e-5)
+        } else {
+            self.norm.forward(&y)
+        }
     }
 }
 
@@ -74,9 +92,9 @@ impl Module for ResBlock {
 pub struct Backbone {
     stem: ConvIn,
     stages: Vec<Vec<ResBlock>>,
-    laterals: Vec<Conv2d>,
+    laterals: Vec<Conv>,
     decoders: Vec<ConvIn>,
-    head: Conv2d,
+    head: Conv,
 }
 
 /// Build the backbone under `vb`.
@@ -105,26 +123,27 @@ pub fn backbone(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<Backbone> {
     let mut prev = chans[3];
     for (k, lvl) in [2usize, 1, 0].into_iter().enumerate() {
         let c = chans[lvl];
-        laterals.push(candle_nn::conv2d_no_bias(
-            c,
-            prev,
-            1,
-            Conv2dConfig::default(),
-            vb.pp(format!("lat{k}")),
-        )?);
+        laterals.push(Conv::new(
+            candle_nn::conv2d_no_bias(
+                c,
+                prev,
+                1,
+                Conv2dConfig::default(),
+                vb.pp(format!("lat{k}")),
+            )?,
+            &Conv2dConfig::default(),
+        ));
         decoders.push(conv_in(prev, c, 3, 1, vb.pp(format!("dec{k}")))?);
         prev = c;
     }
-    let head = candle_nn::conv2d(
-        prev,
-        cfg.feature_channels,
-        3,
-        Conv2dConfig {
-            padding: 1,
-            ..Default::default()
-        },
-        vb.pp("head"),
-    )?;
+    let head_cfg = Conv2dConfig {
+        padding: 1,
+        ..Default::default()
+    };
+    let head = Conv::new(
+        candle_nn::conv2d(prev, cfg.feature_channels, 3, head_cfg, vb.pp("head"))?,
+        &head_cfg,
+    );
     Ok(Backbone {
         stem,
         stages,

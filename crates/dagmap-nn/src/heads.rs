@@ -3,28 +3,24 @@
 
 use crate::backbone::{ResBlock, res_block};
 use crate::config::NetConfig;
+use crate::ops::Conv;
 use crate::roi::bilinear_sample;
 use candle_core::{D, Module, Result, Tensor};
-use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder};
+use candle_nn::{Conv2dConfig, Linear, VarBuilder};
 
-fn conv3(cin: usize, cout: usize, vb: VarBuilder<'_>) -> Result<Conv2d> {
-    candle_nn::conv2d(
-        cin,
-        cout,
-        3,
-        Conv2dConfig {
-            padding: 1,
-            ..Default::default()
-        },
-        vb,
-    )
+fn conv3(cin: usize, cout: usize, vb: VarBuilder<'_>) -> Result<Conv> {
+    let cfg = Conv2dConfig {
+        padding: 1,
+        ..Default::default()
+    };
+    Ok(Conv::new(candle_nn::conv2d(cin, cout, 3, cfg, vb)?, &cfg))
 }
 
 /// The distance-transform header: residual blocks on F, then a 3x3 convolution to one channel,
 /// ReLU and a clip to `[0, 10]`: the thresholded inverse DT (section "Network Design").
 pub struct DtHeader {
     blocks: Vec<ResBlock>,
-    out: Conv2d,
+    out: Conv,
 }
 
 /// Build the DT header.
@@ -50,8 +46,8 @@ impl Module for DtHeader {
 
 /// A vanilla RNN with convolutions and ReLU: `h' = relu(conv_x(x) + conv_h(h))`.
 pub struct ConvRnn {
-    wx: Conv2d,
-    wh: Conv2d,
+    wx: Conv,
+    wh: Conv,
     hidden: usize,
 }
 
@@ -59,16 +55,16 @@ pub struct ConvRnn {
 pub fn conv_rnn(cin: usize, hidden: usize, vb: VarBuilder<'_>) -> Result<ConvRnn> {
     Ok(ConvRnn {
         wx: conv3(cin, hidden, vb.pp("wx"))?,
-        wh: candle_nn::conv2d_no_bias(
-            hidden,
-            hidden,
-            3,
-            Conv2dConfig {
+        wh: {
+            let cfg = Conv2dConfig {
                 padding: 1,
                 ..Default::default()
-            },
-            vb.pp("wh"),
-        )?,
+            };
+            Conv::new(
+                candle_nn::conv2d_no_bias(hidden, hidden, 3, cfg, vb.pp("wh"))?,
+                &cfg,
+            )
+        },
         hidden,
     })
 }
@@ -177,10 +173,10 @@ impl StateHeader {
 pub struct PositionHeader {
     /// Its ConvRNN.
     pub rnn: ConvRnn,
-    down: Conv2d,
-    mid: Conv2d,
-    up: Conv2d,
-    out: Conv2d,
+    down: Conv,
+    mid: Conv,
+    up: Conv,
+    out: Conv,
 }
 
 /// Build the position header.
@@ -188,17 +184,14 @@ pub fn position_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<PositionHe
     let h = cfg.rnn_hidden;
     Ok(PositionHeader {
         rnn: conv_rnn(cfg.feature_channels + 4, h, vb.pp("rnn"))?,
-        down: candle_nn::conv2d(
-            h,
-            h,
-            3,
-            Conv2dConfig {
+        down: {
+            let cfg = Conv2dConfig {
                 padding: 1,
                 stride: 2,
                 ..Default::default()
-            },
-            vb.pp("down"),
-        )?,
+            };
+            Conv::new(candle_nn::conv2d(h, h, 3, cfg, vb.pp("down"))?, &cfg)
+        },
         mid: conv3(h, h, vb.pp("mid"))?,
         up: conv3(2 * h, h, vb.pp("up"))?,
         out: conv3(h, 1, vb.pp("out"))?,

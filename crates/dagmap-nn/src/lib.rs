@@ -23,6 +23,7 @@ mod heads;
 mod infer;
 mod loss;
 mod model;
+mod ops;
 mod roi;
 mod train;
 
@@ -41,6 +42,7 @@ pub use infer::{
 };
 pub use loss::{chamfer, cosine, focal, l2, log_sigmoid};
 pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper};
+pub use ops::{Conv, conv2d_im2col, fast_ops_on, im2col, instance_norm, set_fast_ops};
 pub use roi::{bilinear_sample, roi_points};
 pub use train::{Losses, Sample, dt_target, image_tensor, roi_cell, train_step};
 

@@ -43,6 +43,9 @@ pub struct Args {
     /// A ground-truth lane map (any format `dagmap convert` reads) to score against and draw.
     #[arg(long)]
     pub gt: Option<PathBuf>,
+    /// With `--gt`: write the scores as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
     /// Inference settings as JSON (`MapConfig`: thresholds, recovery, decoder limits).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -250,6 +253,9 @@ pub fn run(args: &Args) -> Result<()> {
         .input
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if args.json.is_some() && args.gt.is_none() {
+        bail!("--json writes the scores against --gt: give --gt too");
+    }
     let tmp;
     let png = if is_png {
         args.input.clone()
@@ -295,6 +301,11 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(gt) = &gt {
         let r = score_one(&out.graph, gt, img.grid().metres_per_pixel)?;
         println!("{}", r.to_markdown("dagmap map"));
+        if let Some(path) = &args.json {
+            let json = serde_json::to_vec_pretty(&r)?;
+            dagmap_geom::write_atomically(path, |w| std::io::Write::write_all(w, &json))
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
     }
     if let Some(path) = &args.overlay {
         write_overlay(&img, &out.graph, gt.as_ref(), path)?;

@@ -1,0 +1,331 @@
+//! Fast CPU versions of the backbone's two hot operations, as candle custom ops with backward
+//! (`../shared/notes/candle-cpu.md`: stock candle's conv2d input gradient runs through a naive
+//! `conv_transpose2d`, and instance norm as `GroupNorm(C, C)` reduces over a strided path):
+//!
+//! - [`conv2d_im2col`]: convolution as `im2col` (a custom op whose backward is `col2im`) and a
+//!   gemm (candle's matmul), so both gradients are gemms plus a scatter;
+//! - [`instance_norm`]: per-channel normalisation with a hand-written backward
+//!   `dx = inv_std * (g - mean(g) - xhat * mean(g * xhat))`.
+//!
+//! Both run on the CPU only; callers fall back to the stock ops elsewhere.
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor, bail};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static FAST_OPS: AtomicBool = AtomicBool::new(true);
+
+/// Use the custom ops on the CPU (the default) or candle's stock ones everywhere: the same
+/// parameters and, up to rounding, the same results (for benchmarks and tests).
+pub fn set_fast_ops(on: bool) {
+    FAST_OPS.store(on, Ordering::Relaxed);
+}
+
+/// Whether the custom ops run for tensors on `device`.
+pub fn fast_ops_on(device: &candle_core::Device) -> bool {
+    device.is_cpu() && FAST_OPS.load(Ordering::Relaxed)
+}
+
+/// A convolution layer that runs [`conv2d_im2col`] on the CPU and candle's conv2d elsewhere;
+/// its parameters are those of the wrapped `candle_nn::Conv2d` (same names in checkpoints).
+pub struct Conv {
+    inner: candle_nn::Conv2d,
+    stride: usize,
+    pad: usize,
+}
+
+impl Conv {
+    /// Wrap a square-kernel convolution built with `cfg` (dilation 1, one group).
+    pub fn new(inner: candle_nn::Conv2d, cfg: &candle_nn::Conv2dConfig) -> Self {
+        Self {
+            inner,
+            stride: cfg.stride,
+            pad: cfg.padding,
+        }
+    }
+}
+
+impl candle_core::Module for Conv {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        if fast_ops_on(x.device()) && x.rank() == 4 && x.dim(0)? == 1 {
+            conv2d_im2col(
+                x,
+                self.inner.weight(),
+                self.inner.bias(),
+                self.stride,
+                self.pad,
+            )
+        } else {
+            self.inner.forward(x)
+        }
+    }
+}
+
+fn f32_slice<'a>(storage: &'a CpuStorage, layout: &Layout, what: &str) -> Result<&'a [f32]> {
+    let CpuStorage::F32(v) = storage else {
+        bail!("{what}: only f32 is supported");
+    };
+    if !layout.is_contiguous() {
+        bail!("{what}: the input must be contiguous");
+    }
+    let n = layout.shape().elem_count();
+    Ok(&v[layout.start_offset()..layout.start_offset() + n])
+}
+
+/// Geometry of a square-kernel convolution over one `[C, H, W]` image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Geometry {
+    c: usize,
+    h: usize,
+    w: usize,
+    k: usize,
+    stride: usize,
+    pad: usize,
+}
+
+impl Geometry {
+    fn out_hw(&self) -> (usize, usize) {
+        (
+            (self.h + 2 * self.pad - self.k) / self.stride + 1,
+            (self.w + 2 * self.pad - self.k) / self.stride + 1,
+        )
+    }
+
+    /// For output column `ox` and kernel column `kx`, the input column (or `None` in padding).
+    #[inline]
+    fn src(&self, o: usize, kk: usize, size: usize) -> Option<usize> {
+        let i = (o * self.stride + kk) as isize - self.pad as isize;
+        (i >= 0 && (i as usize) < size).then_some(i as usize)
+    }
+}
+
+/// `[C, H, W]` -> `[C * k * k, Ho * Wo]`; row `c * k * k + ky * k + kx`.
+struct Im2Col(Geometry);
+
+impl CustomOp1 for Im2Col {
+    fn name(&self) -> &'static str {
+        "dagmap-im2col"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let g = self.0;
+        let x = f32_slice(storage, layout, self.name())?;
+        let (ho, wo) = g.out_hw();
+        let kk = g.k * g.k;
+        let mut out = vec![0f32; g.c * kk * ho * wo];
+        out.par_chunks_mut(ho * wo)
+            .enumerate()
+            .for_each(|(row, dst)| {
+                let (c, ky, kx) = (row / kk, (row % kk) / g.k, row % g.k);
+                let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
+                for oy in 0..ho {
+                    let Some(iy) = g.src(oy, ky, g.h) else {
+                        continue;
+                    };
+                    let src_row = &plane[iy * g.w..(iy + 1) * g.w];
+                    let dst_row = &mut dst[oy * wo..(oy + 1) * wo];
+                    if g.stride == 1 {
+                        // A shifted copy with zeros at the borders.
+                        let lo = g.pad.saturating_sub(kx);
+                        let hi = (g.w + g.pad).saturating_sub(kx).min(wo);
+                        if lo < hi {
+                            let s0 = lo + kx - g.pad;
+                            dst_row[lo..hi].copy_from_slice(&src_row[s0..s0 + (hi - lo)]);
+                        }
+                    } else {
+                        for (ox, d) in dst_row.iter_mut().enumerate() {
+                            if let Some(ix) = g.src(ox, kx, g.w) {
+                                *d = src_row[ix];
+                            }
+                        }
+                    }
+                }
+            });
+        Ok((CpuStorage::F32(out), Shape::from((g.c * kk, ho * wo))))
+    }
+
+    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some(grad_res.contiguous()?.apply_op1(Col2Im(self.0))?))
+    }
+}
+
+/// The adjoint of [`Im2Col`]: `[C * k * k, Ho * Wo]` -> `[C, H, W]`, overlapping taps summed.
+struct Col2Im(Geometry);
+
+impl CustomOp1 for Col2Im {
+    fn name(&self) -> &'static str {
+        "dagmap-col2im"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let g = self.0;
+        let cols = f32_slice(storage, layout, self.name())?;
+        let (ho, wo) = g.out_hw();
+        let kk = g.k * g.k;
+        let mut out = vec![0f32; g.c * g.h * g.w];
+        out.par_chunks_mut(g.h * g.w)
+            .enumerate()
+            .for_each(|(c, plane)| {
+                for ky in 0..g.k {
+                    for kx in 0..g.k {
+                        let row = c * kk + ky * g.k + kx;
+                        let src = &cols[row * ho * wo..(row + 1) * ho * wo];
+                        for oy in 0..ho {
+                            let Some(iy) = g.src(oy, ky, g.h) else {
+                                continue;
+                            };
+                            let dst_row = &mut plane[iy * g.w..(iy + 1) * g.w];
+                            let src_row = &src[oy * wo..(oy + 1) * wo];
+                            if g.stride == 1 {
+                                let lo = g.pad.saturating_sub(kx);
+                                let hi = (g.w + g.pad).saturating_sub(kx).min(wo);
+                                if lo < hi {
+                                    let s0 = lo + kx - g.pad;
+                                    for (d, s) in
+                                        dst_row[s0..s0 + (hi - lo)].iter_mut().zip(&src_row[lo..hi])
+                                    {
+                                        *d += s;
+                                    }
+                                }
+                            } else {
+                                for (ox, s) in src_row.iter().enumerate() {
+                                    if let Some(ix) = g.src(ox, kx, g.w) {
+                                        dst_row[ix] += s;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+        Ok((CpuStorage::F32(out), Shape::from((g.c, g.h, g.w))))
+    }
+
+    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some(grad_res.contiguous()?.apply_op1(Im2Col(self.0))?))
+    }
+}
+
+/// `im2col` of a `[1, C, H, W]` (or `[C, H, W]`) image for a `k x k` kernel: `[C k k, Ho Wo]`,
+/// differentiable (its backward is `col2im`).
+pub fn im2col(x: &Tensor, k: usize, stride: usize, pad: usize) -> Result<Tensor> {
+    let x = match x.rank() {
+        4 => x.squeeze(0)?,
+        3 => x.clone(),
+        r => bail!("im2col: expected [1, C, H, W] or [C, H, W], got rank {r}"),
+    };
+    let (c, h, w) = x.dims3()?;
+    if stride == 0 || k == 0 || h + 2 * pad < k || w + 2 * pad < k {
+        bail!("im2col: kernel {k}, stride {stride}, padding {pad} on {h} x {w}");
+    }
+    x.contiguous()?.apply_op1(Im2Col(Geometry {
+        c,
+        h,
+        w,
+        k,
+        stride,
+        pad,
+    }))
+}
+
+/// A 2-D convolution of a `[1, C, H, W]` image with `weight` `[O, C, k, k]` (square kernel,
+/// the same stride and zero padding on both axes), as `weight [O, C k k] x im2col(x)`.
+pub fn conv2d_im2col(
+    x: &Tensor,
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    stride: usize,
+    pad: usize,
+) -> Result<Tensor> {
+    let (o, c, k, k2) = weight.dims4()?;
+    let (_, cx, h, w) = x.dims4()?;
+    if k != k2 || c != cx {
+        bail!(
+            "conv2d_im2col: weight {:?} for input {:?}",
+            weight.dims(),
+            x.dims()
+        );
+    }
+    let (ho, wo) = (
+        (h + 2 * pad - k) / stride + 1,
+        (w + 2 * pad - k) / stride + 1,
+    );
+    let cols = if k == 1 && stride == 1 && pad == 0 {
+        x.reshape((c, h * w))? // a 1x1 convolution is already a gemm
+    } else {
+        im2col(x, k, stride, pad)? // [C k k, Ho Wo]
+    };
+    let y = weight.reshape((o, c * k * k))?.matmul(&cols)?; // [O, Ho Wo]
+    let y = y.reshape((1, o, ho, wo))?;
+    match bias {
+        Some(b) => y.broadcast_add(&b.reshape((1, o, 1, 1))?),
+        None => Ok(y),
+    }
+}
+
+/// Per-channel normalisation of `[1, C, H, W]` over `H x W` (no affine).
+struct InstanceNorm {
+    eps: f64,
+}
+
+impl CustomOp1 for InstanceNorm {
+    fn name(&self) -> &'static str {
+        "dagmap-instance-norm"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let x = f32_slice(storage, layout, self.name())?;
+        let dims = layout.shape().dims();
+        let hw: usize = dims[2..].iter().product();
+        let mut out = vec![0f32; x.len()];
+        let eps = self.eps;
+        out.par_chunks_mut(hw)
+            .zip(x.par_chunks(hw))
+            .for_each(|(dst, src)| {
+                let n = src.len() as f64;
+                let mean = src.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+                let var = src
+                    .iter()
+                    .map(|&v| (f64::from(v) - mean).powi(2))
+                    .sum::<f64>()
+                    / n;
+                let inv = 1.0 / (var + eps).sqrt();
+                let (m, s) = (mean as f32, inv as f32);
+                for (d, &v) in dst.iter_mut().zip(src) {
+                    *d = (v - m) * s;
+                }
+            });
+        Ok((CpuStorage::F32(out), layout.shape().clone()))
+    }
+
+    fn bwd(&self, arg: &Tensor, res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
+        let dims = arg.dims().to_vec();
+        let c = dims[1];
+        let hw: usize = dims[2..].iter().product();
+        let x = arg.reshape((c, hw))?;
+        let xh = res.reshape((c, hw))?;
+        let g = grad_res.contiguous()?.reshape((c, hw))?;
+        let mean = x.mean_keepdim(1)?;
+        let var = x.broadcast_sub(&mean)?.sqr()?.mean_keepdim(1)?;
+        let inv = (var + self.eps)?.sqrt()?.recip()?; // [C, 1]
+        let mg = g.mean_keepdim(1)?;
+        let mgx = (&g * &xh)?.mean_keepdim(1)?;
+        let dx = g
+            .broadcast_sub(&mg)?
+            .sub(&xh.broadcast_mul(&mgx)?)?
+            .broadcast_mul(&inv)?;
+        Ok(Some(dx.reshape(dims)?))
+    }
+}
+
+/// Instance norm of `[1, C, H, W]` with a per-channel affine (`weight`, `bias`: `[C]`), the
+/// same as `GroupNorm(C, C)`.
+pub fn instance_norm(x: &Tensor, weight: &Tensor, bias: &Tensor, eps: f64) -> Result<Tensor> {
+    let (b, c, _, _) = x.dims4()?;
+    if b != 1 {
+        bail!("instance_norm: batch {b}: only batch 1 is supported");
+    }
+    let xh = x.contiguous()?.apply_op1(InstanceNorm { eps })?;
+    xh.broadcast_mul(&weight.reshape((1, c, 1, 1))?)?
+        .broadcast_add(&bias.reshape((1, c, 1, 1))?)
+}

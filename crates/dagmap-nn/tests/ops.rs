@@ -1,0 +1,196 @@
+//! The custom CPU ops against candle's stock ops and against finite differences.
+
+use candle_core::{DType, Device, Module, Tensor, Var};
+use candle_nn::{VarBuilder, VarMap};
+use dagmap_nn::*;
+
+fn cpu() -> Device {
+    Device::Cpu
+}
+
+fn pseudo(n: usize, seed: u32) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(2654435761).wrapping_add(12345);
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            (s % 2000) as f32 / 1000.0 - 1.0
+        })
+        .collect()
+}
+
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap()
+        .to_scalar()
+        .unwrap()
+}
+
+#[test]
+fn im2col_convolution_matches_candle() {
+    // (C, O, H, W, k, stride, pad): odd and even sides, strides 1 and 2, 1x1 and 3x3.
+    for (i, &(c, o, h, w, k, s, p)) in [
+        (3, 4, 9, 12, 3, 1, 1),
+        (3, 4, 9, 12, 3, 2, 1),
+        (2, 5, 8, 8, 1, 2, 0),
+        (2, 5, 7, 6, 1, 1, 0),
+        (1, 2, 10, 13, 3, 1, 0),
+        (4, 3, 11, 5, 3, 2, 1),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let x = Tensor::from_vec(pseudo(c * h * w, i as u32), (1, c, h, w), &cpu()).unwrap();
+        let wt =
+            Tensor::from_vec(pseudo(o * c * k * k, 100 + i as u32), (o, c, k, k), &cpu()).unwrap();
+        let b = Tensor::from_vec(pseudo(o, 200 + i as u32), o, &cpu()).unwrap();
+        let ours = conv2d_im2col(&x, &wt, Some(&b), s, p).unwrap();
+        let theirs = x
+            .conv2d(&wt, p, s, 1, 1)
+            .unwrap()
+            .broadcast_add(&b.reshape((1, o, 1, 1)).unwrap())
+            .unwrap();
+        assert_eq!(ours.dims(), theirs.dims(), "case {i}");
+        assert!(max_abs_diff(&ours, &theirs) < 1e-4, "case {i}");
+    }
+}
+
+/// Central finite differences of `loss(params)` against its backward, for every element of
+/// every parameter.
+fn grad_check(params: &[Var], loss: impl Fn() -> Tensor, what: &str) {
+    let l = loss();
+    let grads = l.backward().unwrap();
+    let eps = 1e-2f32;
+    for (pi, v) in params.iter().enumerate() {
+        let g: Vec<f32> = grads
+            .get(v.as_tensor())
+            .unwrap_or_else(|| panic!("{what}: no gradient for parameter {pi}"))
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let base: Vec<f32> = v.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+        let shape = v.as_tensor().shape().clone();
+        for k in 0..base.len() {
+            let at = |d: f32| {
+                let mut b = base.clone();
+                b[k] += d;
+                v.set(&Tensor::from_vec(b, shape.clone(), &cpu()).unwrap())
+                    .unwrap();
+                f64::from(loss().to_scalar::<f32>().unwrap())
+            };
+            let fd = (at(eps) - at(-eps)) / (2.0 * f64::from(eps));
+            v.set(&Tensor::from_vec(base.clone(), shape.clone(), &cpu()).unwrap())
+                .unwrap();
+            let an = f64::from(g[k]);
+            assert!(
+                (fd - an).abs() <= 2e-2 * fd.abs().max(an.abs()).max(1.0),
+                "{what}: parameter {pi}, element {k}: finite difference {fd}, backward {an}"
+            );
+        }
+    }
+}
+
+#[test]
+fn im2col_convolution_gradients_match_finite_differences() {
+    for &(k, s, p) in &[(3usize, 1usize, 1usize), (3, 2, 1), (1, 2, 0)] {
+        let (c, o, h, w) = (2, 3, 6, 7);
+        let x = Var::from_tensor(
+            &Tensor::from_vec(pseudo(c * h * w, 1), (1, c, h, w), &cpu()).unwrap(),
+        )
+        .unwrap();
+        let wt = Var::from_tensor(
+            &Tensor::from_vec(pseudo(o * c * k * k, 2), (o, c, k, k), &cpu()).unwrap(),
+        )
+        .unwrap();
+        let b = Var::from_tensor(&Tensor::from_vec(pseudo(o, 3), o, &cpu()).unwrap()).unwrap();
+        let (_, _, ho, wo) = conv2d_im2col(x.as_tensor(), wt.as_tensor(), None, s, p)
+            .unwrap()
+            .dims4()
+            .unwrap();
+        let r = Tensor::from_vec(pseudo(o * ho * wo, 4), (1, o, ho, wo), &cpu()).unwrap();
+        grad_check(
+            &[x.clone(), wt.clone(), b.clone()],
+            || {
+                let y = conv2d_im2col(x.as_tensor(), wt.as_tensor(), Some(b.as_tensor()), s, p)
+                    .unwrap();
+                (y.sqr().unwrap() * &r).unwrap().sum_all().unwrap()
+            },
+            &format!("conv k {k} stride {s} pad {p}"),
+        );
+    }
+}
+
+#[test]
+fn instance_norm_matches_group_norm_and_finite_differences() {
+    let (c, h, w) = (3, 5, 4);
+    let x =
+        Var::from_tensor(&Tensor::from_vec(pseudo(c * h * w, 7), (1, c, h, w), &cpu()).unwrap())
+            .unwrap();
+    let g = Var::from_tensor(&Tensor::from_vec(pseudo(c, 8), c, &cpu()).unwrap()).unwrap();
+    let b = Var::from_tensor(&Tensor::from_vec(pseudo(c, 9), c, &cpu()).unwrap()).unwrap();
+    let ours = instance_norm(x.as_tensor(), g.as_tensor(), b.as_tensor(), 1e-5).unwrap();
+    let gn = candle_nn::GroupNorm::new(g.as_tensor().clone(), b.as_tensor().clone(), c, c, 1e-5)
+        .unwrap();
+    let theirs = gn.forward(x.as_tensor()).unwrap();
+    assert!(max_abs_diff(&ours, &theirs) < 1e-4);
+    let r = Tensor::from_vec(pseudo(c * h * w, 10), (1, c, h, w), &cpu()).unwrap();
+    grad_check(
+        &[x.clone(), g.clone(), b.clone()],
+        || {
+            let y = instance_norm(x.as_tensor(), g.as_tensor(), b.as_tensor(), 1e-5).unwrap();
+            (y.sqr().unwrap() * &r).unwrap().sum_all().unwrap()
+        },
+        "instance norm",
+    );
+}
+
+#[test]
+fn backbone_with_custom_ops_matches_the_stock_ops_in_value_and_gradient() {
+    let cfg = NetConfig {
+        width: 4,
+        feature_channels: 4,
+        ..NetConfig::default()
+    };
+    let vm = VarMap::new();
+    let net = backbone(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    let x = Tensor::from_vec(pseudo(64 * 96, 11), (1, 1, 64, 96), &cpu()).unwrap();
+    let run = |fast: bool| {
+        set_fast_ops(fast);
+        let y = net.forward(&x).unwrap();
+        let loss = y.sqr().unwrap().sum_all().unwrap();
+        let grads = loss.backward().unwrap();
+        let gs: Vec<Tensor> = sorted_vars(&vm)
+            .iter()
+            .map(|v| grads.get(v.as_tensor()).unwrap().clone())
+            .collect();
+        (y, gs)
+    };
+    let (y_fast, g_fast) = run(true);
+    let (y_stock, g_stock) = run(false);
+    set_fast_ops(true);
+    assert!(max_abs_diff(&y_fast, &y_stock) < 1e-3);
+    for (k, (a, b)) in g_fast.iter().zip(&g_stock).enumerate() {
+        let scale: f32 = b
+            .abs()
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .max(0)
+            .unwrap()
+            .to_scalar()
+            .unwrap();
+        let d = max_abs_diff(a, b);
+        assert!(
+            d <= 1e-3 * scale.max(1.0),
+            "parameter {k}: max diff {d}, scale {scale}"
+        );
+    }
+}

@@ -1,0 +1,65 @@
+//! `dagmap map` on one crop of the paper's size: 400 m along the road at 5 cm/px, padded to
+//! 60 m across (8000 x 1200 px), with the bundled model, both threads. Prints the time per stage
+//! of one run, then criterion's timing of the whole of `map_raster` (the resolution change to
+//! the model's 10 cm/px included).
+//!
+//! `cargo bench -p dagmap --bench map` (needs `models/cpu-s0`, the bundled model).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use dagmap::map::{load_model, map_raster};
+use dagmap_geom::{BevGrid, Raster};
+use dagmap_nn::MapConfig;
+use dagmap_nn::candle_core::Device;
+use dagmap_synth::{SynthConfig, World, make_area};
+use std::path::Path;
+
+/// The demo's crop (seed 2026, two passes) on a 1200-row canvas.
+fn crop() -> Raster<u8> {
+    let mut config = SynthConfig::default();
+    config.drive.min_passes = 2;
+    config.drive.max_passes = 2;
+    let world = World::procedural(&config, 2026).expect("world");
+    let area = make_area(&world, &config, 2026, None).expect("area");
+    let c = &area.crops[0];
+    let img = c.image.intensity.map(|&v| v.min(255) as u8);
+    let g = c.grid;
+    let rows = 1200.max(g.height);
+    let grid = BevGrid { height: rows, ..g };
+    let mut data = vec![0u8; g.width * rows];
+    data[..g.width * g.height].copy_from_slice(img.data());
+    Raster::from_vec(grid, data).expect("raster")
+}
+
+fn bench(c: &mut Criterion) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-s0");
+    if !root.exists() {
+        eprintln!("skipped: {} is missing", root.display());
+        return;
+    }
+    let dev = Device::Cpu;
+    let model = load_model(&root, &dev).expect("model");
+    let img = crop();
+    let cfg = MapConfig::default();
+    let what = Path::new("bench crop");
+    let out = map_raster(&model, &img, &cfg, what, &dev).expect("map");
+    let t = out.times;
+    eprintln!(
+        "{} x {} px: features {:.2} s, initial vertices {:.2} s, decoding {:.2} s, recovery {:.2} s; {} boundaries",
+        img.width(),
+        img.height(),
+        t.features_s,
+        t.initial_s,
+        t.decode_s,
+        t.recovery_s,
+        out.graph.boundary_metas().len()
+    );
+    let mut g = c.benchmark_group("map");
+    g.sample_size(10);
+    g.bench_function("400m_x_60m_crop_5cm", |b| {
+        b.iter(|| map_raster(&model, &img, &cfg, what, &dev).expect("map"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
