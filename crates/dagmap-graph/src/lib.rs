@@ -40,4 +40,4 @@ pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojs
 pub use graph::{
     BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
 };
-pub use stitch::StitchConfig;
+pub use stitch::{AttachLooseConfig, StitchConfig};

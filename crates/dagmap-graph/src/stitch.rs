@@ -3,8 +3,8 @@
 //! stitch them. Short dead-end stubs are dropped.
 
 use crate::error::Result;
-use crate::{BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, VertexId, VertexState};
-use dagmap_geom::{heading_of, wrap_angle};
+use crate::{BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Vertex, VertexId, VertexState};
+use dagmap_geom::{Nearest, Point2, Polyline, heading_of, wrap_angle};
 use serde::{Deserialize, Serialize};
 
 /// Settings of [`LaneGraph::stitched`].
@@ -25,7 +25,7 @@ impl Default for StitchConfig {
         Self {
             max_gap_m: 3.0,
             max_turn_rad: 0.5,
-            min_length_m: 6.0,
+            min_length_m: 15.0,
         }
     }
 }
@@ -69,7 +69,8 @@ impl LaneGraph {
                 continue;
             }
             let tail = pa[pa.len() - 1];
-            let h_a = heading(pa[pa.len() - 2], tail);
+            // Headings over a few vertices: a trace often hooks in its last step.
+            let h_a = heading(pa[pa.len().saturating_sub(4)], pa[pa.len() - 2]);
             for b in 0..n {
                 if a == b
                     || metas[b].parent.is_some()
@@ -83,8 +84,8 @@ impl LaneGraph {
                 if gap > cfg.max_gap_m {
                     continue;
                 }
-                let h_b = heading(head, own[b][1]);
-                let across = if gap > 1e-6 { heading(tail, head) } else { h_a };
+                let h_b = heading(own[b][0], own[b][own[b].len().min(4) - 1]);
+                let across = if gap > 1.0 { heading(tail, head) } else { h_a };
                 let turn = wrap_angle(h_b - h_a)
                     .abs()
                     .max(wrap_angle(across - h_a).abs());
@@ -220,6 +221,175 @@ impl LaneGraph {
             }
         }
         // A chain that ended in a merge keeps it only if its tail is still a Terminate.
+        builder.build()
+    }
+}
+
+/// Settings of [`LaneGraph::attached`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct AttachLooseConfig {
+    /// How far (metres) a boundary's free start (end) may lie from another boundary's interior
+    /// to fork from (merge into) it.
+    pub tolerance_m: f64,
+    /// "Interior": at least this far (metres) along the other boundary from either of its ends.
+    pub min_arc_m: f64,
+    /// Largest angle (radians) between the two boundaries at the attachment.
+    pub max_angle_rad: f64,
+}
+
+impl Default for AttachLooseConfig {
+    fn default() -> Self {
+        Self {
+            tolerance_m: 2.0,
+            min_arc_m: 3.0,
+            max_angle_rad: 0.8,
+        }
+    }
+}
+
+impl LaneGraph {
+    /// Give loose ends their topology: a root boundary that starts beside another boundary's
+    /// interior forks from it (a Fork vertex is inserted on the other boundary at the nearest
+    /// point), and a boundary whose last vertex (Normal) lies beside another's interior merges
+    /// into it (that vertex becomes Terminate). A decoded branch often starts a little off its
+    /// parent: recovery traces it from the end of D's skeleton left uncovered beside the
+    /// parent's trace. Other vertices keep their states and confidences.
+    pub fn attached(&self, cfg: &AttachLooseConfig) -> Result<LaneGraph> {
+        let metas = self.boundary_metas();
+        let paths = self.boundary_paths();
+        let n = metas.len();
+        let index_of = |id: BoundaryId| metas.iter().position(|m| m.id == id);
+        let lines: Vec<Option<Polyline>> = paths
+            .iter()
+            .map(|p| Polyline::new(p.iter().map(|&v| self.vertex(v).position).collect()).ok())
+            .collect();
+        // Whether `a` hangs (through forks) below `b`.
+        let below = |mut a: usize, b: usize| {
+            for _ in 0..n {
+                if a == b {
+                    return true;
+                }
+                match metas[a].parent.and_then(index_of) {
+                    Some(p) => a = p,
+                    None => return false,
+                }
+            }
+            false
+        };
+        let beside = |me: usize, p: Point2, heading: f64| -> Option<(usize, Nearest)> {
+            (0..n)
+                .filter(|&o| o != me)
+                .filter_map(|o| {
+                    let line = lines[o].as_ref()?;
+                    let near = line.nearest(p);
+                    let interior =
+                        near.arc > cfg.min_arc_m && near.arc < line.length() - cfg.min_arc_m;
+                    let angle = wrap_angle(heading - line.heading_at(near.arc)).abs();
+                    (near.distance <= cfg.tolerance_m && interior && angle <= cfg.max_angle_rad)
+                        .then_some((o, near))
+                })
+                .min_by(|a, b| a.1.distance.total_cmp(&b.1.distance))
+        };
+        let mut metas_new: Vec<BoundaryMeta> = metas.to_vec();
+        // New forks: (parent boundary, segment of its path, point, arc, child boundary).
+        let mut forks: Vec<(usize, usize, Point2, f64, usize)> = Vec::new();
+        let mut terminate: Vec<VertexId> = Vec::new();
+        for b in 0..n {
+            let p = &paths[b];
+            if p.len() < 2 {
+                continue;
+            }
+            if metas[b].parent.is_none() {
+                let (h0, h1) = (self.vertex(p[0]).position, self.vertex(p[1]).position);
+                if let Some((a, near)) = beside(b, h0, heading_of(h1 - h0))
+                    && !below(a, b)
+                {
+                    forks.push((a, near.segment, near.point, near.arc, b));
+                    metas_new[b].parent = Some(metas[a].id);
+                }
+            }
+            let tail = p[p.len() - 1];
+            let before = self.vertex(p[p.len() - 2]).position;
+            let t = self.vertex(tail);
+            if metas[b].merges_into.is_none()
+                && t.state == VertexState::Normal
+                && let Some((a, _)) = beside(b, t.position, heading_of(t.position - before))
+            {
+                terminate.push(tail);
+                metas_new[b].merges_into = Some(metas[a].id);
+            }
+        }
+        if forks.is_empty() && terminate.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut builder = GraphBuilder::new();
+        for m in &metas_new {
+            builder.add_boundary(*m);
+        }
+        let owner: Vec<usize> = (0..self.num_vertices())
+            .map(|v| {
+                let id = self.boundary_of(v).id;
+                index_of(id).expect("own boundary")
+            })
+            .collect();
+        let mut new_id = vec![usize::MAX; self.num_vertices()];
+        for v in 0..self.num_vertices() {
+            let mut x = *self.vertex(v);
+            if terminate.contains(&v) {
+                x.state = VertexState::Terminate;
+            }
+            new_id[v] = builder.add_vertex(x, owner[v]);
+        }
+        // Each boundary's chain with the new fork vertices spliced in (ordered along it).
+        let mut branch_edges: Vec<(VertexId, VertexId)> = Vec::new();
+        for (b, p) in paths.iter().enumerate() {
+            let start = usize::from(metas[b].parent.is_some());
+            let mut here: Vec<&(usize, usize, Point2, f64, usize)> =
+                forks.iter().filter(|f| f.0 == b).collect();
+            here.sort_by(|x, y| x.3.total_cmp(&y.3));
+            let mut chain: Vec<VertexId> = Vec::new();
+            let mut next_fork = 0;
+            for (k, &v) in p.iter().enumerate() {
+                if k >= start {
+                    chain.push(new_id[v]);
+                }
+                while next_fork < here.len() && here[next_fork].1 == k {
+                    let (_, _, q, _, child) = *here[next_fork];
+                    let conf = self.vertex(v).confidence;
+                    let f = builder.add_vertex(
+                        Vertex {
+                            confidence: conf,
+                            ..Vertex::new(q, self.vertex(v).direction, VertexState::Fork)
+                        },
+                        b,
+                    );
+                    if k >= start {
+                        chain.push(f);
+                    } else {
+                        // On the segment leaving the parent's fork vertex: this boundary's
+                        // first own vertex is the new fork.
+                        chain.insert(0, f);
+                    }
+                    let child_head = paths[child][0];
+                    branch_edges.push((f, new_id[child_head]));
+                    next_fork += 1;
+                }
+            }
+            if start == 1
+                && let Some(&first) = chain.first()
+            {
+                // Every branch edge after every continuation: a Fork's first child is its
+                // continuation.
+                branch_edges.push((new_id[p[0]], first));
+            }
+            for w in chain.windows(2) {
+                builder.add_edge(w[0], w[1]);
+            }
+        }
+        for (f, h) in branch_edges {
+            builder.add_edge(f, h);
+        }
         builder.build()
     }
 }

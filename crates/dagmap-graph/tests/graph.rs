@@ -400,3 +400,51 @@ fn stitching_joins_continuations_and_drops_stubs() {
     // Nothing in, nothing out.
     check_stitch(&LaneGraph::empty(), (0, 0, 0, 0));
 }
+
+#[test]
+fn loose_ends_beside_a_boundary_become_forks_and_merges() {
+    // The fork-and-merge fixture with its topology links removed, and the ramps' ends pulled
+    // 1 m off the carriageway: what recovery decodes.
+    let mut bs = fork_and_merge();
+    for b in &mut bs {
+        b.parent = None;
+        b.merges_into = None;
+    }
+    let shift = |b: &mut LaneBoundary, first: bool| {
+        let mut p = b.polyline.points().to_vec();
+        let k = if first { 0 } else { p.len() - 1 };
+        p[k].y -= 1.0;
+        b.polyline = dagmap_geom::Polyline::new(p).unwrap();
+    };
+    shift(&mut bs[2], true);
+    shift(&mut bs[3], false);
+    let loose = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).unwrap();
+    assert_eq!((loose.forks().count(), loose.merges().count()), (0, 0));
+    let g = loose.attached(&AttachLooseConfig::default()).unwrap();
+    assert_eq!((g.forks().count(), g.merges().count()), (1, 1));
+    let fork = g.forks().next().unwrap();
+    assert_eq!(g.vertex(fork).position, Point2::new(60.0, 0.0));
+    let kids = g.children(fork);
+    assert_eq!(
+        g.boundary_of(kids[0]).id,
+        BoundaryId(1),
+        "continuation first"
+    );
+    assert_eq!(g.boundary_of(kids[1]).id, BoundaryId(2));
+    let merge = g.merges().next().unwrap();
+    assert_eq!(g.boundary_of(merge).id, BoundaryId(3));
+    assert_eq!(g.boundary_of(merge).merges_into, Some(BoundaryId(1)));
+    // Boundaries too far away stay loose; a graph with its topology is left as it is.
+    let far = loose
+        .attached(&AttachLooseConfig {
+            tolerance_m: 0.5,
+            ..AttachLooseConfig::default()
+        })
+        .unwrap();
+    assert_eq!((far.forks().count(), far.merges().count()), (0, 0));
+    let clean = LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).unwrap();
+    assert_eq!(
+        clean.attached(&AttachLooseConfig::default()).unwrap(),
+        clean
+    );
+}

@@ -10,11 +10,12 @@ use crate::{NnError, Result};
 use candle_core::{D, Device, Tensor};
 use dagmap_geom::{
     BevGrid, NodeKind, Point2, Raster, draw_polyline_with, heading_of, skeleton_endpoints,
-    skeletonize, trace_skeleton,
+    skeletonize, trace_skeleton, wrap_angle,
 };
 use dagmap_graph::{
-    AttachOptions, DecodeStats, DecoderConfig, LaneBoundary, LaneGraph, Prediction, Step,
-    StitchConfig, TraceStart, Vertex, VertexPredictor, VertexState, decode, infer_topology,
+    AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, LaneBoundary, LaneGraph,
+    Prediction, Step, StitchConfig, TraceStart, Vertex, VertexPredictor, VertexState, decode,
+    infer_topology,
 };
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -48,6 +49,10 @@ pub struct MapConfig {
     pub end_after: usize,
     /// See `end_after`.
     pub end_dt: f32,
+    /// A trace ends ([`Step::End`]) rather than turn more than this (radians) in one step,
+    /// after its first two: a lane boundary does not bend 20 degrees in a vertex spacing, a
+    /// trace that has lost its line does (it hooks before a false Terminate).
+    pub max_turn_rad: f64,
     /// The ConvRNNs' memory is cleared every this many steps: training rolls out at most
     /// `TrainConfig::max_steps`, and a ReLU RNN run far past its training horizon can blow up.
     pub memory_steps: usize,
@@ -56,6 +61,10 @@ pub struct MapConfig {
     /// Join traces that continue one another and drop short stubs, after recovery (ours, not
     /// the paper's: a false Terminate or a recovery trace otherwise cuts one boundary in two).
     pub stitch: Option<StitchConfig>,
+    /// Then give loose ends their topology: a trace starting (ending) beside another's interior
+    /// forks from (merges into) it (ours: recovery traces a branch from the end of D's skeleton
+    /// left uncovered beside its parent).
+    pub attach: Option<AttachLooseConfig>,
 }
 
 impl Default for MapConfig {
@@ -72,15 +81,17 @@ impl Default for MapConfig {
             end_after: 2,
             end_dt: 2.0,
             memory_steps: 30,
+            max_turn_rad: 0.35,
             decoder: DecoderConfig {
                 max_steps: 400,
                 max_boundaries: 200,
-                coverage_cell_px: 4.0,
+                coverage_cell_px: 8.0,
                 loop_patience_m: 6.0,
                 fork_grace_steps: 4,
                 merge_tolerance_m: 1.0,
             },
             stitch: Some(StitchConfig::default()),
+            attach: Some(AttachLooseConfig::default()),
         }
     }
 }
@@ -123,6 +134,7 @@ pub struct NetPredictor<'a> {
     first_of_branch: bool,
     low: usize,
     steps: usize,
+    traced: usize,
     cfg: &'a MapConfig,
 }
 
@@ -144,6 +156,7 @@ impl<'a> NetPredictor<'a> {
             first_of_branch: false,
             low: 0,
             steps: 0,
+            traced: 0,
             cfg,
         }
     }
@@ -167,6 +180,7 @@ impl VertexPredictor for NetPredictor<'_> {
         self.first_of_branch = why == TraceStart::ForkBranch;
         self.low = 0;
         self.steps = 0;
+        self.traced = 0;
         Ok(())
     }
 
@@ -177,6 +191,7 @@ impl VertexPredictor for NetPredictor<'_> {
             parent.state
         };
         self.first_of_branch = false;
+        self.traced += 1;
         self.steps += 1;
         if self.steps > self.cfg.memory_steps.max(1) {
             self.hidden = Hidden::default();
@@ -187,7 +202,15 @@ impl VertexPredictor for NetPredictor<'_> {
             .net
             .direction(self.feats, &p, state_in, &mut self.hidden)?
             .to_vec1()?;
-        let theta_in_pixel = f64::from(d[1]).atan2(f64::from(d[0]));
+        let mut theta_in_pixel = f64::from(d[1]).atan2(f64::from(d[0]));
+        // A boundary never reverses: a predicted direction more than 90 degrees from the
+        // parent's (for a trace's first vertex, the skeleton's heading into its path) gives way
+        // to the parent's. Which way a painted line runs is not visible in it; the first step
+        // of a fresh trace is where the headers guess wrong.
+        let prior = self.grid.heading_in_pixel_from_world(parent.direction);
+        if (theta_in_pixel - prior).cos() < 0.0 {
+            theta_in_pixel = prior;
+        }
         let (pos, _, logits) = self.net.position_and_state(
             self.feats,
             &p,
@@ -227,6 +250,10 @@ impl VertexPredictor for NetPredictor<'_> {
         } else {
             self.grid.heading_in_world_from_pixel(theta_in_pixel)
         };
+        if self.traced > 2 && wrap_angle(direction - parent.direction).abs() > self.cfg.max_turn_rad
+        {
+            return Ok(Step::End);
+        }
         Ok(Step::Vertex(Prediction {
             direction,
             position,
@@ -368,6 +395,9 @@ pub fn map_features(
     }
     if let Some(st) = &cfg.stitch {
         graph = graph.stitched(st)?;
+    }
+    if let Some(at) = &cfg.attach {
+        graph = graph.attached(at)?;
     }
     Ok(MapOutput {
         graph,

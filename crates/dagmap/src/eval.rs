@@ -48,6 +48,11 @@ pub struct Args {
     /// Inference settings as JSON (`MapConfig`).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Write every crop's evaluated ground truth and the four predictions as GeoJSON here
+    /// (`<crop>_gt.geojson`, `<crop>_dt.geojson`, `<crop>_hran.geojson`, `<crop>_ours_no_r.geojson`,
+    /// `<crop>_ours.geojson`; world frame, metres).
+    #[arg(long)]
+    pub predictions: Option<PathBuf>,
 }
 
 /// The methods compared, in table order.
@@ -69,12 +74,13 @@ struct Output {
     seconds_per_crop: f64,
 }
 
-/// The cells (0.5 m) of a 5 cm BEV image holding scanned road: at least a fifth of the pixels
-/// have a return. The ground truth is restricted to them (a synthetic crop's GT also holds the
-/// lines of road no pass scanned: the far carriageway, distant ramps).
+/// The 1 m cells of a BEV image holding scanned road: a tenth of their pixels have a return,
+/// or a neighbouring cell's do (gaps of a cell are bridged). The ground truth is restricted to
+/// them (a synthetic crop's GT also holds the lines of road no pass scanned: the far
+/// carriageway, distant ramps).
 pub fn observed_cells(img: &Raster<u8>) -> impl Fn(Point2) -> bool + '_ {
     let g = *img.grid();
-    let f = ((0.5 / g.metres_per_pixel).round() as usize).max(1);
+    let f = ((1.0 / g.metres_per_pixel).round() as usize).max(1);
     let coarse = g.downsampled(f);
     let mut hits = vec![0u32; coarse.num_cells()];
     for r in 0..g.height {
@@ -84,8 +90,17 @@ pub fn observed_cells(img: &Raster<u8>) -> impl Fn(Point2) -> bool + '_ {
             }
         }
     }
-    let need = (f * f / 5).max(1) as u32;
-    let seen: Vec<bool> = hits.iter().map(|&h| h >= need).collect();
+    let need = (f * f / 10).max(1) as u32;
+    let (cw, ch) = (coarse.width as i64, coarse.height as i64);
+    let hit = |c: i64, r: i64| {
+        c >= 0 && r >= 0 && c < cw && r < ch && hits[(r * cw + c) as usize] >= need
+    };
+    let seen: Vec<bool> = (0..ch * cw)
+        .map(|k| {
+            let (c, r) = (k % cw, k / cw);
+            (-1..=1).any(|dy| (-1..=1).any(|dx| hit(c + dx, r + dy)))
+        })
+        .collect();
     move |p: Point2| {
         coarse
             .cell_of_pixel(coarse.pixel_from_world(p))
@@ -93,10 +108,14 @@ pub fn observed_cells(img: &Raster<u8>) -> impl Fn(Point2) -> bool + '_ {
     }
 }
 
+/// Observed pieces of ground truth shorter than this (metres) are dropped: slivers at the edge
+/// of the scan.
+pub const MIN_GT_PIECE_M: f64 = 20.0;
+
 /// The ground truth of a crop as evaluated: world frame, observed road only.
 pub fn observed_gt(gt_in_pixels: &LaneGraph, img: &Raster<u8>) -> Result<LaneGraph> {
     let world = gt_in_pixels.world_from_grid_pixels(img.grid())?;
-    Ok(world.observed_only(observed_cells(img), 0.5, 5.0)?)
+    Ok(world.observed_only(observed_cells(img), 0.5, MIN_GT_PIECE_M)?)
 }
 
 /// The HRAN-like baseline's starts: the first vertex of every GT boundary, heading along it.
@@ -172,6 +191,13 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         let preds = predict_all(&model, &img, &gt, &base, &dev)?;
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
+        }
+        if let Some(dir) = &args.predictions {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            gt.write_geojson(&dir.join(format!("{}_gt.geojson", c.id)))?;
+            for (tag, p) in ["dt", "hran", "ours_no_r", "ours"].iter().zip(&preds) {
+                p.write_geojson(&dir.join(format!("{}_{tag}.geojson", c.id)))?;
+            }
         }
         if let Some(dir) = &args.overlays {
             write_overlay(
