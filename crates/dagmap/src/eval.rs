@@ -229,6 +229,9 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
             seconds_per_crop: secs,
         };
         let json = serde_json::to_vec_pretty(&out)?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
         write_atomically(path, |w| std::io::Write::write_all(w, &json))
             .with_context(|| format!("writing {}", path.display()))?;
     }
