@@ -129,7 +129,7 @@ fn gt_starts(gt: &LaneGraph) -> Vec<Vertex> {
         .collect()
 }
 
-/// Evaluate; returns the reports in [`METHODS`] order.
+/// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
 pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let dev = Device::Cpu;
     let model = load_model(&args.model, &dev)?;
