@@ -91,6 +91,15 @@ impl Geometry {
         )
     }
 
+    /// At stride 1, kernel column `kx` reads input column `ox + kx - pad` for the output
+    /// columns `lo..hi`: returns `(lo, hi, lo + kx - pad)`, or `None` when no column is inside.
+    #[inline]
+    fn stride1_span(&self, kx: usize, wo: usize) -> Option<(usize, usize, usize)> {
+        let lo = self.pad.saturating_sub(kx);
+        let hi = (self.w + self.pad).saturating_sub(kx).min(wo);
+        (lo < hi).then(|| (lo, hi, lo + kx - self.pad))
+    }
+
     /// For output column `ox` and kernel column `kx`, the input column (or `None` in padding).
     #[inline]
     fn src(&self, o: usize, kk: usize, size: usize) -> Option<usize> {
@@ -126,10 +135,7 @@ impl CustomOp1 for Im2Col {
                     let dst_row = &mut dst[oy * wo..(oy + 1) * wo];
                     if g.stride == 1 {
                         // A shifted copy with zeros at the borders.
-                        let lo = g.pad.saturating_sub(kx);
-                        let hi = (g.w + g.pad).saturating_sub(kx).min(wo);
-                        if lo < hi {
-                            let s0 = lo + kx - g.pad;
+                        if let Some((lo, hi, s0)) = g.stride1_span(kx, wo) {
                             dst_row[lo..hi].copy_from_slice(&src_row[s0..s0 + (hi - lo)]);
                         }
                     } else {
@@ -177,10 +183,7 @@ impl CustomOp1 for Col2Im {
                             let dst_row = &mut plane[iy * g.w..(iy + 1) * g.w];
                             let src_row = &src[oy * wo..(oy + 1) * wo];
                             if g.stride == 1 {
-                                let lo = g.pad.saturating_sub(kx);
-                                let hi = (g.w + g.pad).saturating_sub(kx).min(wo);
-                                if lo < hi {
-                                    let s0 = lo + kx - g.pad;
+                                if let Some((lo, hi, s0)) = g.stride1_span(kx, wo) {
                                     for (d, s) in
                                         dst_row[s0..s0 + (hi - lo)].iter_mut().zip(&src_row[lo..hi])
                                     {

@@ -20,10 +20,8 @@ fn pseudo(n: usize, seed: u32) -> Vec<f32> {
         .collect()
 }
 
-fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
-    (a - b)
-        .unwrap()
-        .abs()
+fn max_abs(t: &Tensor) -> f32 {
+    t.abs()
         .unwrap()
         .flatten_all()
         .unwrap()
@@ -31,6 +29,10 @@ fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
         .unwrap()
         .to_scalar()
         .unwrap()
+}
+
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    max_abs(&(a - b).unwrap())
 }
 
 #[test]
@@ -178,15 +180,7 @@ fn backbone_with_custom_ops_matches_the_stock_ops_in_value_and_gradient() {
     set_fast_ops(true);
     assert!(max_abs_diff(&y_fast, &y_stock) < 1e-3);
     for (k, (a, b)) in g_fast.iter().zip(&g_stock).enumerate() {
-        let scale: f32 = b
-            .abs()
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .max(0)
-            .unwrap()
-            .to_scalar()
-            .unwrap();
+        let scale = max_abs(b);
         let d = max_abs_diff(a, b);
         assert!(
             d <= 1e-3 * scale.max(1.0),
