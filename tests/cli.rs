@@ -1119,3 +1119,43 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
     assert!(!o.status.success());
     assert!(text(&o.stderr).contains("manifest"), "{}", text(&o.stderr));
 }
+
+/// Real data: an Argoverse 2 log mapped with the bundled model, in a crop along the vehicle's
+/// heading, scored against the log's own map (skipped without ../shared/data).
+#[test]
+fn map_an_argoverse2_log_with_the_bundled_model() {
+    let log = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/argoverse2/adcf7d18-0510-35b0-a2fa-b4cea13a6d76");
+    if !log.exists() {
+        eprintln!("skipped: {} is absent", log.display());
+        return;
+    }
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-s0");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (geo, json) = (dir.path().join("av2.geojson"), dir.path().join("av2.json"));
+    let o = dagmap(&[
+        "map",
+        "--model",
+        model.to_str().unwrap(),
+        log.to_str().unwrap(),
+        "-o",
+        geo.to_str().unwrap(),
+        "--gt",
+        log.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let said = text(&o.stdout);
+    assert!(
+        said.contains("crop along the heading (4000 x 1200 px)"),
+        "{said}"
+    );
+    let fc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&geo).unwrap()).unwrap();
+    assert!(!fc["features"].as_array().unwrap().is_empty());
+    // The ground truth cut to the crop and to the scanned cells is not empty, and was scored.
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(r["gt_length_m"].as_f64().unwrap() > 100.0, "{r}");
+}

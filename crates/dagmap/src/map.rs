@@ -249,6 +249,9 @@ pub fn run(args: &Args) -> Result<()> {
     if args.no_recovery {
         cfg.recovery = false;
     }
+    if args.input.is_dir() {
+        return run_av2(args, &model, &cfg, &dev);
+    }
     let is_png = args
         .input
         .extension()
@@ -260,8 +263,8 @@ pub fn run(args: &Args) -> Result<()> {
     let png = if is_png {
         args.input.clone()
     } else {
-        // A point cloud: rasterize it first (north-up, so both ends of every skeleton path may
-        // start a trace).
+        // A LAS/LAZ cloud: rasterize it first (north-up, so both ends of every skeleton path
+        // may start a trace).
         tmp = tempfile::tempdir()?;
         let png = tmp.path().join("bev.png");
         crate::rasterize::run(&crate::rasterize::Args::for_map(
@@ -274,19 +277,7 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let img = read_bev(&png)?;
     let out = map_raster(&model, &img, &cfg, &args.input, &dev)?;
-    let t = out.times;
-    println!(
-        "{}: {} boundaries, {} forks, {} merges in {:.2} s (features {:.2} s, initial vertices {:.2} s, decoding {:.2} s, recovery {:.2} s)",
-        args.input.display(),
-        out.graph.boundary_metas().len(),
-        out.graph.forks().count(),
-        out.graph.merges().count(),
-        t.features_s + t.initial_s + t.decode_s + t.recovery_s,
-        t.features_s,
-        t.initial_s,
-        t.decode_s,
-        t.recovery_s
-    );
+    report_times(&args.input, &out);
     let origin = match args.origin.as_deref() {
         Some([lat, lon]) => Some((*lat, *lon)),
         Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
@@ -312,4 +303,104 @@ pub fn run(args: &Args) -> Result<()> {
         println!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// Length (metres) of the crop cut around an Argoverse 2 log, along the vehicle's heading.
+pub const AV2_CROP_LENGTH_M: f64 = 200.0;
+/// Width (metres) of that crop.
+pub const AV2_CROP_WIDTH_M: f64 = 60.0;
+
+/// An Argoverse 2 sensor log: every sweep in the city frame, rasterized into one crop along
+/// the vehicle's heading at the middle sweep (so +u is the direction of travel, as in the crops
+/// the model was trained on), with the sensor's own 0-255 intensity (not rescaled, as in
+/// training). The ground truth (`--gt`) is cut to the crop and to its scanned road.
+fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<()> {
+    use dagmap_cloud::{Av2Log, LowestReturnRaster, PointBatch, RasterizeConfig};
+    let log = Av2Log::open(&args.input)?;
+    if log.sweeps.is_empty() {
+        bail!("{}: the log has no LiDAR sweeps", args.input.display());
+    }
+    let (t_mid, _) = log.sweeps[log.sweeps.len() / 2];
+    let pose = log.pose_at(t_mid);
+    let (_, _, yaw) = pose.rotation.euler_angles();
+    let centre = dagmap_geom::Point2::new(pose.translation.x, pose.translation.y);
+    let grid = BevGrid::oriented(centre, yaw, AV2_CROP_LENGTH_M, AV2_CROP_WIDTH_M, args.res)?;
+    let mut all = PointBatch::default();
+    let mut one = PointBatch::default();
+    for k in 0..log.sweeps.len() {
+        log.read_sweep(k, &mut one)?;
+        all.append(&one);
+    }
+    let zmin = all.z.iter().copied().fold(f64::INFINITY, f64::min);
+    if !zmin.is_finite() {
+        bail!("{}: the sweeps hold no points", args.input.display());
+    }
+    let mut raster = LowestReturnRaster::new(
+        grid,
+        RasterizeConfig {
+            z_floor_m: zmin - 1.0,
+            ..RasterizeConfig::default()
+        },
+    )?;
+    raster.add(&all.x, &all.y, &all.z, &all.intensity);
+    let img = raster.finish()?.intensity.map(|&v| v.min(255) as u8);
+    println!(
+        "{}: {} sweeps, {} points into a {:.0} m x {:.0} m crop along the heading ({} x {} px)",
+        args.input.display(),
+        log.sweeps.len(),
+        all.len(),
+        AV2_CROP_LENGTH_M,
+        AV2_CROP_WIDTH_M,
+        grid.width,
+        grid.height
+    );
+    let out = map_raster(model, &img, cfg, &args.input, dev)?;
+    report_times(&args.input, &out);
+    let origin = match args.origin.as_deref() {
+        Some([lat, lon]) => Some((*lat, *lon)),
+        Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
+        None => None,
+    };
+    write_graph(&out.graph, &args.output, args.lanelet2.as_deref(), origin)?;
+    println!("wrote {}", args.output.display());
+    let gt = match &args.gt {
+        Some(p) => {
+            let world = crate::maps::load(p, None)?;
+            let in_crop = world.clipped_to_grid(&grid)?;
+            // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
+            Some(crate::eval::observed_gt_with(&in_crop, &img, 0.0, 2)?)
+        }
+        None => None,
+    };
+    if let Some(gt) = &gt {
+        let r = score_one(&out.graph, gt, grid.metres_per_pixel)?;
+        println!("{}", r.to_markdown("dagmap map"));
+        if let Some(path) = &args.json {
+            let json = serde_json::to_vec_pretty(&r)?;
+            dagmap_geom::write_atomically(path, |w| std::io::Write::write_all(w, &json))
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
+    if let Some(path) = &args.overlay {
+        write_overlay(&img, &out.graph, gt.as_ref(), path)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// Print the counts and the time per stage.
+fn report_times(input: &Path, out: &MapOutput) {
+    let t = out.times;
+    println!(
+        "{}: {} boundaries, {} forks, {} merges in {:.2} s (features {:.2} s, initial vertices {:.2} s, decoding {:.2} s, recovery {:.2} s)",
+        input.display(),
+        out.graph.boundary_metas().len(),
+        out.graph.forks().count(),
+        out.graph.merges().count(),
+        t.features_s + t.initial_s + t.decode_s + t.recovery_s,
+        t.features_s,
+        t.initial_s,
+        t.decode_s,
+        t.recovery_s
+    );
 }
