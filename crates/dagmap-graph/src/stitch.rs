@@ -11,8 +11,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct StitchConfig {
-    /// Largest gap (metres) between one boundary's last vertex and another's first.
+    /// Largest gap (metres) from one boundary's last vertex to another's first, measured along
+    /// the first boundary's heading (a head up to 2 m behind the tail also counts).
     pub max_gap_m: f64,
+    /// Largest offset (metres) of the second boundary's first vertex across the first's
+    /// heading (lane boundaries are about 3.5 m apart).
+    pub max_lateral_m: f64,
     /// Largest change of heading (radians) across the joint.
     pub max_turn_rad: f64,
     /// Boundaries shorter than this (metres) that nothing forks from or merges into, and that
@@ -23,8 +27,9 @@ pub struct StitchConfig {
 impl Default for StitchConfig {
     fn default() -> Self {
         Self {
-            max_gap_m: 3.0,
-            max_turn_rad: 0.5,
+            max_gap_m: 15.0,
+            max_lateral_m: 1.0,
+            max_turn_rad: 0.3,
             min_length_m: 15.0,
         }
     }
@@ -80,17 +85,16 @@ impl LaneGraph {
                     continue;
                 }
                 let head = own[b][0];
-                let gap = (self.vertex(head).position - self.vertex(tail).position).norm();
-                if gap > cfg.max_gap_m {
+                let d = self.vertex(head).position - self.vertex(tail).position;
+                let u = dagmap_geom::unit_from_heading(h_a);
+                let along = d.dot(&u);
+                let lateral = (d.x * u.y - d.y * u.x).abs();
+                if !(-2.0..=cfg.max_gap_m).contains(&along) || lateral > cfg.max_lateral_m {
                     continue;
                 }
                 let h_b = heading(own[b][0], own[b][own[b].len().min(4) - 1]);
-                let across = if gap > 1.0 { heading(tail, head) } else { h_a };
-                let turn = wrap_angle(h_b - h_a)
-                    .abs()
-                    .max(wrap_angle(across - h_a).abs());
-                if turn <= cfg.max_turn_rad {
-                    joints.push((gap, a, b));
+                if wrap_angle(h_b - h_a).abs() <= cfg.max_turn_rad {
+                    joints.push((d.norm(), a, b));
                 }
             }
         }

@@ -322,7 +322,15 @@ fn union_renames_the_second_graph_and_keeps_both_topologies() {
 
 /// Data-driven: stitch decoded pieces and check (boundaries, forks, merges, vertices).
 fn check_stitch(graph: &LaneGraph, expect: (usize, usize, usize, usize)) -> LaneGraph {
-    let s = graph.stitched(&StitchConfig::default()).expect("stitched");
+    check_stitch_with(graph, &StitchConfig::default(), expect)
+}
+
+fn check_stitch_with(
+    graph: &LaneGraph,
+    cfg: &StitchConfig,
+    expect: (usize, usize, usize, usize),
+) -> LaneGraph {
+    let s = graph.stitched(cfg).expect("stitched");
     let got = (
         s.boundary_metas().len(),
         s.forks().count(),
@@ -392,11 +400,18 @@ fn stitching_joins_continuations_and_drops_stubs() {
         Point2::new(40.0, 0.0)
     );
     assert!(s.vertices().iter().all(|v| v.confidence == 0.5));
-    // A real fork and a real merge survive; the identity on a clean graph.
+    // A real fork and a real merge survive; the identity on a clean graph (whose exit ramp
+    // ends 10 m before its entry ramp starts, nearly in line: with the default 15 m reach
+    // those two would be joined, as a decoded line broken there should be).
     let clean =
         LaneGraph::from_boundaries(&fork_and_merge(), &AttachOptions::default()).expect("graph");
-    let again = check_stitch(&clean, (4, 1, 1, clean.num_vertices()));
+    let short = StitchConfig {
+        max_gap_m: 5.0,
+        ..StitchConfig::default()
+    };
+    let again = check_stitch_with(&clean, &short, (4, 1, 1, clean.num_vertices()));
     assert_eq!(again, clean);
+    check_stitch(&clean, (3, 1, 1, clean.num_vertices()));
     // Nothing in, nothing out.
     check_stitch(&LaneGraph::empty(), (0, 0, 0, 0));
 }
