@@ -278,6 +278,17 @@ pub fn run(args: &Args) -> Result<()> {
     let img = read_bev(&png)?;
     let out = map_raster(&model, &img, &cfg, &args.input, &dev)?;
     report_times(&args.input, &out);
+    write_outputs(args, &img, &out, |p| load_gt(p, img.grid()))
+}
+
+/// The outputs every input kind shares: GeoJSON, Lanelet2, the scores against `--gt` (read by
+/// `read_gt`) and the overlay.
+fn write_outputs(
+    args: &Args,
+    img: &Raster<u8>,
+    out: &MapOutput,
+    read_gt: impl FnOnce(&Path) -> Result<LaneGraph>,
+) -> Result<()> {
     let origin = match args.origin.as_deref() {
         Some([lat, lon]) => Some((*lat, *lon)),
         Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
@@ -286,7 +297,7 @@ pub fn run(args: &Args) -> Result<()> {
     write_graph(&out.graph, &args.output, args.lanelet2.as_deref(), origin)?;
     println!("wrote {}", args.output.display());
     let gt = match &args.gt {
-        Some(p) => Some(load_gt(p, img.grid())?),
+        Some(p) => Some(read_gt(p)?),
         None => None,
     };
     if let Some(gt) = &gt {
@@ -299,7 +310,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
     }
     if let Some(path) = &args.overlay {
-        write_overlay(&img, &out.graph, gt.as_ref(), path)?;
+        write_overlay(img, &out.graph, gt.as_ref(), path)?;
         println!("wrote {}", path.display());
     }
     Ok(())
@@ -356,36 +367,12 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<
     );
     let out = map_raster(model, &img, cfg, &args.input, dev)?;
     report_times(&args.input, &out);
-    let origin = match args.origin.as_deref() {
-        Some([lat, lon]) => Some((*lat, *lon)),
-        Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
-        None => None,
-    };
-    write_graph(&out.graph, &args.output, args.lanelet2.as_deref(), origin)?;
-    println!("wrote {}", args.output.display());
-    let gt = match &args.gt {
-        Some(p) => {
-            let world = crate::maps::load(p, None)?;
-            let in_crop = world.clipped_to_grid(&grid)?;
-            // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
-            Some(crate::eval::observed_gt_with(&in_crop, &img, 0.0, 2)?)
-        }
-        None => None,
-    };
-    if let Some(gt) = &gt {
-        let r = score_one(&out.graph, gt, grid.metres_per_pixel)?;
-        println!("{}", r.to_markdown("dagmap map"));
-        if let Some(path) = &args.json {
-            let json = serde_json::to_vec_pretty(&r)?;
-            dagmap_geom::write_atomically(path, |w| std::io::Write::write_all(w, &json))
-                .with_context(|| format!("writing {}", path.display()))?;
-        }
-    }
-    if let Some(path) = &args.overlay {
-        write_overlay(&img, &out.graph, gt.as_ref(), path)?;
-        println!("wrote {}", path.display());
-    }
-    Ok(())
+    write_outputs(args, &img, &out, |p| {
+        let world = crate::maps::load(p, None)?;
+        let in_crop = world.clipped_to_grid(&grid)?;
+        // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
+        crate::eval::observed_gt_with(&in_crop, &img, 0.0, 2)
+    })
 }
 
 /// Print the counts and the time per stage.
