@@ -165,13 +165,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     if args.limit > 0 {
         crops.truncate(args.limit);
     }
-    let base = match &args.config {
-        Some(p) => serde_json::from_str::<MapConfig>(
-            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
-        )
-        .with_context(|| format!("{}: not a MapConfig", p.display()))?,
-        None => MapConfig::default(),
-    };
+    let base = crate::map::read_map_config(args.config.as_deref())?;
     let metrics = MetricsConfig {
         metres_per_pixel: crops[0].grid.metres_per_pixel,
         ..MetricsConfig::default()

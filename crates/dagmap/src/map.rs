@@ -218,7 +218,8 @@ pub fn write_graph(
     Ok(())
 }
 
-fn read_map_config(path: Option<&Path>) -> Result<MapConfig> {
+/// Inference settings: `MapConfig` JSON at `path`, or the defaults.
+pub fn read_map_config(path: Option<&Path>) -> Result<MapConfig> {
     match path {
         None => Ok(MapConfig::default()),
         Some(p) => {
