@@ -954,6 +954,7 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
         dir.path().join("out.osm"),
         dir.path().join("out.png"),
     );
+    let dt_png = dir.path().join("dt.png");
     let o = dagmap(&[
         "map",
         "--model",
@@ -965,6 +966,8 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
         osm.to_str().unwrap(),
         "--overlay",
         png.to_str().unwrap(),
+        "--dt-overlay",
+        dt_png.to_str().unwrap(),
         "--gt",
         gt.to_str().unwrap(),
     ]);
@@ -974,6 +977,14 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
         said.contains("features") && said.contains("decoding"),
         "{said}"
     );
+    assert!(
+        said.contains("first pass:") && said.contains("traces ended by"),
+        "{said}"
+    );
+    // The DT overlay covers the input.
+    let dt_img = image::open(&dt_png).expect("DT overlay written").to_rgb8();
+    let input = image::open(&crop).unwrap();
+    assert_eq!(dt_img.dimensions(), (input.width(), input.height()));
     assert!(said.contains("| dagmap map |"), "{said}");
     let fc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&geo).unwrap()).unwrap();

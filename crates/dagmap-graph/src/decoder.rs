@@ -116,6 +116,18 @@ pub struct DecodeStats {
     pub boundary_limit_hit: bool,
 }
 
+impl DecodeStats {
+    /// Add another decoding's statistics to these.
+    pub fn merge(&mut self, other: &DecodeStats) {
+        for (k, n) in &other.ends {
+            *self.ends.entry(*k).or_insert(0) += n;
+        }
+        self.skipped_initial += other.skipped_initial;
+        self.dropped_traces += other.dropped_traces;
+        self.boundary_limit_hit |= other.boundary_limit_hit;
+    }
+}
+
 /// The decoded graph and how it was obtained.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Decoded {

@@ -19,9 +19,19 @@ pub struct StitchConfig {
     pub max_lateral_m: f64,
     /// Largest change of heading (radians) across the joint.
     pub max_turn_rad: f64,
+    /// A head may start this far (metres) back along the tail boundary, within
+    /// `max_lateral_m` of it; its vertices beside the tail are dropped.
+    pub max_overlap_m: f64,
     /// Boundaries shorter than this (metres) that nothing forks from or merges into, and that
     /// no stitch lengthened, are dropped.
     pub min_length_m: f64,
+}
+
+impl StitchConfig {
+    /// How far a head's first vertex may sit off the tail boundary when it overlaps it.
+    fn max_offset_first_m(&self) -> f64 {
+        2.0 * self.max_lateral_m
+    }
 }
 
 impl Default for StitchConfig {
@@ -30,6 +40,7 @@ impl Default for StitchConfig {
             max_gap_m: 15.0,
             max_lateral_m: 1.0,
             max_turn_rad: 0.3,
+            max_overlap_m: 30.0,
             min_length_m: 15.0,
         }
     }
@@ -67,13 +78,21 @@ impl LaneGraph {
                 .enumerate()
                 .any(|(i, m)| i != a && m.merges_into == Some(metas[b].id))
         };
-        // Candidate joints (gap, tail boundary, head boundary).
+        let lines: Vec<Option<Polyline>> = paths
+            .iter()
+            .map(|p| Polyline::new(p.iter().map(|&v| self.vertex(v).position).collect()).ok())
+            .collect();
+        // Candidate joints (gap, tail boundary, head boundary, head vertices dropped).
         let mut joints = Vec::new();
         for (a, pa) in paths.iter().enumerate() {
             if pa.len() < 2 {
                 continue;
             }
             let tail = pa[pa.len() - 1];
+            let u = dagmap_geom::unit_from_heading(heading(
+                pa[pa.len().saturating_sub(4)],
+                pa[pa.len() - 2],
+            ));
             // Headings over a few vertices: a trace often hooks in its last step.
             let h_a = heading(pa[pa.len().saturating_sub(4)], pa[pa.len() - 2]);
             for b in 0..n {
@@ -84,17 +103,51 @@ impl LaneGraph {
                 {
                     continue;
                 }
-                let head = own[b][0];
-                let d = self.vertex(head).position - self.vertex(tail).position;
-                let u = dagmap_geom::unit_from_heading(h_a);
-                let along = d.dot(&u);
-                let lateral = (d.x * u.y - d.y * u.x).abs();
-                if !(-2.0..=cfg.max_gap_m).contains(&along) || lateral > cfg.max_lateral_m {
+                // A head that starts alongside the tail's last stretch (a recovery trace picks
+                // a line up where the trace before it had drifted off it) joins at its first
+                // vertex past the tail; the overlapping ones are dropped.
+                let Some(line_a) = lines[a].as_ref() else {
+                    continue;
+                };
+                let mut k0 = 0;
+                while k0 + 1 < own[b].len() {
+                    let q = self.vertex(own[b][k0]).position;
+                    if (q - self.vertex(tail).position).dot(&u) >= -2.0 {
+                        break;
+                    }
+                    let near = line_a.nearest(q);
+                    // (The first may sit off, as below.)
+                    if (k0 > 0 && near.distance > cfg.max_lateral_m)
+                        || near.distance > cfg.max_offset_first_m()
+                        || line_a.length() - near.arc > cfg.max_overlap_m
+                    {
+                        k0 = usize::MAX;
+                        break;
+                    }
+                    k0 += 1;
+                }
+                if k0 == usize::MAX || k0 + 1 >= own[b].len() {
                     continue;
                 }
-                let h_b = heading(own[b][0], own[b][own[b].len().min(4) - 1]);
+                // A trace's first vertex (a skeleton end point) can sit off its line: the head
+                // may join at its first, second or third vertex, the ones before it dropped
+                // (unless something forks from them).
+                let joint = (k0..own[b].len().saturating_sub(1).min(k0 + 3))
+                    .take_while(|&k| own[b][..k].iter().all(|&v| self.children(v).len() <= 1))
+                    .filter_map(|k| {
+                        let d = self.vertex(own[b][k]).position - self.vertex(tail).position;
+                        let along = d.dot(&u);
+                        let lateral = (d.x * u.y - d.y * u.x).abs();
+                        ((-2.0..=cfg.max_gap_m).contains(&along) && lateral <= cfg.max_lateral_m)
+                            .then_some((lateral, k, d.norm()))
+                    })
+                    .min_by(|x, y| x.0.total_cmp(&y.0));
+                let Some((_, k, gap)) = joint else {
+                    continue;
+                };
+                let h_b = heading(own[b][k], own[b][(k + 3).min(own[b].len() - 1)]);
                 if wrap_angle(h_b - h_a).abs() <= cfg.max_turn_rad {
-                    joints.push((d.norm(), a, b));
+                    joints.push((gap, a, b, k));
                 }
             }
         }
@@ -102,7 +155,9 @@ impl LaneGraph {
         let mut next: Vec<Option<usize>> = vec![None; n];
         let mut prev: Vec<Option<usize>> = vec![None; n];
         let mut up: Vec<usize> = (0..n).collect();
-        for &(_, a, b) in &joints {
+        // Head vertices dropped by a joint: boundary -> how many of its first own vertices.
+        let mut skip = vec![0usize; n];
+        for &(_, a, b, k) in &joints {
             if next[a].is_some() || prev[b].is_some() {
                 continue;
             }
@@ -113,6 +168,7 @@ impl LaneGraph {
             up[rb] = ra;
             next[a] = Some(b);
             prev[b] = Some(a);
+            skip[b] = k;
         }
         // Chains from their first boundary.
         let mut chain_of = vec![usize::MAX; n];
@@ -176,7 +232,7 @@ impl LaneGraph {
             if !keep[ci] {
                 continue;
             }
-            for &v in vs.iter() {
+            for &v in &vs[skip[b]..] {
                 new_id[v] = builder.add_vertex(*self.vertex(v), new_index[ci]);
             }
         }
@@ -195,7 +251,7 @@ impl LaneGraph {
                 && keep[chain_of[a]]
             {
                 let tail = *paths[a].last().expect("two vertices");
-                builder.add_edge(new_id[tail], new_id[own[b][0]]);
+                builder.add_edge(new_id[tail], new_id[own[b][skip[b]]]);
             }
         }
         // States that must follow the new edges.
@@ -240,6 +296,17 @@ pub struct AttachLooseConfig {
     pub min_arc_m: f64,
     /// Largest angle (radians) between the two boundaries at the attachment.
     pub max_angle_rad: f64,
+    /// How far (metres) a loose end may be extended along the other boundary to the point
+    /// where it meets it; 0 turns the extension off. A branch leaves its parent tangentially
+    /// (a taper, a ramp's curve: the offset grows with the square of the distance), so
+    /// where the decoded branch starts, already apart, is downstream of the true fork.
+    pub extend_m: f64,
+    /// Length (metres) of the loose end's first (last) stretch the departure is fitted to.
+    pub fit_m: f64,
+    /// A loose end up to this far (metres) from another boundary attaches when its fitted
+    /// departure meets that boundary within `extend_m` (further than `tolerance_m`: a parallel
+    /// neighbour never meets).
+    pub max_offset_m: f64,
 }
 
 impl Default for AttachLooseConfig {
@@ -248,8 +315,70 @@ impl Default for AttachLooseConfig {
             tolerance_m: 2.0,
             min_arc_m: 3.0,
             max_angle_rad: 0.8,
+            extend_m: 60.0,
+            fit_m: 30.0,
+            max_offset_m: 3.5,
         }
     }
+}
+
+/// Slowest departure (d(sqrt(offset)) per metre along, in m^-1/2) counted as converging: a
+/// ramp of radius R departs at `1 / sqrt(2 R)` (0.045 for R = 250 m); a parallel line at 0.
+const MIN_DEPARTURE_SLOPE: f64 = 0.015;
+
+/// Where the loose end of `branch` (its start when `at_start`, else its end) meets `other`,
+/// as an arc length along `other`: the offset d from `other` is sampled every metre over the
+/// end's first `fit_m`, and sqrt(d) fitted by least squares as a line in the arc along `other`
+/// (a tangential departure: d grows with the square of the distance from the meeting point),
+/// whose zero is the meeting point. `None` when the end does not converge on `other` within
+/// `extend_m`.
+fn meeting_arc(
+    branch: &Polyline,
+    at_start: bool,
+    other: &Polyline,
+    cfg: &AttachLooseConfig,
+) -> Option<f64> {
+    let len = branch.length();
+    let mut xs = Vec::new();
+    let mut ys = Vec::new();
+    let mut t = 0.0;
+    while t <= cfg.fit_m.min(len) {
+        let s = if at_start { t } else { len - t };
+        let q = branch.point_at(s);
+        let n = other.nearest(q);
+        let angle = wrap_angle(branch.heading_at(s) - other.heading_at(n.arc)).abs();
+        if n.distance <= cfg.max_offset_m + 1.0 && angle <= cfg.max_angle_rad {
+            xs.push(n.arc);
+            ys.push(n.distance.sqrt());
+        }
+        t += 1.0;
+    }
+    if xs.len() < 5 {
+        return None;
+    }
+    let k = xs.len() as f64;
+    let (mx, my) = (xs.iter().sum::<f64>() / k, ys.iter().sum::<f64>() / k);
+    let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+    let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let span =
+        xs.iter().cloned().fold(f64::MIN, f64::max) - xs.iter().cloned().fold(f64::MAX, f64::min);
+    if span < 5.0 || sxx <= 0.0 {
+        return None;
+    }
+    let slope = sxy / sxx;
+    // Departing along +arc at a start, converging along +arc at an end.
+    let slope_out = if at_start { slope } else { -slope };
+    if slope_out < MIN_DEPARTURE_SLOPE {
+        return None;
+    }
+    let meet = mx - my / slope;
+    let end_arc = xs[0];
+    let back = if at_start {
+        end_arc - meet
+    } else {
+        meet - end_arc
+    };
+    (back >= -1.0 && back <= cfg.extend_m).then_some(meet)
 }
 
 impl LaneGraph {
@@ -281,50 +410,75 @@ impl LaneGraph {
             }
             false
         };
-        let beside = |me: usize, p: Point2, heading: f64| -> Option<(usize, Nearest)> {
+        // The boundary whose interior `me`'s loose end (its start when `at_start`) attaches to,
+        // the attachment point on it, and whether that point is the fitted meeting point
+        // (the end extended) rather than the point nearest the end.
+        let beside = |me: usize, at_start: bool| -> Option<(usize, Nearest, bool)> {
+            let mine = lines[me].as_ref()?;
+            let s_end = if at_start { 0.0 } else { mine.length() };
+            let (p, heading) = (mine.point_at(s_end), mine.heading_at(s_end));
             (0..n)
                 .filter(|&o| o != me)
                 .filter_map(|o| {
                     let line = lines[o].as_ref()?;
                     let near = line.nearest(p);
                     let interior =
-                        near.arc > cfg.min_arc_m && near.arc < line.length() - cfg.min_arc_m;
+                        |arc: f64| arc > cfg.min_arc_m && arc < line.length() - cfg.min_arc_m;
                     let angle = wrap_angle(heading - line.heading_at(near.arc)).abs();
-                    (near.distance <= cfg.tolerance_m && interior && angle <= cfg.max_angle_rad)
-                        .then_some((o, near))
+                    if angle > cfg.max_angle_rad {
+                        return None;
+                    }
+                    if cfg.extend_m > 0.0
+                        && near.distance <= cfg.max_offset_m
+                        && let Some(arc) = meeting_arc(mine, at_start, line, cfg)
+                        && interior(arc)
+                    {
+                        let meet = line.nearest(line.point_at(arc));
+                        return Some((o, meet, near.distance, true));
+                    }
+                    (near.distance <= cfg.tolerance_m && interior(near.arc)).then_some((
+                        o,
+                        near,
+                        near.distance,
+                        false,
+                    ))
                 })
-                .min_by(|a, b| a.1.distance.total_cmp(&b.1.distance))
+                .min_by(|a, b| a.2.total_cmp(&b.2))
+                .map(|(o, at, _, extended)| (o, at, extended))
         };
         let mut metas_new: Vec<BoundaryMeta> = metas.to_vec();
         // New forks: (parent boundary, segment of its path, point, arc, child boundary).
         let mut forks: Vec<(usize, usize, Point2, f64, usize)> = Vec::new();
         let mut terminate: Vec<VertexId> = Vec::new();
+        // Merges at a fitted meeting point: (boundary, the Terminate vertex appended to it).
+        let mut merge_at: Vec<(usize, Point2)> = Vec::new();
         for b in 0..n {
             let p = &paths[b];
             if p.len() < 2 {
                 continue;
             }
-            if metas[b].parent.is_none() {
-                let (h0, h1) = (self.vertex(p[0]).position, self.vertex(p[1]).position);
-                if let Some((a, near)) = beside(b, h0, heading_of(h1 - h0))
-                    && !below(a, b)
-                {
-                    forks.push((a, near.segment, near.point, near.arc, b));
-                    metas_new[b].parent = Some(metas[a].id);
-                }
+            if metas[b].parent.is_none()
+                && let Some((a, near, _)) = beside(b, true)
+                && !below(a, b)
+            {
+                forks.push((a, near.segment, near.point, near.arc, b));
+                metas_new[b].parent = Some(metas[a].id);
             }
             let tail = p[p.len() - 1];
-            let before = self.vertex(p[p.len() - 2]).position;
             let t = self.vertex(tail);
             if metas[b].merges_into.is_none()
                 && t.state == VertexState::Normal
-                && let Some((a, _)) = beside(b, t.position, heading_of(t.position - before))
+                && let Some((a, near, extended)) = beside(b, false)
             {
-                terminate.push(tail);
+                if extended && (near.point - t.position).norm() > 0.5 {
+                    merge_at.push((b, near.point));
+                } else {
+                    terminate.push(tail);
+                }
                 metas_new[b].merges_into = Some(metas[a].id);
             }
         }
-        if forks.is_empty() && terminate.is_empty() {
+        if forks.is_empty() && terminate.is_empty() && merge_at.is_empty() {
             return Ok(self.clone());
         }
         let mut builder = GraphBuilder::new();
@@ -386,6 +540,17 @@ impl LaneGraph {
                 // Every branch edge after every continuation: a Fork's first child is its
                 // continuation.
                 branch_edges.push((new_id[p[0]], first));
+            }
+            if let Some(&(_, q)) = merge_at.iter().find(|m| m.0 == b) {
+                let last = *self.vertex(p[p.len() - 1]);
+                let v = builder.add_vertex(
+                    Vertex {
+                        confidence: last.confidence,
+                        ..Vertex::new(q, heading_of(q - last.position), VertexState::Terminate)
+                    },
+                    b,
+                );
+                chain.push(v);
             }
             for w in chain.windows(2) {
                 builder.add_edge(w[0], w[1]);

@@ -463,3 +463,85 @@ fn loose_ends_beside_a_boundary_become_forks_and_merges() {
         clean
     );
 }
+
+/// A branch leaving `y = 0` tangentially at `x0` on a 200 m circle (offset `(x - x0)^2 / 400`),
+/// sampled every 2 m over `xs`; `sign` -1 for right of the line.
+fn departing(x0: f64, xs: std::ops::Range<i32>, sign: f64) -> Vec<(f64, f64)> {
+    xs.step_by(2)
+        .map(|x| {
+            let x = f64::from(x);
+            (x, sign * (x - x0).powi(2) / 400.0)
+        })
+        .collect()
+}
+
+#[test]
+fn loose_ends_are_extended_to_where_they_meet_their_parent() {
+    // The carriageway's edge y = 0; an exit leaving it at x = 60 m, decoded only from x = 90 m
+    // (already 2.25 m off: beyond the nearest-point tolerance); an entry meeting it at
+    // x = 240 m, decoded only up to x = 210 m; a parallel line 3 m off that never meets it.
+    let edge = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
+    let exit = LaneBoundary::new(1, line(&departing(60.0, 90..160, -1.0)));
+    let entry_xy: Vec<(f64, f64)> = departing(240.0, 170..212, -1.0);
+    let entry = LaneBoundary::new(2, line(&entry_xy));
+    let parallel = LaneBoundary::new(3, line(&[(100.0, 3.0), (200.0, 3.0)]));
+    let loose =
+        LaneGraph::from_boundaries(&[edge, exit, entry, parallel], &AttachOptions::default())
+            .unwrap();
+    let g = loose.attached(&AttachLooseConfig::default()).unwrap();
+    assert_eq!((g.forks().count(), g.merges().count()), (1, 1));
+    let fork = g.vertex(g.forks().next().unwrap()).position;
+    assert!(
+        (fork - Point2::new(60.0, 0.0)).norm() < 1.0,
+        "fork at {fork:?}, true one at (60, 0)"
+    );
+    let merge = g.merges().next().unwrap();
+    assert_eq!(g.boundary_of(merge).id, BoundaryId(2));
+    let at = g.vertex(merge).position;
+    assert!(
+        (at - Point2::new(240.0, 0.0)).norm() < 1.0,
+        "merge at {at:?}, true one at (240, 0)"
+    );
+    let parallel = g.boundary_metas().iter().find(|m| m.id == BoundaryId(3));
+    assert_eq!(
+        parallel.map(|m| (m.parent, m.merges_into)),
+        Some((None, None))
+    );
+    // Without the extension both ends are too far for the nearest-point rule.
+    let plain = loose
+        .attached(&AttachLooseConfig {
+            extend_m: 0.0,
+            ..AttachLooseConfig::default()
+        })
+        .unwrap();
+    assert_eq!((plain.forks().count(), plain.merges().count()), (0, 0));
+}
+
+#[test]
+fn stitching_joins_a_head_that_starts_beside_the_tail() {
+    // One line decoded as two traces: 0..100 m, and a recovery trace starting 20 m back
+    // beside it (0.4 m off) and running on to 200 m; its first vertex 1.3 m off its line (a
+    // skeleton end point).
+    let first = LaneBoundary::new(0, line(&[(0.0, 0.0), (50.0, 0.0), (100.0, 0.0)]));
+    let mut xy = vec![(80.0, 1.3)];
+    xy.extend((0..12).map(|k| (84.0 + 10.0 * f64::from(k), 0.4)));
+    let second = LaneBoundary::new(1, line(&xy));
+    let g = LaneGraph::from_boundaries(&[first, second], &AttachOptions::default()).unwrap();
+    let s = g.stitched(&StitchConfig::default()).unwrap();
+    assert_eq!(s.boundary_metas().len(), 1, "one boundary");
+    let b = s.to_boundaries().remove(0);
+    let xs: Vec<f64> = b.polyline.points().iter().map(|p| p.x).collect();
+    assert!(
+        xs.windows(2).all(|w| w[1] > w[0]),
+        "runs forward without doubling back: {xs:?}"
+    );
+    assert_eq!(xs.last(), Some(&194.0));
+    // With no overlap allowed the two stay apart.
+    let apart = g
+        .stitched(&StitchConfig {
+            max_overlap_m: 0.0,
+            ..StitchConfig::default()
+        })
+        .unwrap();
+    assert_eq!(apart.boundary_metas().len(), 2);
+}

@@ -41,6 +41,10 @@ pub struct MapConfig {
     pub recovery_radius_px: f64,
     /// Uncovered skeleton paths shorter than this are not traced.
     pub recovery_min_px: f64,
+    /// Recovery repeats, on what the graph so far leaves uncovered, up to this many rounds
+    /// (ours; the paper describes one pass): a recovery trace that ends early leaves the rest of
+    /// its line for the next round.
+    pub recovery_rounds: usize,
     /// The S of the ablation: when off, every vertex is Normal and the headers are fed Normal
     /// (no forks, no merges; traces end at the image border or where the DT ends).
     pub use_state: bool,
@@ -77,6 +81,7 @@ impl Default for MapConfig {
             recovery: true,
             recovery_radius_px: 15.0,
             recovery_min_px: 150.0,
+            recovery_rounds: 3,
             use_state: true,
             end_after: 2,
             end_dt: 2.0,
@@ -117,6 +122,9 @@ pub struct MapOutput {
     pub dt: Raster<f32>,
     /// The initial vertices the first pass started from.
     pub initial: Vec<Vertex>,
+    /// The initial vertices of the recovery pass (D's skeleton the first pass left uncovered);
+    /// empty without recovery.
+    pub recovery_starts: Vec<Vertex>,
     /// Decoder statistics of the first pass and, with recovery, of the second.
     pub stats: Vec<DecodeStats>,
     /// Time per stage.
@@ -374,22 +382,35 @@ pub fn map_features(
     times.decode_s = t.elapsed().as_secs_f64();
     let mut graph = first.graph;
     let mut stats = vec![first.stats];
+    let mut recovery_starts = Vec::new();
 
     if cfg.recovery {
         let t = Instant::now();
         let mut rest = mask;
-        for b in graph.to_boundaries() {
-            draw_polyline_with(&mut rest, &b.polyline, cfg.recovery_radius_px, |v| {
-                *v = false
-            });
-        }
-        let paths = skeleton_paths(&rest, cfg.recovery_min_px);
-        let more = initial_from_paths(&paths, grid, cfg);
-        if !more.is_empty() {
+        for _ in 0..cfg.recovery_rounds.max(1) {
+            for b in graph.to_boundaries() {
+                draw_polyline_with(&mut rest, &b.polyline, cfg.recovery_radius_px, |v| {
+                    *v = false
+                });
+            }
+            let paths = skeleton_paths(&rest, cfg.recovery_min_px);
+            let more = initial_from_paths(&paths, grid, cfg);
+            if more.is_empty() {
+                break;
+            }
             let mut predictor = NetPredictor::new(net, feats, *grid, &dt, cfg);
-            let second = decode(&mut predictor, grid, &more, &cfg.decoder)?;
-            graph = graph.union(&second.graph)?;
-            stats.push(second.stats);
+            let next = decode(&mut predictor, grid, &more, &cfg.decoder)?;
+            let added = next.graph.num_vertices();
+            graph = graph.union(&next.graph)?;
+            recovery_starts.extend(more);
+            // All rounds' statistics in one: [first pass, recovery].
+            match stats.get_mut(1) {
+                Some(st) => st.merge(&next.stats),
+                None => stats.push(next.stats),
+            }
+            if added == 0 {
+                break;
+            }
         }
         times.recovery_s = t.elapsed().as_secs_f64();
     }
@@ -403,6 +424,7 @@ pub fn map_features(
         graph,
         dt,
         initial: starts,
+        recovery_starts,
         stats,
         times,
     })

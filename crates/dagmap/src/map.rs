@@ -40,6 +40,10 @@ pub struct Args {
     /// `--gt`, the ground truth (green) here.
     #[arg(long)]
     pub overlay: Option<PathBuf>,
+    /// Write D, the DT header's output (red; yellow above the threshold), with the initial
+    /// vertices of the first pass (cyan) and of recovery (orange) and the prediction here.
+    #[arg(long)]
+    pub dt_overlay: Option<PathBuf>,
     /// A ground-truth lane map (any format `dagmap convert` reads) to score against and draw.
     #[arg(long)]
     pub gt: Option<PathBuf>,
@@ -179,6 +183,37 @@ pub fn write_overlay(
     o.write_png(path)
 }
 
+/// Colour of the first pass's initial vertices in the DT overlay.
+pub const INITIAL_COLOUR: [u8; 3] = [40, 230, 240];
+/// Colour of the recovery pass's initial vertices in the DT overlay.
+pub const RECOVERY_COLOUR: [u8; 3] = [255, 120, 20];
+
+/// Draw D over the input with the binarized mask, the initial vertices of both passes and the
+/// predicted boundaries (thin magenta): where the Topology Extraction started and why.
+pub fn write_dt_overlay(
+    img: &Raster<u8>,
+    out: &MapOutput,
+    path: &Path,
+    threshold: f32,
+) -> Result<()> {
+    let dt = if out.dt.grid() == img.grid() {
+        out.dt.clone()
+    } else {
+        out.dt.resample_to(img.grid())?
+    };
+    let mut o = Overlay::on_dt(img, &dt, threshold)?;
+    for b in out.graph.to_boundaries() {
+        o.draw_line(&b.polyline, PREDICTION);
+    }
+    for v in &out.initial {
+        o.draw_vertex(v, INITIAL_COLOUR);
+    }
+    for v in &out.recovery_starts {
+        o.draw_vertex(v, RECOVERY_COLOUR);
+    }
+    o.write_png(path)
+}
+
 /// The paper's metrics of one prediction at the raster's resolution (the pixel thresholds are
 /// pixels of `mpp`).
 pub fn score_one(pred: &LaneGraph, gt: &LaneGraph, mpp: f64) -> Result<Report> {
@@ -279,7 +314,9 @@ pub fn run(args: &Args) -> Result<()> {
     let img = read_bev(&png)?;
     let out = map_raster(&model, &img, &cfg, &args.input, &dev)?;
     report_times(&args.input, &out);
-    write_outputs(args, &img, &out, |p| load_gt(p, img.grid()))
+    write_outputs(args, &img, &out, cfg.dt_threshold, |p| {
+        load_gt(p, img.grid())
+    })
 }
 
 /// The outputs every input kind shares: GeoJSON, Lanelet2, the scores against `--gt` (read by
@@ -288,6 +325,7 @@ fn write_outputs(
     args: &Args,
     img: &Raster<u8>,
     out: &MapOutput,
+    threshold: f32,
     read_gt: impl FnOnce(&Path) -> Result<LaneGraph>,
 ) -> Result<()> {
     let origin = match args.origin.as_deref() {
@@ -312,6 +350,10 @@ fn write_outputs(
     }
     if let Some(path) = &args.overlay {
         write_overlay(img, &out.graph, gt.as_ref(), path)?;
+        println!("wrote {}", path.display());
+    }
+    if let Some(path) = &args.dt_overlay {
+        write_dt_overlay(img, out, path, threshold)?;
         println!("wrote {}", path.display());
     }
     Ok(())
@@ -368,7 +410,7 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<
     );
     let out = map_raster(model, &img, cfg, &args.input, dev)?;
     report_times(&args.input, &out);
-    write_outputs(args, &img, &out, |p| {
+    write_outputs(args, &img, &out, cfg.dt_threshold, |p| {
         let world = crate::maps::load(p, None)?;
         let in_crop = world.clipped_to_grid(&grid)?;
         // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
@@ -391,4 +433,22 @@ fn report_times(input: &Path, out: &MapOutput) {
         t.decode_s,
         t.recovery_s
     );
+    let passes = [
+        ("first pass", out.initial.len()),
+        ("recovery", out.recovery_starts.len()),
+    ];
+    for ((name, starts), st) in passes.iter().zip(&out.stats) {
+        let mut ends: Vec<String> = st.ends.iter().map(|(k, n)| format!("{k:?} {n}")).collect();
+        ends.sort();
+        println!(
+            "  {name}: {starts} initial vertices ({} skipped), traces ended by {}; {} dropped as too short",
+            st.skipped_initial,
+            if ends.is_empty() {
+                "-".to_string()
+            } else {
+                ends.join(", ")
+            },
+            st.dropped_traces
+        );
+    }
 }

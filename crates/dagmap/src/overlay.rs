@@ -62,6 +62,43 @@ impl Overlay {
         }
     }
 
+    /// A canvas showing D, the DT header's output (`dt`, on the image's grid, 0-10), over the
+    /// dimmed image: red grows with D, and cells above `threshold` (the binarized mask the
+    /// initial vertices are read from) are yellow.
+    pub fn on_dt(image: &Raster<u8>, dt: &Raster<f32>, threshold: f32) -> Result<Self> {
+        anyhow::ensure!(
+            image.grid() == dt.grid(),
+            "D and the image are on different grids"
+        );
+        let data = image
+            .data()
+            .iter()
+            .zip(dt.data())
+            .map(|(&g, &d)| {
+                let g = g / 3;
+                if d > threshold {
+                    [250, 220, 40]
+                } else {
+                    let r = (d.clamp(0.0, 10.0) * 25.0) as u8;
+                    [g.saturating_add(r), g, g]
+                }
+            })
+            .collect();
+        Ok(Self {
+            canvas: Raster::from_vec(*image.grid(), data)?,
+        })
+    }
+
+    /// Draw a vertex as a dot with a short stroke along its direction.
+    pub fn draw_vertex(&mut self, v: &dagmap_graph::Vertex, colour: [u8; 3]) {
+        self.draw_dot(v.position, 4.0, colour);
+        let tip =
+            v.position + 2.0 * dagmap_geom::Vector2::new(v.direction.cos(), v.direction.sin());
+        if let Ok(line) = Polyline::new(vec![v.position, tip]) {
+            draw_polyline_with(&mut self.canvas, &line, 1.0, |px| *px = colour);
+        }
+    }
+
     /// The canvas grid.
     pub fn grid(&self) -> &BevGrid {
         self.canvas.grid()
