@@ -4,12 +4,13 @@
 //!
 //! - [`conv2d_im2col`]: convolution as `im2col` (a custom op whose backward is `col2im`) and a
 //!   gemm (candle's matmul), so both gradients are gemms plus a scatter;
-//! - [`instance_norm`]: per-channel normalisation with a hand-written backward
-//!   `dx = inv_std * (g - mean(g) - xhat * mean(g * xhat))`.
+//! - [`instance_norm`]: per-channel normalisation and its affine in one op, with a fused
+//!   one-pass backward giving dx, dw and db
+//!   (`dx = inv_std * w * (g - mean(g) - xhat * mean(g * xhat))`).
 //!
 //! Both run on the CPU only; callers fall back to the stock ops elsewhere.
 
-use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor, bail};
+use candle_core::{CpuStorage, CustomOp1, CustomOp3, Layout, Result, Shape, Tensor, bail};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -266,58 +267,138 @@ pub fn conv2d_im2col(
     }
 }
 
-/// Per-channel normalisation of `[1, C, H, W]` over `H x W` (no affine).
+/// Mean and `1 / sqrt(var + eps)` of one channel (in `f64`, two passes).
+fn channel_stats(src: &[f32], eps: f64) -> (f32, f32) {
+    let n = src.len() as f64;
+    let mean = src.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+    let var = src
+        .iter()
+        .map(|&v| (f64::from(v) - mean).powi(2))
+        .sum::<f64>()
+        / n;
+    (mean as f32, (1.0 / (var + eps).sqrt()) as f32)
+}
+
+/// Instance norm with its per-channel affine, fused: `y = (x - mean) * inv_std * w + b` for
+/// `x: [1, C, H, W]`, `w, b: [C]`. Its backward is one pass per channel over x and the output
+/// gradient, giving all three gradients (see [`InstanceNormBwd`]).
 struct InstanceNorm {
     eps: f64,
 }
 
-impl CustomOp1 for InstanceNorm {
+impl CustomOp3 for InstanceNorm {
     fn name(&self) -> &'static str {
         "dagmap-instance-norm"
     }
 
-    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
-        let x = f32_slice(storage, layout, self.name())?;
-        let dims = layout.shape().dims();
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sw: &CpuStorage,
+        lw: &Layout,
+        sb: &CpuStorage,
+        lb: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let x = f32_slice(sx, lx, self.name())?;
+        let (w, b) = (
+            f32_slice(sw, lw, self.name())?,
+            f32_slice(sb, lb, self.name())?,
+        );
+        let dims = lx.shape().dims();
         let hw: usize = dims[2..].iter().product();
         let mut out = vec![0f32; x.len()];
         let eps = self.eps;
         out.par_chunks_mut(hw)
             .zip(x.par_chunks(hw))
-            .for_each(|(dst, src)| {
-                let n = src.len() as f64;
-                let mean = src.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-                let var = src
-                    .iter()
-                    .map(|&v| (f64::from(v) - mean).powi(2))
-                    .sum::<f64>()
-                    / n;
-                let inv = 1.0 / (var + eps).sqrt();
-                let (m, s) = (mean as f32, inv as f32);
+            .enumerate()
+            .for_each(|(c, (dst, src))| {
+                let (m, inv) = channel_stats(src, eps);
+                let (scale, shift) = (inv * w[c], b[c] - m * inv * w[c]);
                 for (d, &v) in dst.iter_mut().zip(src) {
-                    *d = (v - m) * s;
+                    *d = v * scale + shift;
                 }
             });
-        Ok((CpuStorage::F32(out), layout.shape().clone()))
+        Ok((CpuStorage::F32(out), lx.shape().clone()))
     }
 
-    fn bwd(&self, arg: &Tensor, res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
-        let dims = arg.dims().to_vec();
-        let c = dims[1];
-        let hw: usize = dims[2..].iter().product();
-        let x = arg.reshape((c, hw))?;
-        let xh = res.reshape((c, hw))?;
-        let g = grad_res.contiguous()?.reshape((c, hw))?;
-        let mean = x.mean_keepdim(1)?;
-        let var = x.broadcast_sub(&mean)?.sqr()?.mean_keepdim(1)?;
-        let inv = (var + self.eps)?.sqrt()?.recip()?; // [C, 1]
-        let mg = g.mean_keepdim(1)?;
-        let mgx = (&g * &xh)?.mean_keepdim(1)?;
-        let dx = g
-            .broadcast_sub(&mg)?
-            .sub(&xh.broadcast_mul(&mgx)?)?
-            .broadcast_mul(&inv)?;
-        Ok(Some(dx.reshape(dims)?))
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        _b: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let dims = x.dims().to_vec();
+        let (c, hw) = (dims[1], dims[2..].iter().product::<usize>());
+        let g = grad_res.contiguous()?;
+        // [C H W + 2 C]: dx, then dw, then db.
+        let packed = x.apply_op3_no_bwd(w, &g, &InstanceNormBwd { eps: self.eps })?;
+        let dx = packed.narrow(0, 0, c * hw)?.reshape(dims)?;
+        let dw = packed.narrow(0, c * hw, c)?;
+        let db = packed.narrow(0, c * hw + c, c)?;
+        Ok((Some(dx), Some(dw), Some(db)))
+    }
+}
+
+/// The backward of [`InstanceNorm`] as one op over (x, w, g): per channel, with
+/// `xhat = (x - mean) * inv_std`, `db = sum g`, `dw = sum g xhat` and
+/// `dx = inv_std * w * (g - mean(g) - xhat * mean(g xhat))`, packed as `[dx, dw, db]`.
+struct InstanceNormBwd {
+    eps: f64,
+}
+
+impl CustomOp3 for InstanceNormBwd {
+    fn name(&self) -> &'static str {
+        "dagmap-instance-norm-bwd"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sw: &CpuStorage,
+        lw: &Layout,
+        sg: &CpuStorage,
+        lg: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let x = f32_slice(sx, lx, self.name())?;
+        let w = f32_slice(sw, lw, self.name())?;
+        let g = f32_slice(sg, lg, self.name())?;
+        let dims = lx.shape().dims();
+        let (c, hw) = (dims[1], dims[2..].iter().product::<usize>());
+        if g.len() != x.len() || w.len() != c {
+            bail!("{}: gradient or weight does not fit {dims:?}", self.name());
+        }
+        let mut out = vec![0f32; c * hw + 2 * c];
+        let (dx, dwb) = out.split_at_mut(c * hw);
+        let eps = self.eps;
+        let sums: Vec<(f32, f32)> = dx
+            .par_chunks_mut(hw)
+            .zip(x.par_chunks(hw).zip(g.par_chunks(hw)))
+            .enumerate()
+            .map(|(ch, (dst, (xs, gs)))| {
+                let (m, inv) = channel_stats(xs, eps);
+                let (mut sg, mut sgx) = (0f64, 0f64);
+                for (&xv, &gv) in xs.iter().zip(gs) {
+                    sg += f64::from(gv);
+                    sgx += f64::from(gv) * f64::from((xv - m) * inv);
+                }
+                let n = hw as f64;
+                let (mg, mgx) = ((sg / n) as f32, (sgx / n) as f32);
+                let k = inv * w[ch];
+                for ((d, &xv), &gv) in dst.iter_mut().zip(xs).zip(gs) {
+                    *d = k * (gv - mg - (xv - m) * inv * mgx);
+                }
+                (sgx as f32, sg as f32)
+            })
+            .collect();
+        for (ch, (dw, db)) in sums.into_iter().enumerate() {
+            dwb[ch] = dw;
+            dwb[c + ch] = db;
+        }
+        Ok((CpuStorage::F32(out), Shape::from(c * hw + 2 * c)))
     }
 }
 
@@ -328,7 +409,16 @@ pub fn instance_norm(x: &Tensor, weight: &Tensor, bias: &Tensor, eps: f64) -> Re
     if b != 1 {
         bail!("instance_norm: batch {b}: only batch 1 is supported");
     }
-    let xh = x.contiguous()?.apply_op1(InstanceNorm { eps })?;
-    xh.broadcast_mul(&weight.reshape((1, c, 1, 1))?)?
-        .broadcast_add(&bias.reshape((1, c, 1, 1))?)
+    if weight.dims() != [c] || bias.dims() != [c] {
+        bail!(
+            "instance_norm: weight {:?} and bias {:?} for {c} channels",
+            weight.dims(),
+            bias.dims()
+        );
+    }
+    x.contiguous()?.apply_op3(
+        &weight.contiguous()?,
+        &bias.contiguous()?,
+        InstanceNorm { eps },
+    )
 }
