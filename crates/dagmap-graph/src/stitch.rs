@@ -387,7 +387,11 @@ impl LaneGraph {
     /// point), and a boundary whose last vertex (Normal) lies beside another's interior merges
     /// into it (that vertex becomes Terminate). A decoded branch often starts a little off its
     /// parent: recovery traces it from the end of D's skeleton left uncovered beside the
-    /// parent's trace. Other vertices keep their states and confidences.
+    /// parent's trace. With [`AttachLooseConfig::extend_m`] the end is extended instead to
+    /// where its fitted tangential departure meets the other boundary: the Fork vertex goes
+    /// there (the branch's first edge runs from it to the branch's first vertex), and a merging
+    /// boundary gets a new Terminate vertex there. Other vertices keep their states and
+    /// confidences.
     pub fn attached(&self, cfg: &AttachLooseConfig) -> Result<LaneGraph> {
         let metas = self.boundary_metas();
         let paths = self.boundary_paths();

@@ -125,7 +125,7 @@ pub struct MapOutput {
     /// The initial vertices of the recovery pass (D's skeleton the first pass left uncovered);
     /// empty without recovery.
     pub recovery_starts: Vec<Vertex>,
-    /// Decoder statistics of the first pass and, with recovery, of the second.
+    /// Decoder statistics of the first pass and, with recovery, of all recovery rounds together.
     pub stats: Vec<DecodeStats>,
     /// Time per stage.
     pub times: StageTimes,
