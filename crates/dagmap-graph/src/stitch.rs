@@ -55,6 +55,15 @@ fn find(up: &mut [usize], mut i: usize) -> usize {
 }
 
 impl LaneGraph {
+    /// Each boundary path's vertex positions as a polyline (`None` for a path too short to be
+    /// one).
+    fn path_lines(&self, paths: &[Vec<VertexId>]) -> Vec<Option<Polyline>> {
+        paths
+            .iter()
+            .map(|p| Polyline::new(p.iter().map(|&v| self.vertex(v).position).collect()).ok())
+            .collect()
+    }
+
     /// Join boundaries that continue one another, then drop short stubs (see [`StitchConfig`]).
     /// Vertices keep their states and confidences, except that a Terminate vertex that gains a
     /// continuation becomes Normal (and so does a Fork whose branch was dropped).
@@ -78,10 +87,7 @@ impl LaneGraph {
                 .enumerate()
                 .any(|(i, m)| i != a && m.merges_into == Some(metas[b].id))
         };
-        let lines: Vec<Option<Polyline>> = paths
-            .iter()
-            .map(|p| Polyline::new(p.iter().map(|&v| self.vertex(v).position).collect()).ok())
-            .collect();
+        let lines = self.path_lines(&paths);
         // Candidate joints (gap, tail boundary, head boundary, head vertices dropped).
         let mut joints = Vec::new();
         for (a, pa) in paths.iter().enumerate() {
@@ -89,12 +95,12 @@ impl LaneGraph {
                 continue;
             }
             let tail = pa[pa.len() - 1];
-            let u = dagmap_geom::unit_from_heading(heading(
-                pa[pa.len().saturating_sub(4)],
-                pa[pa.len() - 2],
-            ));
             // Headings over a few vertices: a trace often hooks in its last step.
             let h_a = heading(pa[pa.len().saturating_sub(4)], pa[pa.len() - 2]);
+            let u = dagmap_geom::unit_from_heading(h_a);
+            let Some(line_a) = lines[a].as_ref() else {
+                continue;
+            };
             for b in 0..n {
                 if a == b
                     || metas[b].parent.is_some()
@@ -106,9 +112,6 @@ impl LaneGraph {
                 // A head that starts alongside the tail's last stretch (a recovery trace picks
                 // a line up where the trace before it had drifted off it) joins at its first
                 // vertex past the tail; the overlapping ones are dropped.
-                let Some(line_a) = lines[a].as_ref() else {
-                    continue;
-                };
                 let mut k0 = 0;
                 while k0 + 1 < own[b].len() {
                     let q = self.vertex(own[b][k0]).position;
@@ -397,10 +400,7 @@ impl LaneGraph {
         let paths = self.boundary_paths();
         let n = metas.len();
         let index_of = |id: BoundaryId| metas.iter().position(|m| m.id == id);
-        let lines: Vec<Option<Polyline>> = paths
-            .iter()
-            .map(|p| Polyline::new(p.iter().map(|&v| self.vertex(v).position).collect()).ok())
-            .collect();
+        let lines = self.path_lines(&paths);
         // Whether `a` hangs (through forks) below `b`.
         let below = |mut a: usize, b: usize| {
             for _ in 0..n {

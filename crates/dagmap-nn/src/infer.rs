@@ -122,8 +122,8 @@ pub struct MapOutput {
     pub dt: Raster<f32>,
     /// The initial vertices the first pass started from.
     pub initial: Vec<Vertex>,
-    /// The initial vertices of the recovery pass (D's skeleton the first pass left uncovered);
-    /// empty without recovery.
+    /// The initial vertices of every recovery round (D's skeleton the passes before left
+    /// uncovered); empty without recovery.
     pub recovery_starts: Vec<Vertex>,
     /// Decoder statistics of the first pass and, with recovery, of all recovery rounds together.
     pub stats: Vec<DecodeStats>,
@@ -387,8 +387,10 @@ pub fn map_features(
     if cfg.recovery {
         let t = Instant::now();
         let mut rest = mask;
+        // What the last pass or round drew, to clear from `rest` (earlier ones already are).
+        let mut fresh = graph.clone();
         for _ in 0..cfg.recovery_rounds.max(1) {
-            for b in graph.to_boundaries() {
+            for b in fresh.to_boundaries() {
                 draw_polyline_with(&mut rest, &b.polyline, cfg.recovery_radius_px, |v| {
                     *v = false
                 });
@@ -402,6 +404,7 @@ pub fn map_features(
             let next = decode(&mut predictor, grid, &more, &cfg.decoder)?;
             let added = next.graph.num_vertices();
             graph = graph.union(&next.graph)?;
+            fresh = next.graph;
             recovery_starts.extend(more);
             // All rounds' statistics in one: [first pass, recovery].
             match stats.get_mut(1) {
