@@ -45,6 +45,10 @@ pub struct MapConfig {
     /// (ours; the paper describes one pass): a recovery trace that ends early leaves the rest of
     /// its line for the next round.
     pub recovery_rounds: usize,
+    /// Recovery also starts at skeleton ends that are junctions (ours): an uncovered branch
+    /// often still touches what is left of its parent's band, so its upstream end is a
+    /// junction, not a free end, and the paper's rule gives it no initial vertex.
+    pub recovery_from_junctions: bool,
     /// The S of the ablation: when off, every vertex is Normal and the headers are fed Normal
     /// (no forks, no merges; traces end at the image border or where the DT ends).
     pub use_state: bool,
@@ -82,6 +86,7 @@ impl Default for MapConfig {
             recovery_radius_px: 15.0,
             recovery_min_px: 150.0,
             recovery_rounds: 3,
+            recovery_from_junctions: true,
             use_state: true,
             end_after: 2,
             end_dt: 2.0,
@@ -395,7 +400,16 @@ pub fn map_features(
                     *v = false
                 });
             }
-            let paths = skeleton_paths(&rest, cfg.recovery_min_px);
+            let mut paths = skeleton_paths(&rest, cfg.recovery_min_px);
+            if cfg.recovery_from_junctions {
+                for p in &mut paths {
+                    for end in [&mut p.start, &mut p.end] {
+                        if *end == NodeKind::Junction {
+                            *end = NodeKind::End;
+                        }
+                    }
+                }
+            }
             let more = initial_from_paths(&paths, grid, cfg);
             if more.is_empty() {
                 break;
