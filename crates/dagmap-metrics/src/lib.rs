@@ -26,5 +26,7 @@ mod score;
 
 pub use error::{MetricsError, Result};
 pub use events::{EventCounts, match_events};
-pub use report::{EventScores, Rates, Report, ThresholdScores, TopologyScores, table1_markdown};
+pub use report::{
+    EventScores, Rates, Report, ThresholdScores, TopologyScores, scores_markdown, table1_markdown,
+};
 pub use score::{Counts, Evaluator, MetricsConfig, ThresholdCounts, score_pair, score_polylines};

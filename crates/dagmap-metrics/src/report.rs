@@ -220,6 +220,16 @@ impl Report {
 /// The paper's Table 1 layout: one row per method, precision, recall and F1 (in percent) at each
 /// threshold, the header giving pixels and centimetres. Rows must share thresholds.
 pub fn table1_markdown(rows: &[(&str, &Report)]) -> String {
+    let rows: Vec<(Vec<String>, &Report)> = rows
+        .iter()
+        .map(|(n, r)| (vec![n.to_string()], *r))
+        .collect();
+    scores_markdown(&["Method"], &rows)
+}
+
+/// [`table1_markdown`] with several label columns before the scores (the paper's Table 2: G,
+/// M, R, S): each row gives one label per entry of `labels`.
+pub fn scores_markdown(labels: &[&str], rows: &[(Vec<String>, &Report)]) -> String {
     let mut s = String::new();
     let Some((_, first)) = rows.first() else {
         return s;
@@ -235,17 +245,28 @@ pub fn table1_markdown(rows: &[(&str, &Report)]) -> String {
             )
         })
         .collect();
-    let _ = write!(s, "| Method |");
+    let _ = write!(s, "|");
+    for l in labels {
+        let _ = write!(s, " {l} |");
+    }
     for group in ["P", "R", "F1"] {
         for h in &heads {
             let _ = write!(s, " {group} @ {h} |");
         }
     }
     let _ = writeln!(s);
-    let _ = writeln!(s, "|---|{}", "---:|".repeat(3 * heads.len()));
+    let _ = writeln!(
+        s,
+        "|{}{}",
+        "---|".repeat(labels.len()),
+        "---:|".repeat(3 * heads.len())
+    );
     let pct = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{:.1}", v * 100.0));
-    for (name, r) in rows {
-        let _ = write!(s, "| {name} |");
+    for (names, r) in rows {
+        let _ = write!(s, "|");
+        for n in names {
+            let _ = write!(s, " {n} |");
+        }
         for pick in [0, 1, 2] {
             for t in &r.thresholds {
                 let v = [t.rates.precision, t.rates.recall, t.rates.f1][pick];

@@ -24,6 +24,18 @@ pub struct NetConfig {
     pub roi_height: usize,
     /// Columns (ahead along the direction) of the rotated RoI, feature pixels.
     pub roi_width: usize,
+    /// The G of the ablation (the paper's Table 2): the headers sample concat(F, D). Off, they
+    /// sample the LiDAR image itself, the mean and the maximum of each 4 x 4 block at H/4, so
+    /// each header sees only its RoI, with no global context. The backbone and the DT header
+    /// stay, trained by the DT loss alone: D still gives the initial vertices.
+    pub global_features: bool,
+    /// The M of the ablation: the ConvRNNs keep a hidden state along a boundary. Off, each
+    /// header is a plain convolution of its own RoI (no `wh` weights).
+    pub memory: bool,
+    /// The S of the ablation: vertices have a state (Normal, Fork, Terminate) that conditions
+    /// the headers. Off, there is no state header and no state channels; every vertex is
+    /// Normal.
+    pub state: bool,
 }
 
 impl Default for NetConfig {
@@ -37,6 +49,9 @@ impl Default for NetConfig {
             crop: 16,
             roi_height: 12,
             roi_width: 16,
+            global_features: true,
+            memory: true,
+            state: true,
         }
     }
 }
@@ -64,6 +79,31 @@ impl NetConfig {
             ));
         }
         Ok(())
+    }
+
+    /// Channels the headers' ConvRNNs read: concat(F, D) (or, with G off, the image's 4 x 4
+    /// mean and maximum), plus the one-hot parent state unless S is off.
+    pub fn header_channels(&self) -> usize {
+        let sampled = if self.global_features {
+            self.feature_channels + 1
+        } else {
+            2
+        };
+        sampled + if self.state { 3 } else { 0 }
+    }
+
+    /// The switched-off parts, for tables and logs: e.g. "G M" (empty for the full model).
+    pub fn ablated(&self) -> String {
+        [
+            (self.global_features, "G"),
+            (self.memory, "M"),
+            (self.state, "S"),
+        ]
+        .iter()
+        .filter(|(on, _)| !on)
+        .map(|(_, n)| *n)
+        .collect::<Vec<_>>()
+        .join(" ")
     }
 }
 

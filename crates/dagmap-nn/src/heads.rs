@@ -44,38 +44,43 @@ impl Module for DtHeader {
     }
 }
 
-/// A vanilla RNN with convolutions and ReLU: `h' = relu(conv_x(x) + conv_h(h))`.
+/// A vanilla RNN with convolutions and ReLU: `h' = relu(conv_x(x) + conv_h(h))`; without
+/// memory (the ablation's M off) `h' = relu(conv_x(x))`.
 pub struct ConvRnn {
     wx: Conv,
-    wh: Conv,
+    wh: Option<Conv>,
     hidden: usize,
 }
 
-/// Build a ConvRNN of `cin` input and `hidden` state channels.
-pub fn conv_rnn(cin: usize, hidden: usize, vb: VarBuilder<'_>) -> Result<ConvRnn> {
+/// Build a ConvRNN of `cin` input and `hidden` state channels; `memory` false leaves out the
+/// recurrent convolution.
+pub fn conv_rnn(cin: usize, hidden: usize, memory: bool, vb: VarBuilder<'_>) -> Result<ConvRnn> {
+    let wh = if memory {
+        let cfg = Conv2dConfig {
+            padding: 1,
+            ..Default::default()
+        };
+        Some(Conv::new(
+            candle_nn::conv2d_no_bias(hidden, hidden, 3, cfg, vb.pp("wh"))?,
+            &cfg,
+        ))
+    } else {
+        None
+    };
     Ok(ConvRnn {
         wx: conv3(cin, hidden, vb.pp("wx"))?,
-        wh: {
-            let cfg = Conv2dConfig {
-                padding: 1,
-                ..Default::default()
-            };
-            Conv::new(
-                candle_nn::conv2d_no_bias(hidden, hidden, 3, cfg, vb.pp("wh"))?,
-                &cfg,
-            )
-        },
+        wh,
         hidden,
     })
 }
 
 impl ConvRnn {
-    /// One step; `h` is `None` at the start of a boundary.
+    /// One step; `h` is `None` at the start of a boundary (and ignored without memory).
     pub fn step(&self, x: &Tensor, h: Option<&Tensor>) -> Result<Tensor> {
         let a = self.wx.forward(x)?; // [1, hidden, h, w]
-        match h {
-            Some(h) => (a + self.wh.forward(h)?)?.relu(),
-            None => a.relu(),
+        match (h, &self.wh) {
+            (Some(h), Some(wh)) => (a + wh.forward(h)?)?.relu(),
+            _ => a.relu(),
         }
     }
 
@@ -85,19 +90,23 @@ impl ConvRnn {
     }
 }
 
-/// `[1, C + 1 + 3, rows, cols]`: concat(F, D) sampled at the RoI points, plus the one-hot parent
-/// state as constant channels.
+/// `[1, C + 1 + 3, rows, cols]`: concat(F, D) (`fd`, or whatever the headers sample) at the
+/// RoI points, plus the one-hot parent state as constant channels when there is one (the
+/// ablation's S off: `None`, `[1, C + 1, rows, cols]`).
 pub fn roi_input(
     fd: &Tensor,
     gx: &Tensor,
     gy: &Tensor,
     rows: usize,
     cols: usize,
-    state: [f32; 3],
+    state: Option<[f32; 3]>,
 ) -> Result<Tensor> {
     let s = bilinear_sample(&fd.squeeze(0)?, gx, gy)?; // [C+1, rows*cols]
     let c = s.dim(0)?;
     let s = s.reshape((1, c, rows, cols))?;
+    let Some(state) = state else {
+        return Ok(s);
+    };
     let dev = fd.device();
     let planes: Vec<Tensor> = state
         .iter()
@@ -119,7 +128,12 @@ pub struct DirectionHeader {
 /// Build the direction header.
 pub fn direction_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<DirectionHeader> {
     Ok(DirectionHeader {
-        rnn: conv_rnn(cfg.feature_channels + 4, cfg.rnn_hidden, vb.pp("rnn"))?,
+        rnn: conv_rnn(
+            cfg.header_channels(),
+            cfg.rnn_hidden,
+            cfg.memory,
+            vb.pp("rnn"),
+        )?,
         out: candle_nn::linear(cfg.rnn_hidden, 2, vb.pp("out"))?,
     })
 }
@@ -151,7 +165,12 @@ pub struct StateHeader {
 /// Build the state header.
 pub fn state_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<StateHeader> {
     Ok(StateHeader {
-        rnn: conv_rnn(cfg.feature_channels + 4, cfg.rnn_hidden, vb.pp("rnn"))?,
+        rnn: conv_rnn(
+            cfg.header_channels(),
+            cfg.rnn_hidden,
+            cfg.memory,
+            vb.pp("rnn"),
+        )?,
         out: candle_nn::linear(cfg.rnn_hidden, 3, vb.pp("out"))?,
     })
 }
@@ -183,7 +202,7 @@ pub struct PositionHeader {
 pub fn position_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<PositionHeader> {
     let h = cfg.rnn_hidden;
     Ok(PositionHeader {
-        rnn: conv_rnn(cfg.feature_channels + 4, h, vb.pp("rnn"))?,
+        rnn: conv_rnn(cfg.header_channels(), h, cfg.memory, vb.pp("rnn"))?,
         down: {
             let cfg = Conv2dConfig {
                 padding: 1,

@@ -198,7 +198,8 @@ impl VertexPredictor for NetPredictor<'_> {
     }
 
     fn step(&mut self, parent: &Vertex) -> Result<Step> {
-        let state_in = if !self.cfg.use_state || self.first_of_branch {
+        let use_state = self.cfg.use_state && self.net.config.state;
+        let state_in = if !use_state || self.first_of_branch {
             VertexState::Normal
         } else {
             parent.state
@@ -232,16 +233,20 @@ impl VertexPredictor for NetPredictor<'_> {
             &mut self.hidden,
         )?;
         let pos: Vec<f32> = pos.to_vec1()?;
-        let probs: Vec<f32> = candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec1()?;
-        let (mut k, mut best) = (0usize, f32::MIN);
-        for (i, &v) in probs.iter().enumerate() {
-            if v > best {
-                (k, best) = (i, v);
+        // The most likely state and its probability (a model without state: Normal, 1).
+        let (mut k, mut best) = (0usize, 1f32);
+        if let (true, Some(logits)) = (use_state, &logits) {
+            best = f32::MIN;
+            let probs: Vec<f32> = candle_nn::ops::softmax(logits, D::Minus1)?.to_vec1()?;
+            for (i, &v) in probs.iter().enumerate() {
+                if v > best {
+                    (k, best) = (i, v);
+                }
             }
         }
-        let state = match (self.cfg.use_state, k) {
-            (false, _) | (_, 0) => VertexState::Normal,
-            (_, 1) => VertexState::Fork,
+        let state = match k {
+            0 => VertexState::Normal,
+            1 => VertexState::Fork,
             _ => VertexState::Terminate,
         };
         let p_in_pixel = Point2::new(
@@ -271,7 +276,7 @@ impl VertexPredictor for NetPredictor<'_> {
             direction,
             position,
             state,
-            confidence: if self.cfg.use_state { best } else { 1.0 },
+            confidence: best,
         }))
     }
 }

@@ -22,7 +22,7 @@ pub struct DagMapperNet {
     dt: DtHeader,
     direction: DirectionHeader,
     position: PositionHeader,
-    state: StateHeader,
+    state: Option<StateHeader>,
 }
 
 /// The hidden states of the three ConvRNNs along one boundary.
@@ -50,12 +50,13 @@ pub struct Features {
     pub f: Tensor,
     /// D: `[1, 1, H/4, W/4]`, the thresholded inverse DT in `[0, 10]`.
     pub d: Tensor,
-    /// concat(F, D): `[1, C + 1, H/4, W/4]`, what the headers sample.
+    /// concat(F, D): `[1, C + 1, H/4, W/4]`, what the headers sample; with the ablation's G
+    /// off, the image's mean and maximum over each 4 x 4 block instead, `[1, 2, H/4, W/4]`.
     pub fd: Tensor,
 }
 
 /// Build the network under `vb` (names: `backbone.*`, `dt.*`, `direction.*`, `position.*`,
-/// `state.*`).
+/// `state.*`; no `state.*` with the ablation's S off, no `*.rnn.wh` with M off).
 pub fn dagmapper(config: &NetConfig, vb: VarBuilder<'_>) -> Result<DagMapperNet> {
     Ok(DagMapperNet {
         config: config.clone(),
@@ -63,7 +64,11 @@ pub fn dagmapper(config: &NetConfig, vb: VarBuilder<'_>) -> Result<DagMapperNet>
         dt: dt_header(config, vb.pp("dt"))?,
         direction: direction_header(config, vb.pp("direction"))?,
         position: position_header(config, vb.pp("position"))?,
-        state: state_header(config, vb.pp("state"))?,
+        state: if config.state {
+            Some(state_header(config, vb.pp("state"))?)
+        } else {
+            None
+        },
     })
 }
 
@@ -78,8 +83,20 @@ impl DagMapperNet {
         }
         let f = self.backbone.forward(image)?; // [1, C, H/4, W/4]
         let d = self.dt.forward(&f)?; // [1, 1, H/4, W/4]
-        let fd = Tensor::cat(&[&f, &d], 1)?; // [1, C + 1, H/4, W/4]
+        let fd = if self.config.global_features {
+            Tensor::cat(&[&f, &d], 1)? // [1, C + 1, H/4, W/4]
+        } else {
+            let s = FEATURE_STRIDE as usize;
+            let mean = image.avg_pool2d(s)?; // [1, 1, H/4, W/4]
+            let max = image.max_pool2d(s)?; // [1, 1, H/4, W/4]
+            Tensor::cat(&[&mean, &max], 1)?.detach() // [1, 2, H/4, W/4]
+        };
         Ok(Features { f, d, fd })
+    }
+
+    /// The parent state as the headers' extra channels; `None` without state (S off).
+    fn state_channels(&self, parent_state: VertexState) -> Option<[f32; 3]> {
+        self.config.state.then(|| parent_state.one_hot())
     }
 
     /// The direction of the next RoI from the parent vertex `parent` (`[2]`, feature pixels) and
@@ -93,7 +110,8 @@ impl DagMapperNet {
     ) -> Result<Tensor> {
         let s = self.config.crop;
         let (gx, gy) = roi_points(parent, 0.0, s, s, false)?;
-        let x = roi_input(&feats.fd, &gx, &gy, s, s, parent_state.one_hot())?; // [1, C+4, S, S]
+        let st = self.state_channels(parent_state);
+        let x = roi_input(&feats.fd, &gx, &gy, s, s, st)?; // [1, C+4, S, S]
         let (d, h) = self.direction.step(&x, hidden.direction.as_ref())?;
         hidden.direction = Some(h);
         Ok(d)
@@ -102,7 +120,8 @@ impl DagMapperNet {
     /// The next vertex and its state from the rotated RoI ahead of `parent` along `theta`
     /// (radians, pixel frame): the position header's soft-argmax over the RoI and the state
     /// header's logits (Normal, Fork, Terminate) from the same RoI (appendix, "State Header").
-    /// Returns (position `[2]` in feature pixels, RoI probabilities, state logits `[3]`).
+    /// Returns (position `[2]` in feature pixels, RoI probabilities, state logits `[3]`, `None`
+    /// with the ablation's S off).
     pub fn position_and_state(
         &self,
         feats: &Features,
@@ -110,14 +129,21 @@ impl DagMapperNet {
         theta: f64,
         parent_state: VertexState,
         hidden: &mut Hidden,
-    ) -> Result<(Tensor, Tensor, Tensor)> {
+    ) -> Result<(Tensor, Tensor, Option<Tensor>)> {
         let (rows, cols) = (self.config.roi_height, self.config.roi_width);
         let (gx, gy) = roi_points(parent, theta, rows, cols, true)?;
-        let x = roi_input(&feats.fd, &gx, &gy, rows, cols, parent_state.one_hot())?; // [1, C+4, h, w]
+        let st = self.state_channels(parent_state);
+        let x = roi_input(&feats.fd, &gx, &gy, rows, cols, st)?; // [1, C+4, h, w]
         let (p, probs, h) = self.position.step(&x, hidden.position.as_ref(), &gx, &gy)?;
         hidden.position = Some(h);
-        let (l, h) = self.state.step(&x, hidden.state.as_ref())?;
-        hidden.state = Some(h);
-        Ok((p, probs, l))
+        let logits = match &self.state {
+            Some(state) => {
+                let (l, h) = state.step(&x, hidden.state.as_ref())?; // [3]
+                hidden.state = Some(h);
+                Some(l)
+            }
+            None => None,
+        };
+        Ok((p, probs, logits))
     }
 }

@@ -207,12 +207,14 @@ pub fn train_step(
                     n_roi += 1;
                 }
             }
-            let (fl, fw) = focal(&logits, tg[i].1.index(), cfg.focal_gamma)?;
-            focal_w += fw.to_scalar::<f32>()? as f64;
-            focal_sum = Some(match focal_sum {
-                None => fl,
-                Some(s) => (s + fl)?,
-            });
+            if let Some(logits) = &logits {
+                let (fl, fw) = focal(logits, tg[i].1.index(), cfg.focal_gamma)?;
+                focal_w += fw.to_scalar::<f32>()? as f64;
+                focal_sum = Some(match focal_sum {
+                    None => fl,
+                    Some(s) => (s + fl)?,
+                });
+            }
             preds.push(pos.clone());
             reached = i;
             parent = pos;

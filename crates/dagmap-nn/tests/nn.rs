@@ -335,6 +335,138 @@ fn shapes_and_checkpoints() {
     assert!(matches!(e, NnError::Checkpoint { .. }), "{e}");
 }
 
+/// The ablations of the paper's Table 2 build networks without their part: no `state.*` and no
+/// state channels (S), no recurrent `wh` convolutions (M), headers that read the image rather
+/// than concat(F, D) (G), so the header losses never reach the backbone. Each trains a step and
+/// maps an image.
+#[test]
+fn ablated_networks_lack_their_parts_and_still_train_and_map() {
+    let base = NetConfig {
+        width: 4,
+        feature_channels: 4,
+        rnn_hidden: 4,
+        ..NetConfig::default()
+    };
+    let img = image_tensor(&two_line_image(128, 64), 128, 64, &cpu()).unwrap();
+    let sample = Sample {
+        image: img.clone(),
+        graph: two_lines(128),
+    };
+    let variants = [
+        (
+            "G M",
+            NetConfig {
+                global_features: false,
+                memory: false,
+                ..base.clone()
+            },
+        ),
+        (
+            "M",
+            NetConfig {
+                memory: false,
+                ..base.clone()
+            },
+        ),
+        (
+            "S",
+            NetConfig {
+                state: false,
+                ..base.clone()
+            },
+        ),
+        ("", base.clone()),
+    ];
+    for (ablated, net_cfg) in variants {
+        assert_eq!(net_cfg.ablated(), ablated);
+        let vm = VarMap::new();
+        let net = dagmapper(&net_cfg, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+        let names: Vec<String> = vm.data().lock().unwrap().keys().cloned().collect();
+        let has = |part: &str| names.iter().any(|n| n.contains(part));
+        assert_eq!(has("state."), net_cfg.state, "{ablated:?}: {names:?}");
+        assert_eq!(has(".wh."), net_cfg.memory, "{ablated:?}");
+        assert!(
+            has("backbone.") && has("dt.") && has("position."),
+            "{ablated:?}"
+        );
+        let f = net.features(&img).unwrap();
+        let sampled = if net_cfg.global_features { 5 } else { 2 };
+        assert_eq!(f.fd.dims(), &[1, sampled, 16, 32], "{ablated:?}");
+        assert_eq!(
+            net_cfg.header_channels(),
+            sampled + if net_cfg.state { 3 } else { 0 }
+        );
+        // One step with the DT loss weighted 0: the backbone moves only if the header losses
+        // reach it, which they must not without G.
+        let train = TrainConfig {
+            weights: [1.0, 100.0, 10.0, 0.0],
+            ..TrainConfig::default()
+        };
+        let backbone = |vm: &VarMap| -> Vec<f32> {
+            let data = vm.data().lock().unwrap();
+            let mut keys: Vec<&String> =
+                data.keys().filter(|k| k.starts_with("backbone.")).collect();
+            keys.sort();
+            keys.iter()
+                .flat_map(|k| {
+                    data[*k]
+                        .as_tensor()
+                        .flatten_all()
+                        .unwrap()
+                        .to_vec1::<f32>()
+                        .unwrap()
+                })
+                .collect()
+        };
+        let before = backbone(&vm);
+        let mut opt = AmsGrad::new(sorted_vars(&vm), AmsGradConfig::default()).unwrap();
+        let mut n = || 0.0;
+        let losses = train_step(&net, &mut opt, &sample, &train, 0, &mut n).unwrap();
+        assert!(
+            losses.steps > 0 && losses.total.is_finite(),
+            "{ablated:?}: {losses:?}"
+        );
+        assert_eq!(
+            losses.state == 0.0,
+            !net_cfg.state,
+            "{ablated:?}: {losses:?}"
+        );
+        assert_eq!(
+            backbone(&vm) == before,
+            !net_cfg.global_features,
+            "{ablated:?}: the backbone moved iff the headers see F"
+        );
+        // Mapping runs; without state every vertex is Normal.
+        let grid =
+            dagmap_geom::BevGrid::new(dagmap_geom::Point2::new(0.0, 0.0), 0.1, 128, 64).unwrap();
+        let starts = [dagmap_graph::Vertex::new(
+            grid.world_from_pixel(dagmap_geom::Point2::new(2.0, 20.0)),
+            0.0,
+            dagmap_graph::VertexState::Normal,
+        )];
+        let out = map_image(
+            &net,
+            &two_line_image(128, 64),
+            &grid,
+            &MapConfig {
+                recovery: false,
+                ..MapConfig::default()
+            },
+            Some(&starts),
+            &cpu(),
+        )
+        .unwrap();
+        if !net_cfg.state {
+            assert!(
+                out.graph
+                    .vertices()
+                    .iter()
+                    .all(|v| v.state == dagmap_graph::VertexState::Normal)
+            );
+        }
+    }
+}
+
 /// Overfit one tiny window (two straight painted lines, 64 x 128 px): the total loss must fall
 /// to under 40 % of its first value within 80 steps.
 #[test]

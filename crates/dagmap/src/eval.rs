@@ -9,7 +9,7 @@ use dagmap_graph::{LaneGraph, Vertex, VertexState};
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, table1_markdown};
 use dagmap_nn::candle_core::Device;
 use dagmap_nn::{MapConfig, dt_baseline, image_features, map_features};
-use dagmap_synth::Manifest;
+use dagmap_synth::{Manifest, ManifestCrop};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -144,27 +144,54 @@ fn gt_starts(gt: &LaneGraph) -> Vec<Vertex> {
         .collect()
 }
 
+/// The crops of `part` (`test`, `val`, `train` of `split`, or `all`) of the dataset `data`, at
+/// most `limit` (0: all); none is an error.
+pub fn select_crops<'a>(
+    manifest: &'a Manifest,
+    data: &Path,
+    split: usize,
+    part: &str,
+    limit: usize,
+) -> Result<Vec<&'a ManifestCrop>> {
+    let mut crops = match part {
+        "all" => manifest.crops.iter().collect::<Vec<_>>(),
+        "train" | "val" | "test" => manifest.crops_in(split, part),
+        other => bail!("--part {other}: expected test, val, train or all"),
+    };
+    if crops.is_empty() {
+        bail!(
+            "{}: split {split} part {part} holds no crops",
+            data.display()
+        );
+    }
+    if limit > 0 {
+        crops.truncate(limit);
+    }
+    Ok(crops)
+}
+
+/// One crop of the dataset `data`: its BEV image and its ground truth as evaluated
+/// ([`observed_gt`]).
+pub fn read_crop(data: &Path, c: &ManifestCrop) -> Result<(Raster<u8>, LaneGraph)> {
+    let png = data.join(&c.raster);
+    let img = Raster::<u8>::read_png(&png, c.grid)
+        .with_context(|| format!("reading {}", png.display()))?;
+    let gt_path = data.join(&c.ground_truth);
+    let gt: LaneGraph = serde_json::from_str(
+        &std::fs::read_to_string(&gt_path)
+            .with_context(|| format!("reading {}", gt_path.display()))?,
+    )
+    .with_context(|| format!("parsing {}", gt_path.display()))?;
+    let gt = observed_gt(&gt, &img)?;
+    Ok((img, gt))
+}
+
 /// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
 pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let dev = Device::Cpu;
     let model = load_model(&args.model, &dev)?;
     let manifest = Manifest::read(&args.data)?;
-    let mut crops = match args.part.as_str() {
-        "all" => manifest.crops.iter().collect::<Vec<_>>(),
-        part @ ("train" | "val" | "test") => manifest.crops_in(args.split, part),
-        other => bail!("--part {other}: expected test, val, train or all"),
-    };
-    if crops.is_empty() {
-        bail!(
-            "{}: split {} part {} holds no crops",
-            args.data.display(),
-            args.split,
-            args.part
-        );
-    }
-    if args.limit > 0 {
-        crops.truncate(args.limit);
-    }
+    let crops = select_crops(&manifest, &args.data, args.split, &args.part, args.limit)?;
     let base = crate::map::read_map_config(args.config.as_deref())?;
     let metrics = MetricsConfig {
         metres_per_pixel: crops[0].grid.metres_per_pixel,
@@ -187,16 +214,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let t0 = std::time::Instant::now();
     for c in &crops {
         bar.set_message(c.id.clone());
-        let png = args.data.join(&c.raster);
-        let img = Raster::<u8>::read_png(&png, c.grid)
-            .with_context(|| format!("reading {}", png.display()))?;
-        let gt_path = args.data.join(&c.ground_truth);
-        let gt: LaneGraph = serde_json::from_str(
-            &std::fs::read_to_string(&gt_path)
-                .with_context(|| format!("reading {}", gt_path.display()))?,
-        )
-        .with_context(|| format!("parsing {}", gt_path.display()))?;
-        let gt = observed_gt(&gt, &img)?;
+        let (img, gt) = read_crop(&args.data, c)?;
         let preds = predict_all(&model, &img, &gt, &base, &dev)?;
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
@@ -299,13 +317,31 @@ fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, sec
         }
     );
     md.push_str(&table1_markdown(&rows));
-    md.push_str(
-        "\n\n| Method | Topology correct | Forks P / R | Merges P / R |\n|---|---:|---:|---:|\n",
-    );
+    md.push_str("\n\n");
+    let rows: Vec<(Vec<String>, &Report)> =
+        reports.iter().map(|(m, r)| (vec![m.clone()], r)).collect();
+    md.push_str(&topology_markdown(&["Method"], &rows));
+    md
+}
+
+/// The topology table: per row the share of GT boundaries with correct topology, and fork and
+/// merge event precision / recall, after `labels` columns.
+pub fn topology_markdown(labels: &[&str], rows: &[(Vec<String>, &Report)]) -> String {
+    let mut md = String::from("|");
+    for l in labels {
+        md.push_str(&format!(" {l} |"));
+    }
+    md.push_str(" Topology correct | Forks P / R | Merges P / R |\n|");
+    md.push_str(&"---|".repeat(labels.len()));
+    md.push_str("---:|---:|---:|\n");
     let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v));
-    for (m, r) in reports {
+    for (names, r) in rows {
+        md.push('|');
+        for n in names {
+            md.push_str(&format!(" {n} |"));
+        }
         md.push_str(&format!(
-            "| {m} | {} ({} of {}) | {} / {} | {} / {} |\n",
+            " {} ({} of {}) | {} / {} | {} / {} |\n",
             pct(r.topology.share_correct),
             r.topology.correct,
             r.topology.gt_boundaries,

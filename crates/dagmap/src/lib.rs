@@ -11,8 +11,12 @@
 //! Subcommands (each a module with an `Args` struct and a `run` function):
 //! - `dagmap score`: the paper's metrics between two GeoJSON lane graphs ([`score`]);
 //! - `dagmap convert`, `dagmap render-map`: lane maps in and out ([`maps`]);
-//! - `dagmap rasterize`: a LAS/LAZ cloud to the BEV intensity image ([`rasterize`]).
+//! - `dagmap rasterize`: a LAS/LAZ cloud to the BEV intensity image ([`rasterize`]);
+//! - `dagmap synth`, `dagmap train`: datasets and training ([`synth`], [`train`]);
+//! - `dagmap map`, `dagmap demo`: inference on one input ([`map`], [`demo`]);
+//! - `dagmap eval`, `dagmap ablation`: the paper's Tables 1 and 2 ([`eval`], [`ablation`]).
 
+pub mod ablation;
 pub mod demo;
 pub mod eval;
 pub mod map;

@@ -33,6 +33,9 @@ enum Command {
     /// Evaluate a model on a synthetic dataset like the paper: ours, without recovery, the DT
     /// and HRAN-like baselines; precision/recall/F1, topology, fork/merge events.
     Eval(dagmap::eval::Args),
+    /// The paper's Table 2: models trained with G, M or S switched off (configs/ablation/),
+    /// each without and with recovery (R), on the same crops.
+    Ablation(dagmap::ablation::Args),
     /// Synthesize one highway crop with a fork and a merge, map it with the bundled model, and
     /// write the overlay, GeoJSON, Lanelet2 and scores to ./dagmap-demo/.
     Demo(dagmap::demo::Args),
@@ -65,6 +68,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Train(args) => dagmap::train::run(&args),
         Command::Map(args) => dagmap::map::run(&args),
         Command::Eval(args) => dagmap::eval::run(&args).map(|_| ()),
+        Command::Ablation(args) => dagmap::ablation::run(&args).map(|_| ()),
         Command::Demo(args) => dagmap::demo::run(&args),
     }
 }
