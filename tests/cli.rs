@@ -1131,6 +1131,117 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
     assert!(text(&o.stderr).contains("manifest"), "{}", text(&o.stderr));
 }
 
+/// Train a tiny variant of `TINY_NET` (its `[net]` gaining `extra`) for 2 steps on `data`.
+fn tiny_variant(dir: &Path, data: &Path, name: &str, extra: &str) -> PathBuf {
+    let net = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &net,
+        TINY_NET.replace("[net]\n", &format!("[net]\n{extra}\n")),
+    )
+    .expect("write");
+    let run = dir.join(name);
+    let o = dagmap(&[
+        "train",
+        "--config",
+        net.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--steps",
+        "2",
+    ]);
+    assert!(o.status.success(), "{name}: {}", text(&o.stderr));
+    run.join("checkpoint")
+}
+
+/// The paper's Table 2 and its separately trained DT baseline: a model without state and a
+/// full-resolution DT network train, `ablation` gives each model a row without and with
+/// recovery marked from its config, `eval --dt-model` adds the DT network's row, and each kind of
+/// model is refused where the other belongs.
+#[test]
+fn ablation_and_dt_baseline_models_train_and_evaluate() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (data, model) = tiny_model(dir.path());
+    let no_s = tiny_variant(dir.path(), &data, "no-s", "state = false");
+    let dtnet = tiny_variant(dir.path(), &data, "dtnet", "kind = \"dt-baseline\"");
+    let o = dagmap(&[
+        "ablation",
+        "--models",
+        model.to_str().unwrap(),
+        no_s.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--part",
+        "all",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let md = text(&o.stdout);
+    for row in [
+        "| ✓ | ✓ | - | ✓ |",
+        "| ✓ | ✓ | ✓ | ✓ |",
+        "| ✓ | ✓ | - | - |",
+        "| ✓ | ✓ | ✓ | - |",
+    ] {
+        assert!(md.contains(row), "{row} missing: {md}");
+    }
+    let json = dir.path().join("eval.json");
+    let o = dagmap(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--dt-model",
+        dtnet.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--part",
+        "all",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("DT baseline (separately trained"),
+        "{}",
+        text(&o.stdout)
+    );
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(e["reports"].as_array().unwrap().len(), 5);
+    // A DT network cannot map; a DAGMapper model is no DT network.
+    let crop = data.join("crops/area0000_0.png");
+    let never = dir.path().join("never.geojson");
+    let o = dagmap(&[
+        "map",
+        "--model",
+        dtnet.to_str().unwrap(),
+        crop.to_str().unwrap(),
+        "-o",
+        never.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("DT-baseline model"),
+        "{}",
+        text(&o.stderr)
+    );
+    let o = dagmap(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--dt-model",
+        model.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("not a DT-baseline model"),
+        "{}",
+        text(&o.stderr)
+    );
+}
+
 /// Real data: an Argoverse 2 log mapped with the bundled model, in a crop along the vehicle's
 /// heading, scored against the log's own map (skipped without ../shared/data).
 #[test]

@@ -4,10 +4,25 @@ use crate::error::{NnError, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Which network a configuration builds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NetKind {
+    /// DAGMapper: backbone, DT header and the recurrent headers ([`crate::dagmapper`]).
+    #[default]
+    Dagmapper,
+    /// The paper's DT baseline: the backbone with upsampling and residual layers predicting the
+    /// DT at full resolution ([`crate::dt_net`]); only `width`, `blocks`, `feature_channels` and
+    /// `dt_blocks` apply.
+    DtBaseline,
+}
+
 /// The network's shape (DAGMapper appendix "Network Architecture").
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NetConfig {
+    /// Which network (default DAGMapper).
+    pub kind: NetKind,
     /// Base width `w` of the backbone: stages have `w, 2w, 4w, 4w` channels.
     pub width: usize,
     /// Residual blocks per encoder stage.
@@ -41,6 +56,7 @@ pub struct NetConfig {
 impl Default for NetConfig {
     fn default() -> Self {
         Self {
+            kind: NetKind::Dagmapper,
             width: 16,
             blocks: 2,
             feature_channels: 16,

@@ -8,6 +8,8 @@
 //! - [`DtHeader`]: the thresholded inverse distance transform D, clipped to `[0, 10]`;
 //! - [`DirectionHeader`], [`PositionHeader`], [`StateHeader`]: ConvRNN headers on crops of
 //!   concat(F, D) ([`bilinear_sample`], differentiable in the features and the points);
+//! - [`DtNet`]: the paper's DT baseline, the backbone with upsampling and residual layers
+//!   predicting the DT at full resolution ([`train_dt_step`]);
 //! - losses ([`chamfer`], [`cosine`], [`focal`], [`l2`]), [`AmsGrad`], [`train_step`], and
 //!   atomic checkpoints ([`save_checkpoint`], [`load_checkpoint`]).
 //!
@@ -18,6 +20,7 @@ mod amsgrad;
 mod backbone;
 mod checkpoint;
 mod config;
+mod dtnet;
 mod error;
 mod heads;
 mod infer;
@@ -30,7 +33,10 @@ mod train;
 pub use amsgrad::{AmsGrad, AmsGradConfig, reinit, sorted_vars};
 pub use backbone::{Backbone, ConvIn, INPUT_MULTIPLE, ResBlock, backbone, conv_in, res_block};
 pub use checkpoint::{CheckpointState, load_checkpoint, read_checkpoint_config, save_checkpoint};
-pub use config::{Config, NetConfig, TrainConfig};
+pub use config::{Config, NetConfig, NetKind, TrainConfig};
+pub use dtnet::{
+    DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,
+};
 pub use error::{NnError, Result};
 pub use heads::{
     ConvRnn, DirectionHeader, DtHeader, PositionHeader, StateHeader, conv_rnn, direction_header,

@@ -467,6 +467,59 @@ fn ablated_networks_lack_their_parts_and_still_train_and_map() {
     }
 }
 
+/// The DT baseline network predicts the DT at the input's resolution, and learns it: on two
+/// painted lines its L2 loss falls below half its first value within 60 steps, and its
+/// full-resolution target is 8 on a line and 0 from 32 px away.
+#[test]
+fn dt_baseline_network_predicts_and_learns_the_full_resolution_dt() {
+    let cfg = NetConfig {
+        kind: NetKind::DtBaseline,
+        width: 4,
+        blocks: 1,
+        feature_channels: 4,
+        dt_blocks: 1,
+        ..NetConfig::default()
+    };
+    let vm = VarMap::new();
+    let net = dt_net(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    let img = image_tensor(&two_line_image(128, 64), 128, 64, &cpu()).unwrap();
+    assert_eq!(net.forward(&img).unwrap().dims(), &[1, 1, 64, 128]);
+    let sample = Sample {
+        image: img,
+        graph: two_lines(128),
+    };
+    let t = full_res_dt_target(&sample.graph, 64, 128, &cpu()).unwrap();
+    let t: Vec<f32> = t.flatten_all().unwrap().to_vec1().unwrap();
+    assert_eq!(t[20 * 128 + 64], FULL_RES_DT_PEAK);
+    assert!(
+        (t[28 * 128 + 64] - 6.0).abs() < 1e-5,
+        "{}",
+        t[28 * 128 + 64]
+    );
+    // 20 px from the nearest line: 8 (1 - 20 / 32), where D at H/4 (8 feature px) is 0.
+    assert!((t[64] - 3.0).abs() < 1e-5, "{}", t[64]);
+    let mut opt = AmsGrad::new(
+        sorted_vars(&vm),
+        AmsGradConfig {
+            lr: 1e-2,
+            ..AmsGradConfig::default()
+        },
+    )
+    .unwrap();
+    let train = TrainConfig::default();
+    let first = train_dt_step(&net, &mut opt, &sample, &train).unwrap().dt;
+    let mut last = first;
+    for _ in 0..60 {
+        last = train_dt_step(&net, &mut opt, &sample, &train).unwrap().dt;
+    }
+    assert!(last < 0.5 * first, "{first} -> {last}");
+    // On a grid: the padding is cut off again.
+    let grid = dagmap_geom::BevGrid::new(dagmap_geom::Point2::new(0.0, 0.0), 0.1, 120, 60).unwrap();
+    let d = net.dt_on_grid(&vec![0.1; 120 * 60], &grid, &cpu()).unwrap();
+    assert_eq!((d.width(), d.height()), (120, 60));
+    assert!(net.dt_on_grid(&[0.0; 10], &grid, &cpu()).is_err());
+}
+
 /// Overfit one tiny window (two straight painted lines, 64 x 128 px): the total loss must fall
 /// to under 40 % of its first value within 80 steps.
 #[test]

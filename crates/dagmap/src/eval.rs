@@ -2,7 +2,7 @@
 //! ours, the ablation without recovery, the DT baseline and the HRAN-like baseline, scored
 //! with the same metrics on the same crops; a Markdown section for docs/results.md.
 
-use crate::map::{Model, downsample, load_model, write_overlay};
+use crate::map::{Model, downsample, load_dt_model, load_model, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Point2, Raster, heading_of, write_atomically};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
@@ -48,20 +48,31 @@ pub struct Args {
     /// Inference settings as JSON (`MapConfig`).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// A separately trained DT-baseline model (`configs/dt-baseline.toml`, the paper's DT
+    /// baseline at full resolution): adds its row to the tables.
+    #[arg(long)]
+    pub dt_model: Option<PathBuf>,
     /// Write every crop's evaluated ground truth and the four predictions as GeoJSON here
     /// (`<crop>_gt.geojson`, `<crop>_dt.geojson`, `<crop>_hran.geojson`, `<crop>_ours_no_r.geojson`,
-    /// `<crop>_ours.geojson`; world frame, metres).
+    /// `<crop>_ours.geojson`, and `<crop>_dtnet.geojson` with `--dt-model`; world frame,
+    /// metres).
     #[arg(long)]
     pub predictions: Option<PathBuf>,
 }
 
-/// The methods compared, in table order.
+/// The methods compared, in table order (then [`DT_NET`] with `--dt-model`).
 const METHODS: [&str; 4] = [
-    "DT baseline",
+    "DT baseline (our DT header)",
     "HRAN-like (GT starts, no state)",
     "Ours without recovery (R off)",
     "Ours",
 ];
+
+/// The row of a separately trained DT-baseline model (`--dt-model`).
+const DT_NET: &str = "DT baseline (separately trained, full resolution)";
+
+/// File tags of the predictions (`--predictions`), in table order.
+const TAGS: [&str; 5] = ["dt", "hran", "ours_no_r", "ours", "dtnet"];
 
 #[derive(Serialize)]
 struct Output {
@@ -190,6 +201,14 @@ pub fn read_crop(data: &Path, c: &ManifestCrop) -> Result<(Raster<u8>, LaneGraph
 pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let dev = Device::Cpu;
     let model = load_model(&args.model, &dev)?;
+    let dt_model = match &args.dt_model {
+        Some(p) => Some(load_dt_model(p, &dev)?),
+        None => None,
+    };
+    let mut methods: Vec<&str> = METHODS.to_vec();
+    if dt_model.is_some() {
+        methods.push(DT_NET);
+    }
     let manifest = Manifest::read(&args.data)?;
     let crops = select_crops(&manifest, &args.data, args.split, &args.part, args.limit)?;
     let base = crate::map::read_map_config(args.config.as_deref())?;
@@ -197,7 +216,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         metres_per_pixel: crops[0].grid.metres_per_pixel,
         ..MetricsConfig::default()
     };
-    let mut evs: Vec<Evaluator> = METHODS
+    let mut evs: Vec<Evaluator> = methods
         .iter()
         .map(|_| Evaluator::new(metrics.clone()))
         .collect::<std::result::Result<_, _>>()?;
@@ -215,14 +234,19 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     for c in &crops {
         bar.set_message(c.id.clone());
         let (img, gt) = read_crop(&args.data, c)?;
-        let preds = predict_all(&model, &img, &gt, &base, &dev)?;
+        let mut preds = predict_all(&model, &img, &gt, &base, &dev)?;
+        if let Some(m) = &dt_model {
+            let (grid, pixels) = downsample(&img, m.config.train.metres_per_pixel);
+            let dt = m.net.dt_on_grid(&pixels, &grid, &dev)?;
+            preds.push(dt_baseline(&dt, base.dt_threshold, base.min_path_px, 1.0)?);
+        }
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
         }
         if let Some(dir) = &args.predictions {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
             gt.write_geojson(&dir.join(format!("{}_gt.geojson", c.id)))?;
-            for (tag, p) in ["dt", "hran", "ours_no_r", "ours"].iter().zip(&preds) {
+            for (tag, p) in TAGS.iter().zip(&preds) {
                 p.write_geojson(&dir.join(format!("{}_{tag}.geojson", c.id)))?;
             }
         }
@@ -238,7 +262,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64() / crops.len() as f64;
-    let reports: Vec<(String, Report)> = METHODS
+    let reports: Vec<(String, Report)> = methods
         .iter()
         .zip(&evs)
         .map(|(m, e)| (m.to_string(), e.report()))
@@ -269,7 +293,8 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     Ok(reports)
 }
 
-/// The four methods' predictions on one crop, in [`METHODS`] order.
+/// The four methods' predictions on one crop that share the model's forward pass, in
+/// [`METHODS`] order.
 fn predict_all(
     model: &Model,
     img: &Raster<u8>,
@@ -305,7 +330,7 @@ fn predict_all(
 fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, secs: f64) -> String {
     let rows: Vec<(&str, &Report)> = reports.iter().map(|(m, r)| (m.as_str(), r)).collect();
     let mut md = format!(
-        "Command: `dagmap eval --model {} --data {} --split {} --part {}{}` ({crops} crops, {secs:.1} s per crop for all four methods on this machine; synthetic data)\n\n",
+        "Command: `dagmap eval --model {} --data {} --split {} --part {}{}{}` ({crops} crops, {secs:.1} s per crop for all {} methods on this machine; synthetic data)\n\n",
         args.model.display(),
         args.data.display(),
         args.split,
@@ -314,7 +339,12 @@ fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, sec
             format!(" --limit {}", args.limit)
         } else {
             String::new()
-        }
+        },
+        match &args.dt_model {
+            Some(m) => format!(" --dt-model {}", m.display()),
+            None => String::new(),
+        },
+        reports.len()
     );
     md.push_str(&table1_markdown(&rows));
     md.push_str("\n\n");

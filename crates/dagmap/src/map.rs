@@ -10,8 +10,8 @@ use dagmap_metrics::{Evaluator, MetricsConfig, Report};
 use dagmap_nn::candle_core::{DType, Device};
 use dagmap_nn::candle_nn::{VarBuilder, VarMap};
 use dagmap_nn::{
-    Config, DagMapperNet, MapConfig, MapOutput, dagmapper, load_checkpoint, map_image,
-    read_checkpoint_config,
+    Config, DagMapperNet, DtNet, MapConfig, MapOutput, NetKind, dagmapper, dt_net, load_checkpoint,
+    map_image, read_checkpoint_config,
 };
 use std::path::{Path, PathBuf};
 
@@ -81,10 +81,51 @@ pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
         );
     }
     let config = read_checkpoint_config(dir)?;
+    if config.net.kind != NetKind::Dagmapper {
+        bail!(
+            "{}: a DT-baseline model (`kind = \"dt-baseline\"`), which draws no lane graph of its own: give it to `dagmap eval --dt-model`; mapping needs a DAGMapper model such as models/cpu-s0",
+            dir.display()
+        );
+    }
     let vars = VarMap::new();
     let net = dagmapper(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
     load_checkpoint(dir, &vars, &config, None, dev)?;
     Ok(Model {
+        net,
+        config,
+        path: dir.to_path_buf(),
+        _vars: vars,
+    })
+}
+
+/// A loaded DT-baseline model (`kind = "dt-baseline"`).
+pub struct DtModel {
+    /// The network.
+    pub net: DtNet,
+    /// Its configuration.
+    pub config: Config,
+    /// Where it came from.
+    pub path: PathBuf,
+    _vars: VarMap,
+}
+
+/// Load a DT-baseline checkpoint directory.
+pub fn load_dt_model(dir: &Path, dev: &Device) -> Result<DtModel> {
+    if !dir.exists() {
+        bail!("{}: no such model", dir.display());
+    }
+    let config = read_checkpoint_config(dir)?;
+    if config.net.kind != NetKind::DtBaseline {
+        bail!(
+            "{}: not a DT-baseline model (its config has kind {:?}; train one with configs/dt-baseline.toml)",
+            dir.display(),
+            config.net.kind
+        );
+    }
+    let vars = VarMap::new();
+    let net = dt_net(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
+    load_checkpoint(dir, &vars, &config, None, dev)?;
+    Ok(DtModel {
         net,
         config,
         path: dir.to_path_buf(),

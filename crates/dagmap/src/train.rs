@@ -7,8 +7,9 @@ use dagmap_graph::LaneGraph;
 use dagmap_nn::candle_core::{DType, Device};
 use dagmap_nn::candle_nn::{VarBuilder, VarMap};
 use dagmap_nn::{
-    AmsGrad, AmsGradConfig, Config, Losses, Sample, dagmapper, image_tensor, load_checkpoint,
-    reinit, save_checkpoint, sorted_vars, train_step,
+    AmsGrad, AmsGradConfig, Config, DagMapperNet, DtNet, Losses, NetKind, Sample, dagmapper,
+    dt_net, image_tensor, load_checkpoint, reinit, save_checkpoint, sorted_vars, train_dt_step,
+    train_step,
 };
 use dagmap_synth::{Manifest, Rng};
 use std::io::Write;
@@ -93,6 +94,12 @@ fn window(crops: &[Crop], cfg: &Config, step: usize, dev: &Device) -> Result<Sam
     })
 }
 
+/// What `[net] kind` builds.
+enum Net {
+    Dag(DagMapperNet),
+    Dt(DtNet),
+}
+
 /// Train.
 pub fn run(args: &Args) -> Result<()> {
     let cfg = Config::read(&args.config)?;
@@ -105,7 +112,11 @@ pub fn run(args: &Args) -> Result<()> {
     )?;
     let dev = Device::Cpu;
     let varmap = VarMap::new();
-    let net = dagmapper(&cfg.net, VarBuilder::from_varmap(&varmap, DType::F32, &dev))?;
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
+    let net = match cfg.net.kind {
+        NetKind::Dagmapper => Net::Dag(dagmapper(&cfg.net, vb)?),
+        NetKind::DtBaseline => Net::Dt(dt_net(&cfg.net, vb)?),
+    };
     let mut init = Rng::new(cfg.train.seed).derive(62, 0);
     reinit(&varmap, || init.f64())?;
     let mut opt = AmsGrad::new(
@@ -166,7 +177,10 @@ pub fn run(args: &Args) -> Result<()> {
         let sample = window(&crops, &cfg, step, &dev)?;
         let mut rng = Rng::new(cfg.train.seed).derive(61, step as u64);
         let mut normal = || rng.normal();
-        let l: Losses = train_step(&net, &mut opt, &sample, &cfg.train, step, &mut normal)?;
+        let l: Losses = match &net {
+            Net::Dag(net) => train_step(net, &mut opt, &sample, &cfg.train, step, &mut normal)?,
+            Net::Dt(net) => train_dt_step(net, &mut opt, &sample, &cfg.train)?,
+        };
         rows.push(format!(
             "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3}",
             l.total,
