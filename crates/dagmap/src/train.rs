@@ -96,8 +96,8 @@ fn window(crops: &[Crop], cfg: &Config, step: usize, dev: &Device) -> Result<Sam
 
 /// What `[net] kind` builds.
 enum Net {
-    Dag(DagMapperNet),
-    Dt(DtNet),
+    Dag(Box<DagMapperNet>),
+    Dt(Box<DtNet>),
 }
 
 /// Train.
@@ -114,8 +114,8 @@ pub fn run(args: &Args) -> Result<()> {
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
     let net = match cfg.net.kind {
-        NetKind::Dagmapper => Net::Dag(dagmapper(&cfg.net, vb)?),
-        NetKind::DtBaseline => Net::Dt(dt_net(&cfg.net, vb)?),
+        NetKind::Dagmapper => Net::Dag(Box::new(dagmapper(&cfg.net, vb)?)),
+        NetKind::DtBaseline => Net::Dt(Box::new(dt_net(&cfg.net, vb)?)),
     };
     let mut init = Rng::new(cfg.train.seed).derive(62, 0);
     reinit(&varmap, || init.f64())?;
