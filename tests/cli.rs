@@ -1242,6 +1242,98 @@ fn ablation_and_dt_baseline_models_train_and_evaluate() {
     );
 }
 
+/// `map --along`: a synthetic LAZ drive with its trajectory, cut into crops along the drive,
+/// mapped crop by crop and joined; the scores pool the crops; bad trajectories are refused.
+#[test]
+fn map_a_point_cloud_along_its_trajectory() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (_, model) = tiny_model(dir.path());
+    let cfg = dir.path().join("small.json");
+    let data = dir.path().join("clouds-ds");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        data.to_str().unwrap(),
+        "--areas",
+        "1",
+        "--seed",
+        "5",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--clouds",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let laz = data.join("clouds/area0000.laz");
+    let traj = data.join("clouds/area0000_trajectory.csv");
+    let geo = dir.path().join("along.geojson");
+    let png = dir.path().join("along.png");
+    let o = dagmap(&[
+        "map",
+        "--model",
+        model.to_str().unwrap(),
+        laz.to_str().unwrap(),
+        "--along",
+        traj.to_str().unwrap(),
+        "--crop-length",
+        "80",
+        "--crop-width",
+        "40",
+        "-o",
+        geo.to_str().unwrap(),
+        "--overlay",
+        png.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let said = text(&o.stdout);
+    let crops: usize = said
+        .split(" crops of 80 m x 40 m")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no crop count in {said}"));
+    // A 180 m highway in 80 m crops overlapping by 40 m (half the length at most).
+    assert!(crops >= 3, "{said}");
+    let fc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&geo).unwrap()).unwrap();
+    assert_eq!(fc["type"], "FeatureCollection");
+    for k in 0..crops {
+        assert!(
+            dir.path().join(format!("along_{k:02}.png")).exists(),
+            "overlay {k}"
+        );
+    }
+    // A trajectory that never moves, and one that is no CSV of numbers.
+    let still = dir.path().join("still.csv");
+    std::fs::write(
+        &still,
+        "t,x,y,z,qw,qx,qy,qz\n0,1,1,0,1,0,0,0\n1,1,1,0,1,0,0,0\n",
+    )
+    .unwrap();
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(
+        &bad,
+        "t,x,y,z,qw,qx,qy,qz\n0,1,1,0,1,0,0,0\n1,x,1,0,1,0,0,0\n",
+    )
+    .unwrap();
+    let never = dir.path().join("never.geojson");
+    for (t, needle) in [(&still, "moves less than"), (&bad, "line 3")] {
+        let o = dagmap(&[
+            "map",
+            "--model",
+            model.to_str().unwrap(),
+            laz.to_str().unwrap(),
+            "--along",
+            t.to_str().unwrap(),
+            "-o",
+            never.to_str().unwrap(),
+        ]);
+        assert!(!o.status.success());
+        let e = text(&o.stderr);
+        assert!(e.contains(needle), "expected {needle:?} in {e}");
+        assert!(!never.exists());
+    }
+}
+
 /// Real data: an Argoverse 2 log mapped with the bundled model, in a crop along the vehicle's
 /// heading, scored against the log's own map (skipped without ../shared/data).
 #[test]

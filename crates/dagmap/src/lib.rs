@@ -17,6 +17,7 @@
 //! - `dagmap eval`, `dagmap ablation`: the paper's Tables 1 and 2 ([`eval`], [`ablation`]).
 
 pub mod ablation;
+pub mod along;
 pub mod demo;
 pub mod eval;
 pub mod map;

@@ -59,6 +59,19 @@ pub struct Args {
     /// Metres per pixel when rasterizing a point cloud (then averaged to the model's resolution).
     #[arg(long, default_value_t = dagmap_geom::DEFAULT_METRES_PER_PIXEL)]
     pub res: f64,
+    /// For a LAS/LAZ cloud in a world frame: the drive's trajectory (CSV `t,x,y,z,qw,qx,qy,qz`
+    /// in the cloud's frame, as `dagmap rasterize --trajectory` reads). The cloud is cut into
+    /// the paper's crops along it (`--crop-length` by `--crop-width`, oriented along the drive
+    /// as in training), each mapped, and the pieces joined into one graph. Without it a cloud is
+    /// rasterized north-up as one image.
+    #[arg(long)]
+    pub along: Option<PathBuf>,
+    /// With `--along`: crop length along the drive, metres (the paper's 400).
+    #[arg(long, default_value_t = 400.0)]
+    pub crop_length: f64,
+    /// With `--along`: crop width across the drive, metres (the paper's at most 60).
+    #[arg(long, default_value_t = 60.0)]
+    pub crop_width: f64,
 }
 
 /// A loaded model.
@@ -327,7 +340,13 @@ pub fn run(args: &Args) -> Result<()> {
         cfg.recovery = false;
     }
     if args.input.is_dir() {
+        if args.along.is_some() {
+            bail!("--along applies to LAS/LAZ clouds; an Argoverse 2 log carries its own poses");
+        }
         return run_av2(args, &model, &cfg, &dev);
+    }
+    if let Some(traj) = &args.along {
+        return crate::along::run(args, traj, &model, &cfg, &dev);
     }
     let is_png = args
         .input
@@ -362,7 +381,7 @@ pub fn run(args: &Args) -> Result<()> {
 
 /// The outputs every input kind shares: GeoJSON, Lanelet2, the scores against `--gt` (read by
 /// `read_gt`) and the overlay.
-fn write_outputs(
+pub(crate) fn write_outputs(
     args: &Args,
     img: &Raster<u8>,
     out: &MapOutput,
@@ -460,7 +479,7 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<
 }
 
 /// Print the counts and the time per stage.
-fn report_times(input: &Path, out: &MapOutput) {
+pub(crate) fn report_times(input: &Path, out: &MapOutput) {
     let t = out.times;
     println!(
         "{}: {} boundaries, {} forks, {} merges in {:.2} s (features {:.2} s, initial vertices {:.2} s, decoding {:.2} s, recovery {:.2} s)",
