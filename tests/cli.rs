@@ -1208,6 +1208,41 @@ fn ablation_and_dt_baseline_models_train_and_evaluate() {
     let e: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(e["reports"].as_array().unwrap().len(), 5);
+    // Cross-validation: a second model scored as split 1 (every crop here: `--part all`).
+    let o = dagmap(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--cv",
+        no_s.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--part",
+        "all",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let md = text(&o.stdout);
+    assert!(
+        md.contains("Means over 2 splits") && md.contains("split 1: "),
+        "{md}"
+    );
+    let o = dagmap(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--cv",
+        no_s.to_str().unwrap(),
+        "--split",
+        "1",
+        "--data",
+        data.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("--cv scores"),
+        "{}",
+        text(&o.stderr)
+    );
     // A DT network cannot map; a DAGMapper model is no DT network.
     let crop = data.join("crops/area0000_0.png");
     let never = dir.path().join("never.geojson");

@@ -217,6 +217,87 @@ impl Report {
     }
 }
 
+impl Report {
+    /// The mean over test sets, as the paper reports its three cross-validation splits:
+    /// precision, recall and F1 at each threshold are the means of the sets' values (`None`
+    /// where no set has one); topology and event counts are summed and their rates recomputed;
+    /// lengths and images are summed. `None` for no reports or reports with other thresholds.
+    pub fn mean_over_sets(reports: &[Report]) -> Option<Report> {
+        let first = reports.first()?;
+        if reports.iter().any(|r| {
+            r.thresholds.len() != first.thresholds.len()
+                || r.thresholds
+                    .iter()
+                    .zip(&first.thresholds)
+                    .any(|(a, b)| a.threshold_px != b.threshold_px)
+        }) {
+            return None;
+        }
+        let mean = |vals: Vec<Option<f64>>| -> Option<f64> {
+            let some: Vec<f64> = vals.into_iter().flatten().collect();
+            (!some.is_empty()).then(|| some.iter().sum::<f64>() / some.len() as f64)
+        };
+        let thresholds = first
+            .thresholds
+            .iter()
+            .enumerate()
+            .map(|(k, t)| ThresholdScores {
+                rates: Rates {
+                    precision: mean(
+                        reports
+                            .iter()
+                            .map(|r| r.thresholds[k].rates.precision)
+                            .collect(),
+                    ),
+                    recall: mean(
+                        reports
+                            .iter()
+                            .map(|r| r.thresholds[k].rates.recall)
+                            .collect(),
+                    ),
+                    f1: mean(reports.iter().map(|r| r.thresholds[k].rates.f1).collect()),
+                },
+                ..*t
+            })
+            .collect();
+        let ratio = |a: usize, b: usize| (b > 0).then(|| a as f64 / b as f64);
+        let (gt, correct, unassigned) = reports.iter().fold((0, 0, 0), |(g, c, u), r| {
+            (
+                g + r.topology.gt_boundaries,
+                c + r.topology.correct,
+                u + r.topology.pred_unassigned,
+            )
+        });
+        let events = |pick: fn(&Report) -> &EventScores| {
+            let (p, g, m) = reports.iter().map(pick).fold((0, 0, 0), |(p, g, m), e| {
+                (p + e.predicted, g + e.ground_truth, m + e.matched)
+            });
+            EventScores {
+                predicted: p,
+                ground_truth: g,
+                matched: m,
+                rates: Rates::new(ratio(m, p), ratio(m, g)),
+            }
+        };
+        Some(Report {
+            images: reports.iter().map(|r| r.images).sum(),
+            metres_per_pixel: first.metres_per_pixel,
+            aggregation: format!("mean of {} test sets", reports.len()),
+            pred_length_m: reports.iter().map(|r| r.pred_length_m).sum(),
+            gt_length_m: reports.iter().map(|r| r.gt_length_m).sum(),
+            thresholds,
+            topology: TopologyScores {
+                gt_boundaries: gt,
+                correct,
+                share_correct: ratio(correct, gt),
+                pred_unassigned: unassigned,
+            },
+            forks: events(|r| &r.forks),
+            merges: events(|r| &r.merges),
+        })
+    }
+}
+
 /// The paper's Table 1 layout: one row per method, precision, recall and F1 (in percent) at each
 /// threshold, the header giving pixels and centimetres. Rows must share thresholds.
 pub fn table1_markdown(rows: &[(&str, &Report)]) -> String {

@@ -140,6 +140,37 @@ fn pooled_and_per_image_averages_differ() {
     assert_eq!(ev.report().images, 2);
 }
 
+/// The mean over cross-validation test sets: rates are the sets' means, topology counts sums.
+#[test]
+fn the_mean_over_test_sets_averages_rates_and_sums_counts() {
+    let long = line(&[(0.0, 0.0), (100.0, 0.0)]);
+    let set = |pred: &[Polyline], gt: &[Polyline]| {
+        let mut ev = Evaluator::new(MetricsConfig::default()).expect("config");
+        ev.add(&graph(pred), &graph(gt)).expect("image");
+        ev.report()
+    };
+    // Set 1 perfect; set 2 predicts the line 1 m off (every threshold misses) and one more.
+    let a = set(std::slice::from_ref(&long), std::slice::from_ref(&long));
+    let b = set(
+        &[shifted(&long, Vector2::new(0.0, 1.0))],
+        &[long.clone(), shifted(&long, Vector2::new(0.0, 20.0))],
+    );
+    let m = Report::mean_over_sets(&[a.clone(), b.clone()]).expect("same thresholds");
+    for k in 0..m.thresholds.len() {
+        let want =
+            (a.thresholds[k].rates.f1.expect("f1") + b.thresholds[k].rates.f1.expect("f1")) / 2.0;
+        assert!((m.thresholds[k].rates.f1.expect("f1") - want).abs() < 1e-12);
+    }
+    assert!((m.at(2.0).expect("2 px").precision.expect("p") - 0.5).abs() < 1e-9);
+    assert_eq!(
+        m.topology.gt_boundaries,
+        a.topology.gt_boundaries + b.topology.gt_boundaries
+    );
+    assert_eq!(m.topology.correct, a.topology.correct + b.topology.correct);
+    assert_eq!(m.images, 2);
+    assert!(Report::mean_over_sets(&[]).is_none());
+}
+
 #[test]
 fn fork_and_merge_events_are_matched_within_the_radius() {
     let main = line(&[(0.0, 0.0), (200.0, 0.0)]);

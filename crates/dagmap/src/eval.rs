@@ -2,7 +2,7 @@
 //! ours, the ablation without recovery, the DT baseline and the HRAN-like baseline, scored
 //! with the same metrics on the same crops; a Markdown section for docs/results.md.
 
-use crate::map::{Model, downsample, load_dt_model, load_model, write_overlay};
+use crate::map::{DtModel, Model, downsample, load_dt_model, load_model, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Point2, Raster, heading_of, write_atomically};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
@@ -48,6 +48,11 @@ pub struct Args {
     /// Inference settings as JSON (`MapConfig`).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Cross-validation as the paper: models trained on splits 1, 2, ... (`--model` is split
+    /// 0's). Each model is scored on its own split's `--part`, and the tables give the mean over
+    /// the splits (rates averaged, topology and event counts summed).
+    #[arg(long, num_args = 1..)]
+    pub cv: Vec<PathBuf>,
     /// A separately trained DT-baseline model (`configs/dt-baseline.toml`, the paper's DT
     /// baseline at full resolution): adds its row to the tables.
     #[arg(long)]
@@ -200,18 +205,108 @@ pub fn read_crop(data: &Path, c: &ManifestCrop) -> Result<(Raster<u8>, LaneGraph
 /// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
 pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let dev = Device::Cpu;
-    let model = load_model(&args.model, &dev)?;
+    if !args.cv.is_empty() && (args.split != 0 || args.dt_model.is_some()) {
+        bail!(
+            "--cv scores --model on split 0 and the --cv models on splits 1, 2, ...: drop --split and --dt-model"
+        );
+    }
     let dt_model = match &args.dt_model {
         Some(p) => Some(load_dt_model(p, &dev)?),
         None => None,
     };
+    let manifest = Manifest::read(&args.data)?;
+    let base = crate::map::read_map_config(args.config.as_deref())?;
+    if let Some(dir) = &args.overlays {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let models: Vec<(usize, &PathBuf)> = std::iter::once((args.split, &args.model))
+        .chain(args.cv.iter().enumerate().map(|(i, m)| (i + 1, m)))
+        .collect();
+    let mut per_split: Vec<Vec<(String, Report)>> = Vec::new();
+    let (mut crops_total, mut secs_total) = (0usize, 0.0);
+    for (split, path) in &models {
+        let model = load_model(path, &dev)?;
+        let crops = select_crops(&manifest, &args.data, *split, &args.part, args.limit)?;
+        let (reports, secs) = score_crops(args, &model, dt_model.as_ref(), &crops, &base, &dev)?;
+        crops_total += crops.len();
+        secs_total += secs * crops.len() as f64;
+        per_split.push(reports);
+    }
+    let secs = secs_total / crops_total as f64;
+    let reports: Vec<(String, Report)> = if per_split.len() == 1 {
+        per_split[0].clone()
+    } else {
+        (0..per_split[0].len())
+            .map(|k| {
+                let sets: Vec<Report> = per_split.iter().map(|r| r[k].1.clone()).collect();
+                let mean = Report::mean_over_sets(&sets).context("splits with other thresholds")?;
+                Ok((per_split[0][k].0.clone(), mean))
+            })
+            .collect::<Result<_>>()?
+    };
+    let mut md = section_markdown(args, &reports, crops_total, secs);
+    if per_split.len() > 1 {
+        md.push_str(&format!(
+            "\nMeans over {} splits; F1 at 2 / 3 px per split:\n\n",
+            per_split.len()
+        ));
+        for (k, (m, _)) in reports.iter().enumerate() {
+            let f = |r: &Report, px: f64| {
+                r.at(px)
+                    .and_then(|t| t.f1)
+                    .map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v))
+            };
+            let cells: Vec<String> = per_split
+                .iter()
+                .enumerate()
+                .map(|(s, r)| format!("split {s}: {} / {}", f(&r[k].1, 2.0), f(&r[k].1, 3.0)))
+                .collect();
+            md.push_str(&format!("- {m}: {}\n", cells.join("; ")));
+        }
+    }
+    println!("{md}");
+    if let Some(path) = &args.json {
+        let out = Output {
+            model: models
+                .iter()
+                .map(|(_, m)| m.display().to_string())
+                .collect::<Vec<_>>()
+                .join(" "),
+            data: args.data.display().to_string(),
+            split: args.split,
+            part: args.part.clone(),
+            crops: crops_total,
+            reports: reports.clone(),
+            seconds_per_crop: secs,
+        };
+        let json = serde_json::to_vec_pretty(&out)?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        write_atomically(path, |w| std::io::Write::write_all(w, &json))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = &args.results {
+        replace_section(path, &args.section, &md)?;
+        println!("wrote section {:?} of {}", args.section, path.display());
+    }
+    Ok(reports)
+}
+
+/// Score `model` (and `dt_model`'s row) on `crops`; the reports in table order and the seconds
+/// per crop. Writes the per-crop overlays and predictions `args` asks for.
+fn score_crops(
+    args: &Args,
+    model: &Model,
+    dt_model: Option<&DtModel>,
+    crops: &[&ManifestCrop],
+    base: &MapConfig,
+    dev: &Device,
+) -> Result<(Vec<(String, Report)>, f64)> {
     let mut methods: Vec<&str> = METHODS.to_vec();
     if dt_model.is_some() {
         methods.push(DT_NET);
     }
-    let manifest = Manifest::read(&args.data)?;
-    let crops = select_crops(&manifest, &args.data, args.split, &args.part, args.limit)?;
-    let base = crate::map::read_map_config(args.config.as_deref())?;
     let metrics = MetricsConfig {
         metres_per_pixel: crops[0].grid.metres_per_pixel,
         ..MetricsConfig::default()
@@ -220,9 +315,6 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         .iter()
         .map(|_| Evaluator::new(metrics.clone()))
         .collect::<std::result::Result<_, _>>()?;
-    if let Some(dir) = &args.overlays {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     let bar = indicatif::ProgressBar::new(crops.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -231,13 +323,13 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let t0 = std::time::Instant::now();
-    for c in &crops {
+    for c in crops {
         bar.set_message(c.id.clone());
         let (img, gt) = read_crop(&args.data, c)?;
-        let mut preds = predict_all(&model, &img, &gt, &base, &dev)?;
-        if let Some(m) = &dt_model {
+        let mut preds = predict_all(model, &img, &gt, base, dev)?;
+        if let Some(m) = dt_model {
             let (grid, pixels) = downsample(&img, m.config.train.metres_per_pixel);
-            let dt = m.net.dt_on_grid(&pixels, &grid, &dev)?;
+            let dt = m.net.dt_on_grid(&pixels, &grid, dev)?;
             preds.push(dt_baseline(&dt, base.dt_threshold, base.min_path_px, 1.0)?);
         }
         for (ev, p) in evs.iter_mut().zip(&preds) {
@@ -262,35 +354,12 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64() / crops.len() as f64;
-    let reports: Vec<(String, Report)> = methods
+    let reports = methods
         .iter()
         .zip(&evs)
         .map(|(m, e)| (m.to_string(), e.report()))
         .collect();
-    let md = section_markdown(args, &reports, crops.len(), secs);
-    println!("{md}");
-    if let Some(path) = &args.json {
-        let out = Output {
-            model: args.model.display().to_string(),
-            data: args.data.display().to_string(),
-            split: args.split,
-            part: args.part.clone(),
-            crops: crops.len(),
-            reports: reports.clone(),
-            seconds_per_crop: secs,
-        };
-        let json = serde_json::to_vec_pretty(&out)?;
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        write_atomically(path, |w| std::io::Write::write_all(w, &json))
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    if let Some(path) = &args.results {
-        replace_section(path, &args.section, &md)?;
-        println!("wrote section {:?} of {}", args.section, path.display());
-    }
-    Ok(reports)
+    Ok((reports, secs))
 }
 
 /// The four methods' predictions on one crop that share the model's forward pass, in
@@ -343,7 +412,12 @@ fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, sec
         match &args.dt_model {
             Some(m) => format!(" --dt-model {}", m.display()),
             None => String::new(),
-        },
+        } + &args
+            .cv
+            .iter()
+            .enumerate()
+            .map(|(i, m)| format!("{}{}", if i == 0 { " --cv " } else { " " }, m.display()))
+            .collect::<String>(),
         reports.len()
     );
     md.push_str(&table1_markdown(&rows));
