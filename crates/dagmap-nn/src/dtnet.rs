@@ -88,18 +88,7 @@ impl DtNet {
         grid: &BevGrid,
         dev: &Device,
     ) -> crate::Result<Raster<f32>> {
-        if pixels.len() != grid.num_cells() {
-            return Err(crate::NnError::Config {
-                field: "image",
-                reason: format!(
-                    "{} pixels for a {} x {} grid",
-                    pixels.len(),
-                    grid.width,
-                    grid.height
-                ),
-            });
-        }
-        let image = crate::train::image_tensor(pixels, grid.width, grid.height, dev)?;
+        let image = crate::train::grid_image_tensor(pixels, grid, dev)?;
         let d = self.forward(&image)?; // [1, 1, H', W']
         let d = d
             .narrow(2, 0, grid.height)?

@@ -5,7 +5,7 @@
 //! (threshold, binarize, skeletonize), from the same DT.
 
 use crate::model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden};
-use crate::train::image_tensor;
+use crate::train::grid_image_tensor;
 use crate::{NnError, Result};
 use candle_core::{D, Device, Tensor};
 use dagmap_geom::{
@@ -331,18 +331,7 @@ pub fn image_features(
     grid: &BevGrid,
     dev: &Device,
 ) -> Result<(Features, Raster<f32>)> {
-    if pixels.len() != grid.num_cells() {
-        return Err(NnError::Config {
-            field: "image",
-            reason: format!(
-                "{} pixels for a {} x {} grid",
-                pixels.len(),
-                grid.width,
-                grid.height
-            ),
-        });
-    }
-    let image = image_tensor(pixels, grid.width, grid.height, dev)?;
+    let image = grid_image_tensor(pixels, grid, dev)?;
     let feats = net.features(&image)?;
     let dt = dt_on_input_grid(&feats, grid)?;
     Ok((feats, dt))

@@ -299,6 +299,26 @@ pub fn roi_cell(
     Some(row as usize * cols + col as usize)
 }
 
+/// [`image_tensor`] for `pixels` on `grid`, refusing a pixel count that is not the grid's.
+pub(crate) fn grid_image_tensor(
+    pixels: &[f32],
+    grid: &BevGrid,
+    dev: &candle_core::Device,
+) -> crate::Result<Tensor> {
+    if pixels.len() != grid.num_cells() {
+        return Err(crate::NnError::Config {
+            field: "image",
+            reason: format!(
+                "{} pixels for a {} x {} grid",
+                pixels.len(),
+                grid.width,
+                grid.height
+            ),
+        });
+    }
+    Ok(image_tensor(pixels, grid.width, grid.height, dev)?)
+}
+
 /// Pad an image `[H, W]` (row-major, values in 0..1) with zeros to multiples of 32 and make the
 /// input tensor `[1, 1, H', W']`.
 pub fn image_tensor(

@@ -4,7 +4,7 @@
 //! switched at inference, so every model gives two rows, without and with recovery. Scored with
 //! `dagmap eval`'s metrics on the same crops.
 
-use crate::eval::{read_crop, replace_section, select_crops, topology_markdown};
+use crate::eval::{CropSet, read_crop, replace_section, select_crops, topology_markdown};
 use crate::map::{Model, downsample, load_model};
 use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
@@ -21,18 +21,9 @@ pub struct Args {
     /// The models (checkpoint directories), one row pair each, in table order.
     #[arg(long, required = true, num_args = 1..)]
     pub models: Vec<PathBuf>,
-    /// A dataset written by `dagmap synth`.
-    #[arg(long)]
-    pub data: PathBuf,
-    /// Which of the dataset's cross-validation splits.
-    #[arg(long, default_value_t = 0)]
-    pub split: usize,
-    /// `test`, `val`, `train` or `all` (see `dagmap eval`).
-    #[arg(long, default_value = "test")]
-    pub part: String,
-    /// At most this many crops (0: all).
-    #[arg(long, default_value_t = 0)]
-    pub limit: usize,
+    /// The crops to score.
+    #[command(flatten)]
+    pub set: CropSet,
     /// Inference settings as JSON (`MapConfig`); recovery is switched per row.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -67,8 +58,14 @@ pub struct Row {
 /// Score every model without and with recovery; rows in the order of `args.models`.
 pub fn run(args: &Args) -> Result<Vec<Row>> {
     let dev = Device::Cpu;
-    let manifest = Manifest::read(&args.data)?;
-    let crops = select_crops(&manifest, &args.data, args.split, &args.part, args.limit)?;
+    let manifest = Manifest::read(&args.set.data)?;
+    let crops = select_crops(
+        &manifest,
+        &args.set.data,
+        args.set.split,
+        &args.set.part,
+        args.set.limit,
+    )?;
     let base = crate::map::read_map_config(args.config.as_deref())?;
     let metrics = MetricsConfig {
         metres_per_pixel: crops[0].grid.metres_per_pixel,
@@ -92,7 +89,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
         ];
         for c in &crops {
             bar.set_message(format!("{} {}", model.path.display(), c.id));
-            let (img, gt) = read_crop(&args.data, c)?;
+            let (img, gt) = read_crop(&args.set.data, c)?;
             let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
             let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
             for (ev, recovery) in evs.iter_mut().zip([false, true]) {
@@ -142,11 +139,11 @@ fn markdown(args: &Args, rows: &[Row], crops: usize) -> String {
     let mut md = format!(
         "Command: `dagmap ablation --models {} --data {} --split {} --part {}{}` ({crops} crops; synthetic data)\n\n",
         models.join(" "),
-        args.data.display(),
-        args.split,
-        args.part,
-        if args.limit > 0 {
-            format!(" --limit {}", args.limit)
+        args.set.data.display(),
+        args.set.split,
+        args.set.part,
+        if args.set.limit > 0 {
+            format!(" --limit {}", args.set.limit)
         } else {
             String::new()
         }

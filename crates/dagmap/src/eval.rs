@@ -19,19 +19,9 @@ pub struct Args {
     /// The model (a checkpoint directory).
     #[arg(long)]
     pub model: PathBuf,
-    /// A dataset written by `dagmap synth`.
-    #[arg(long)]
-    pub data: PathBuf,
-    /// Which of the dataset's cross-validation splits.
-    #[arg(long, default_value_t = 0)]
-    pub split: usize,
-    /// Which part of the split: `test`, `val`, `train`, or `all` (every crop, for a dataset
-    /// the model never saw, such as worlds built from real maps).
-    #[arg(long, default_value = "test")]
-    pub part: String,
-    /// At most this many crops (0: all).
-    #[arg(long, default_value_t = 0)]
-    pub limit: usize,
+    /// The crops to score.
+    #[command(flatten)]
+    pub set: CropSet,
     /// Write every report as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -63,6 +53,24 @@ pub struct Args {
     /// metres).
     #[arg(long)]
     pub predictions: Option<PathBuf>,
+}
+
+/// Which crops of a synthetic dataset to score (`dagmap eval`, `dagmap ablation`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct CropSet {
+    /// A dataset written by `dagmap synth`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Which of the dataset's cross-validation splits.
+    #[arg(long, default_value_t = 0)]
+    pub split: usize,
+    /// Which part of the split: `test`, `val`, `train`, or `all` (every crop, for a dataset
+    /// the model never saw, such as worlds built from real maps).
+    #[arg(long, default_value = "test")]
+    pub part: String,
+    /// At most this many crops (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub limit: usize,
 }
 
 /// The methods compared, in table order (then [`DT_NET`] with `--dt-model`).
@@ -205,7 +213,7 @@ pub fn read_crop(data: &Path, c: &ManifestCrop) -> Result<(Raster<u8>, LaneGraph
 /// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
 pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let dev = Device::Cpu;
-    if !args.cv.is_empty() && (args.split != 0 || args.dt_model.is_some()) {
+    if !args.cv.is_empty() && (args.set.split != 0 || args.dt_model.is_some()) {
         bail!(
             "--cv scores --model on split 0 and the --cv models on splits 1, 2, ...: drop --split and --dt-model"
         );
@@ -214,19 +222,25 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         Some(p) => Some(load_dt_model(p, &dev)?),
         None => None,
     };
-    let manifest = Manifest::read(&args.data)?;
+    let manifest = Manifest::read(&args.set.data)?;
     let base = crate::map::read_map_config(args.config.as_deref())?;
     if let Some(dir) = &args.overlays {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let models: Vec<(usize, &PathBuf)> = std::iter::once((args.split, &args.model))
+    let models: Vec<(usize, &PathBuf)> = std::iter::once((args.set.split, &args.model))
         .chain(args.cv.iter().enumerate().map(|(i, m)| (i + 1, m)))
         .collect();
     let mut per_split: Vec<Vec<(String, Report)>> = Vec::new();
     let (mut crops_total, mut secs_total) = (0usize, 0.0);
     for (split, path) in &models {
         let model = load_model(path, &dev)?;
-        let crops = select_crops(&manifest, &args.data, *split, &args.part, args.limit)?;
+        let crops = select_crops(
+            &manifest,
+            &args.set.data,
+            *split,
+            &args.set.part,
+            args.set.limit,
+        )?;
         let (reports, secs) = score_crops(args, &model, dt_model.as_ref(), &crops, &base, &dev)?;
         crops_total += crops.len();
         secs_total += secs * crops.len() as f64;
@@ -272,9 +286,9 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
                 .map(|(_, m)| m.display().to_string())
                 .collect::<Vec<_>>()
                 .join(" "),
-            data: args.data.display().to_string(),
-            split: args.split,
-            part: args.part.clone(),
+            data: args.set.data.display().to_string(),
+            split: args.set.split,
+            part: args.set.part.clone(),
             crops: crops_total,
             reports: reports.clone(),
             seconds_per_crop: secs,
@@ -325,7 +339,7 @@ fn score_crops(
     let t0 = std::time::Instant::now();
     for c in crops {
         bar.set_message(c.id.clone());
-        let (img, gt) = read_crop(&args.data, c)?;
+        let (img, gt) = read_crop(&args.set.data, c)?;
         let mut preds = predict_all(model, &img, &gt, base, dev)?;
         if let Some(m) = dt_model {
             let (grid, pixels) = downsample(&img, m.config.train.metres_per_pixel);
@@ -401,11 +415,11 @@ fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, sec
     let mut md = format!(
         "Command: `dagmap eval --model {} --data {} --split {} --part {}{}{}` ({crops} crops, {secs:.1} s per crop for all {} methods on this machine; synthetic data)\n\n",
         args.model.display(),
-        args.data.display(),
-        args.split,
-        args.part,
-        if args.limit > 0 {
-            format!(" --limit {}", args.limit)
+        args.set.data.display(),
+        args.set.split,
+        args.set.part,
+        if args.set.limit > 0 {
+            format!(" --limit {}", args.set.limit)
         } else {
             String::new()
         },
