@@ -1243,6 +1243,46 @@ fn ablation_and_dt_baseline_models_train_and_evaluate() {
         "{}",
         text(&o.stderr)
     );
+    // With --cv, one DT network per split: its row is averaged too; a missing one is refused.
+    let o = dagmap(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--cv",
+        no_s.to_str().unwrap(),
+        "--dt-model",
+        dtnet.to_str().unwrap(),
+        dtnet.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--part",
+        "all",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("- DT baseline (separately trained, full resolution): split 0: "),
+        "{}",
+        text(&o.stdout)
+    );
+    let o = dagmap(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--cv",
+        no_s.to_str().unwrap(),
+        "--dt-model",
+        dtnet.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--part",
+        "all",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("one DT-baseline model per split"),
+        "{}",
+        text(&o.stderr)
+    );
     // A DT network cannot map; a DAGMapper model is no DT network.
     let crop = data.join("crops/area0000_0.png");
     let never = dir.path().join("never.geojson");

@@ -44,9 +44,10 @@ pub struct Args {
     #[arg(long, num_args = 1..)]
     pub cv: Vec<PathBuf>,
     /// A separately trained DT-baseline model (`configs/dt-baseline.toml`, the paper's DT
-    /// baseline at full resolution): adds its row to the tables.
-    #[arg(long)]
-    pub dt_model: Option<PathBuf>,
+    /// baseline at full resolution): adds its row to the tables. With `--cv`, one per split, in
+    /// split order (`--model`'s split first).
+    #[arg(long, num_args = 1..)]
+    pub dt_model: Vec<PathBuf>,
     /// Write every crop's evaluated ground truth and the four predictions as GeoJSON here
     /// (`<crop>_gt.geojson`, `<crop>_dt.geojson`, `<crop>_hran.geojson`, `<crop>_ours_no_r.geojson`,
     /// `<crop>_ours.geojson`, and `<crop>_dtnet.geojson` with `--dt-model`; world frame,
@@ -213,15 +214,23 @@ pub fn read_crop(data: &Path, c: &ManifestCrop) -> Result<(Raster<u8>, LaneGraph
 /// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
 pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let dev = Device::Cpu;
-    if !args.cv.is_empty() && (args.set.split != 0 || args.dt_model.is_some()) {
+    if !args.cv.is_empty() && args.set.split != 0 {
         bail!(
-            "--cv scores --model on split 0 and the --cv models on splits 1, 2, ...: drop --split and --dt-model"
+            "--cv scores --model on split 0 and the --cv models on splits 1, 2, ...: drop --split"
         );
     }
-    let dt_model = match &args.dt_model {
-        Some(p) => Some(load_dt_model(p, &dev)?),
-        None => None,
-    };
+    let splits = 1 + args.cv.len();
+    if !args.dt_model.is_empty() && args.dt_model.len() != splits {
+        bail!(
+            "{} --dt-model for {splits} split(s): give one DT-baseline model per split, in split order",
+            args.dt_model.len()
+        );
+    }
+    let dt_models: Vec<DtModel> = args
+        .dt_model
+        .iter()
+        .map(|p| load_dt_model(p, &dev))
+        .collect::<Result<_>>()?;
     let manifest = Manifest::read(&args.set.data)?;
     let base = crate::map::read_map_config(args.config.as_deref())?;
     if let Some(dir) = &args.overlays {
@@ -232,7 +241,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         .collect();
     let mut per_split: Vec<Vec<(String, Report)>> = Vec::new();
     let (mut crops_total, mut secs_total) = (0usize, 0.0);
-    for (split, path) in &models {
+    for (k, (split, path)) in models.iter().enumerate() {
         let model = load_model(path, &dev)?;
         let crops = select_crops(
             &manifest,
@@ -241,7 +250,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
             &args.set.part,
             args.set.limit,
         )?;
-        let (reports, secs) = score_crops(args, &model, dt_model.as_ref(), &crops, &base, &dev)?;
+        let (reports, secs) = score_crops(args, &model, dt_models.get(k), &crops, &base, &dev)?;
         crops_total += crops.len();
         secs_total += secs * crops.len() as f64;
         per_split.push(reports);
@@ -423,15 +432,21 @@ fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, sec
         } else {
             String::new()
         },
-        match &args.dt_model {
-            Some(m) => format!(" --dt-model {}", m.display()),
-            None => String::new(),
-        } + &args
-            .cv
+        args.dt_model
             .iter()
             .enumerate()
-            .map(|(i, m)| format!("{}{}", if i == 0 { " --cv " } else { " " }, m.display()))
-            .collect::<String>(),
+            .map(|(i, m)| format!(
+                "{}{}",
+                if i == 0 { " --dt-model " } else { " " },
+                m.display()
+            ))
+            .collect::<String>()
+            + &args
+                .cv
+                .iter()
+                .enumerate()
+                .map(|(i, m)| format!("{}{}", if i == 0 { " --cv " } else { " " }, m.display()))
+                .collect::<String>(),
         reports.len()
     );
     md.push_str(&table1_markdown(&rows));
