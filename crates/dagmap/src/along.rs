@@ -114,9 +114,6 @@ pub fn run(
     cfg: &MapConfig,
     dev: &Device,
 ) -> Result<()> {
-    if args.json.is_some() && args.gt.is_none() {
-        bail!("--json writes the scores against --gt: give --gt too");
-    }
     let traj = Trajectory::read_csv(traj_path)?;
     let paths = drive_paths(&traj, args.crop_width)?;
     // Every crop with its core: from the middle of its overlap with the previous crop of its
@@ -234,12 +231,12 @@ pub fn run(
     }
     bar.finish_and_clear();
     let graph = graph.stitched(&StitchConfig::default())?;
-    let origin = match args.origin.as_deref() {
-        Some([lat, lon]) => Some((*lat, *lon)),
-        Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
-        None => None,
-    };
-    write_graph(&graph, &args.output, args.lanelet2.as_deref(), origin)?;
+    write_graph(
+        &graph,
+        &args.output,
+        args.lanelet2.as_deref(),
+        crate::map::origin(args)?,
+    )?;
     println!(
         "wrote {}: {} boundaries, {} forks, {} merges over the drive",
         args.output.display(),

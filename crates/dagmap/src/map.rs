@@ -100,14 +100,34 @@ pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
             dir.display()
         );
     }
-    let vars = VarMap::new();
-    let net = dagmapper(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
-    load_checkpoint(dir, &vars, &config, None, dev)?;
+    let (net, vars) = build_and_load(dir, &config, dev, |c, vb| dagmapper(c, vb))?;
     Ok(Model {
         net,
         config,
         path: dir.to_path_buf(),
         _vars: vars,
+    })
+}
+
+/// Build a network for `config` with `build` and load the checkpoint `dir`'s weights into it.
+fn build_and_load<N>(
+    dir: &Path,
+    config: &Config,
+    dev: &Device,
+    build: impl FnOnce(&dagmap_nn::NetConfig, VarBuilder<'_>) -> dagmap_nn::candle_core::Result<N>,
+) -> Result<(N, VarMap)> {
+    let vars = VarMap::new();
+    let net = build(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
+    load_checkpoint(dir, &vars, config, None, dev)?;
+    Ok((net, vars))
+}
+
+/// `--origin` as (lat, lon).
+pub(crate) fn origin(args: &Args) -> Result<Option<(f64, f64)>> {
+    Ok(match args.origin.as_deref() {
+        Some([lat, lon]) => Some((*lat, *lon)),
+        Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
+        None => None,
     })
 }
 
@@ -135,9 +155,7 @@ pub fn load_dt_model(dir: &Path, dev: &Device) -> Result<DtModel> {
             config.net.kind
         );
     }
-    let vars = VarMap::new();
-    let net = dt_net(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
-    load_checkpoint(dir, &vars, &config, None, dev)?;
+    let (net, vars) = build_and_load(dir, &config, dev, |c, vb| dt_net(c, vb))?;
     Ok(DtModel {
         net,
         config,
@@ -339,6 +357,9 @@ pub fn run(args: &Args) -> Result<()> {
     if args.no_recovery {
         cfg.recovery = false;
     }
+    if args.json.is_some() && args.gt.is_none() {
+        bail!("--json writes the scores against --gt: give --gt too");
+    }
     if args.input.is_dir() {
         if args.along.is_some() {
             bail!("--along applies to LAS/LAZ clouds; an Argoverse 2 log carries its own poses");
@@ -352,9 +373,6 @@ pub fn run(args: &Args) -> Result<()> {
         .input
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("png"));
-    if args.json.is_some() && args.gt.is_none() {
-        bail!("--json writes the scores against --gt: give --gt too");
-    }
     let tmp;
     let png = if is_png {
         args.input.clone()
@@ -388,12 +406,12 @@ pub(crate) fn write_outputs(
     threshold: f32,
     read_gt: impl FnOnce(&Path) -> Result<LaneGraph>,
 ) -> Result<()> {
-    let origin = match args.origin.as_deref() {
-        Some([lat, lon]) => Some((*lat, *lon)),
-        Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
-        None => None,
-    };
-    write_graph(&out.graph, &args.output, args.lanelet2.as_deref(), origin)?;
+    write_graph(
+        &out.graph,
+        &args.output,
+        args.lanelet2.as_deref(),
+        origin(args)?,
+    )?;
     println!("wrote {}", args.output.display());
     let gt = match &args.gt {
         Some(p) => Some(read_gt(p)?),
