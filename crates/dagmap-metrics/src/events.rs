@@ -60,6 +60,75 @@ pub fn match_events(pred: &[Point2], gt: &[Point2], radius: f64) -> EventCounts 
     }
 }
 
+/// What a decoder's state predictions say about where the ground truth's events are: the mean
+/// probability its vertices give a Fork or Terminate state (`1 - confidence` at a Normal vertex,
+/// the confidence at a Fork or Terminate one; [`Vertex::confidence`](dagmap_graph::Vertex) is
+/// the chosen state's probability), near a ground-truth fork or merge and far from every one.
+/// A state header that has learned the paper's S (its "State Header") scores higher near.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StateSignal {
+    /// Sum of the event probability over the vertices near an event, and their number.
+    pub near_sum: f64,
+    /// See `near_sum`.
+    pub near_vertices: usize,
+    /// The same over the vertices far from every event.
+    pub far_sum: f64,
+    /// See `far_sum`.
+    pub far_vertices: usize,
+}
+
+impl StateSignal {
+    /// Within this distance (metres) of a ground-truth fork or merge a vertex is "near".
+    pub const NEAR_M: f64 = 10.0;
+    /// Beyond this distance (metres) from every one it is "far".
+    pub const FAR_M: f64 = 50.0;
+
+    /// Add one image: `pred`'s vertices against `gt`'s Fork and Terminate vertices.
+    pub fn add(&mut self, pred: &dagmap_graph::LaneGraph, gt: &dagmap_graph::LaneGraph) {
+        let events: Vec<Point2> = gt
+            .forks()
+            .chain(gt.merges())
+            .map(|v| gt.vertex(v).position)
+            .collect();
+        for v in 0..pred.num_vertices() {
+            let x = pred.vertex(v);
+            let p_event = match x.state {
+                dagmap_graph::VertexState::Normal => 1.0 - f64::from(x.confidence),
+                _ => f64::from(x.confidence),
+            };
+            let d = events
+                .iter()
+                .map(|e| (e - x.position).norm())
+                .fold(f64::INFINITY, f64::min);
+            if d <= Self::NEAR_M {
+                self.near_sum += p_event;
+                self.near_vertices += 1;
+            } else if d > Self::FAR_M {
+                self.far_sum += p_event;
+                self.far_vertices += 1;
+            }
+        }
+    }
+
+    /// Pool another set's sums.
+    pub fn merge(&mut self, o: &StateSignal) {
+        self.near_sum += o.near_sum;
+        self.near_vertices += o.near_vertices;
+        self.far_sum += o.far_sum;
+        self.far_vertices += o.far_vertices;
+    }
+
+    /// The mean event probability near an event, `None` without such vertices.
+    pub fn near_mean(&self) -> Option<f64> {
+        (self.near_vertices > 0).then(|| self.near_sum / self.near_vertices as f64)
+    }
+
+    /// The mean event probability far from every event, `None` without such vertices.
+    pub fn far_mean(&self) -> Option<f64> {
+        (self.far_vertices > 0).then(|| self.far_sum / self.far_vertices as f64)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

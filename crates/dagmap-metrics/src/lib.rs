@@ -25,7 +25,7 @@ mod report;
 mod score;
 
 pub use error::{MetricsError, Result};
-pub use events::{EventCounts, match_events};
+pub use events::{EventCounts, StateSignal, match_events};
 pub use report::{
     EventScores, Rates, Report, ThresholdScores, TopologyScores, scores_markdown, table1_markdown,
 };

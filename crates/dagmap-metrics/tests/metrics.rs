@@ -335,3 +335,72 @@ proptest! {
         }
     }
 }
+
+/// A decoded line along y = 0, a vertex every 2 m from x = 0 to 300, all Normal; vertices within
+/// `near` of x = 60 have confidence `conf_near`, the rest 0.97.
+fn decoded(near: f64, conf_near: f32) -> LaneGraph {
+    use dagmap_graph::{BoundaryMeta, GraphBuilder, Marking, Vertex, VertexState};
+    let mut b = GraphBuilder::new();
+    let k = b.add_boundary(BoundaryMeta {
+        id: BoundaryId(0),
+        marking: Marking::default(),
+        parent: None,
+        merges_into: None,
+    });
+    let mut prev = None;
+    for i in 0..=150 {
+        let x = 2.0 * f64::from(i);
+        let conf = if (x - 60.0).abs() <= near {
+            conf_near
+        } else {
+            0.97
+        };
+        let v = b.add_vertex(
+            Vertex {
+                confidence: conf,
+                ..Vertex::new(Point2::new(x, 0.0), 0.0, VertexState::Normal)
+            },
+            k,
+        );
+        if let Some(p) = prev {
+            b.add_edge(p, v);
+        }
+        prev = Some(v);
+    }
+    b.build().expect("decoded line")
+}
+
+#[test]
+fn state_signal_compares_event_probability_near_and_far_from_events() {
+    // Ground truth: the line with an exit forking off at x = 60 m.
+    let mut exit = LaneBoundary::new(1, line(&[(60.0, 0.0), (100.0, -1.6), (160.0, -10.0)]));
+    exit.parent = Some(BoundaryId(0));
+    let main = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
+    let gt = LaneGraph::from_boundaries(&[main, exit], &AttachOptions::default()).unwrap();
+    assert_eq!(gt.forks().count(), 1);
+    let mut s = StateSignal::default();
+    s.add(&decoded(4.0, 0.6), &gt);
+    // Vertices within 10 m of the fork: x = 50..70, 11 of them, 5 (x = 56..64) at p = 0.4.
+    assert_eq!(s.near_vertices, 11);
+    let near = s.near_mean().unwrap();
+    assert!(
+        (near - (5.0 * 0.4 + 6.0 * 0.03) / 11.0).abs() < 1e-6,
+        "{near}"
+    );
+    // Far: more than 50 m from x = 60 (x < 10 or x > 110).
+    assert_eq!(s.far_vertices, 5 + 95);
+    assert!((s.far_mean().unwrap() - 0.03).abs() < 1e-6);
+    // A state header with no signal scores the same near and far.
+    let mut flat = StateSignal::default();
+    flat.add(&decoded(4.0, 0.97), &gt);
+    assert!((flat.near_mean().unwrap() - flat.far_mean().unwrap()).abs() < 1e-6);
+    // No events in the ground truth: nothing is near.
+    let mut none = StateSignal::default();
+    none.add(
+        &decoded(4.0, 0.6),
+        &graph(&[line(&[(0.0, 0.0), (300.0, 0.0)])]),
+    );
+    assert_eq!((none.near_mean(), none.near_vertices), (None, 0));
+    s.merge(&flat);
+    assert_eq!(s.near_vertices, 22);
+}

@@ -6,7 +6,7 @@ use crate::map::{DtModel, Model, downsample, load_dt_model, load_model, write_ov
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Point2, Raster, heading_of, write_atomically};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
-use dagmap_metrics::{Evaluator, MetricsConfig, Report, table1_markdown};
+use dagmap_metrics::{Evaluator, MetricsConfig, Report, StateSignal, table1_markdown};
 use dagmap_nn::candle_core::Device;
 use dagmap_nn::{MapConfig, dt_baseline, image_features, map_features};
 use dagmap_synth::{Manifest, ManifestCrop};
@@ -241,6 +241,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         .collect();
     let mut per_split: Vec<Vec<(String, Report)>> = Vec::new();
     let (mut crops_total, mut secs_total) = (0usize, 0.0);
+    let mut signal = StateSignal::default();
     for (k, (split, path)) in models.iter().enumerate() {
         let model = load_model(path, &dev)?;
         let crops = select_crops(
@@ -250,7 +251,9 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
             &args.set.part,
             args.set.limit,
         )?;
-        let (reports, secs) = score_crops(args, &model, dt_models.get(k), &crops, &base, &dev)?;
+        let (reports, secs, sig) =
+            score_crops(args, &model, dt_models.get(k), &crops, &base, &dev)?;
+        signal.merge(&sig);
         crops_total += crops.len();
         secs_total += secs * crops.len() as f64;
         per_split.push(reports);
@@ -268,6 +271,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
             .collect::<Result<_>>()?
     };
     let mut md = section_markdown(args, &reports, crops_total, secs);
+    md.push_str(&state_signal_markdown(&signal));
     if per_split.len() > 1 {
         md.push_str(&format!(
             "\nMeans over {} splits; F1 at 2 / 3 px per split:\n\n",
@@ -316,8 +320,13 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     Ok(reports)
 }
 
-/// Score `model` (and `dt_model`'s row) on `crops`; the reports in table order and the seconds
-/// per crop. Writes the per-crop overlays and predictions `args` asks for.
+/// What [`score_crops`] returns: the reports in table order, the seconds per crop and the
+/// state signal of "Ours".
+type Scored = (Vec<(String, Report)>, f64, StateSignal);
+
+/// Score `model` (and `dt_model`'s row) on `crops`; the reports in table order, the seconds
+/// per crop and the state signal of "Ours". Writes the per-crop overlays and predictions
+/// `args` asks for.
 fn score_crops(
     args: &Args,
     model: &Model,
@@ -325,8 +334,9 @@ fn score_crops(
     crops: &[&ManifestCrop],
     base: &MapConfig,
     dev: &Device,
-) -> Result<(Vec<(String, Report)>, f64)> {
+) -> Result<Scored> {
     let mut methods: Vec<&str> = METHODS.to_vec();
+    let mut signal = StateSignal::default();
     if dt_model.is_some() {
         methods.push(DT_NET);
     }
@@ -358,6 +368,7 @@ fn score_crops(
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
         }
+        signal.add(&preds[3], &gt);
         if let Some(dir) = &args.predictions {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
             gt.write_geojson(&dir.join(format!("{}_gt.geojson", c.id)))?;
@@ -382,7 +393,23 @@ fn score_crops(
         .zip(&evs)
         .map(|(m, e)| (m.to_string(), e.report()))
         .collect();
-    Ok((reports, secs))
+    Ok((reports, secs, signal))
+}
+
+/// A line on what Ours' state header says about the ground truth's events ([`StateSignal`]).
+fn state_signal_markdown(s: &StateSignal) -> String {
+    let f = |m: Option<f64>| m.map_or("-".to_string(), |v| format!("{v:.3}"));
+    format!(
+        "\nState header (Ours): mean probability of Fork or Terminate at the decoded vertices \
+         within {} m of a ground-truth fork or merge {} ({} vertices), more than {} m from every \
+         one {} ({} vertices).\n",
+        StateSignal::NEAR_M,
+        f(s.near_mean()),
+        s.near_vertices,
+        StateSignal::FAR_M,
+        f(s.far_mean()),
+        s.far_vertices
+    )
 }
 
 /// The four methods' predictions on one crop that share the model's forward pass, in
