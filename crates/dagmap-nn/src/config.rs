@@ -154,6 +154,13 @@ pub struct TrainConfig {
     /// (0 trains with its four losses only): with Chamfer alone our CPU runs collapsed, every
     /// vertex bunching just ahead of its parent (docs/training.md).
     pub roi_weight: f64,
+    /// Share of training windows centred on a ground-truth fork or merge, whose rollouts start
+    /// with the boundaries carrying one (ours; 0 draws windows uniformly). A fork is one
+    /// vertex in a few hundred metres: a uniformly drawn 51 m window shows one to about a
+    /// quarter of the steps, one of its two rolled-out boundaries carries it in a few percent,
+    /// and the state header then learns Normal everywhere (docs/results.md). The paper trains
+    /// on whole crops, where every rollout passes its events.
+    pub event_share: f64,
     /// Training steps.
     pub steps: usize,
     /// Seconds between checkpoints.
@@ -177,6 +184,7 @@ impl Default for TrainConfig {
             weights: [1.0, 100.0, 10.0, 10.0],
             focal_gamma: 2.0,
             roi_weight: 1.0,
+            event_share: 0.0,
             steps: 2000,
             checkpoint_every_s: 120.0,
             seed: 0,

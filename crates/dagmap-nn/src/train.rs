@@ -109,6 +109,33 @@ fn targets(
     out
 }
 
+/// `boundaries` reordered for [`TrainConfig::event_share`]: those carrying a Fork target or
+/// a merge first, each group in turn from `first` on.
+fn events_first(
+    graph: &LaneGraph,
+    boundaries: Vec<LaneBoundary>,
+    step4: f64,
+    h4: usize,
+    w4: usize,
+    first: usize,
+) -> Vec<LaneBoundary> {
+    let carries = |b: &LaneBoundary| {
+        b.merges_into.is_some()
+            || targets(graph, b, step4, h4 as f64, w4 as f64)
+                .iter()
+                .any(|t| t.1 == VertexState::Fork)
+    };
+    let (mut ev, mut rest): (Vec<LaneBoundary>, Vec<LaneBoundary>) =
+        boundaries.into_iter().partition(carries);
+    for group in [&mut ev, &mut rest] {
+        if !group.is_empty() {
+            let k = first % group.len();
+            group.rotate_left(k);
+        }
+    }
+    ev.into_iter().chain(rest).collect()
+}
+
 /// One step: forward, losses, backward, AMSGrad update. `normal()` draws N(0, 1) (the caller
 /// owns the random stream, so runs are reproducible). Boundaries are taken in turn from
 /// `first_boundary` on.
@@ -131,13 +158,21 @@ pub fn train_step(
         dt: dt_loss.to_scalar::<f32>()? as f64,
         ..Losses::default()
     };
-    let boundaries: Vec<LaneBoundary> = sample
+    let mut boundaries: Vec<LaneBoundary> = sample
         .graph
         .to_boundaries()
         .into_iter()
         .filter(|b| b.polyline.length() > 3.0 * cfg.step_px)
         .collect();
     let step4 = cfg.step_px / FEATURE_STRIDE;
+    if cfg.event_share > 0.0 {
+        boundaries = events_first(&sample.graph, boundaries, step4, h4, w4, first_boundary);
+    }
+    let rotate = if cfg.event_share > 0.0 {
+        0
+    } else {
+        first_boundary
+    };
     let teacher4 = cfg.teacher_px / FEATURE_STRIDE;
     let (mut n_dir, mut n_cham) = (0usize, 0usize);
     let (mut focal_sum, mut focal_w): (Option<Tensor>, f64) = (None, 0.0);
@@ -146,7 +181,7 @@ pub fn train_step(
     let mut roi_sum: Option<Tensor> = None;
     let mut n_roi = 0usize;
     for k in 0..cfg.boundaries_per_step.min(boundaries.len()) {
-        let b = &boundaries[(first_boundary + k) % boundaries.len()];
+        let b = &boundaries[(rotate + k) % boundaries.len()];
         let tg = targets(&sample.graph, b, step4, h4 as f64, w4 as f64);
         if tg.len() < 3 {
             continue;
@@ -368,5 +403,42 @@ mod tests {
             let t = Point2::new(f64::from(gx[k]), f64::from(gy[k]));
             assert_eq!(roi_cell(p, theta, t, 12, 16), Some(k));
         }
+    }
+
+    #[test]
+    fn event_boundaries_are_rolled_out_first() {
+        use dagmap_graph::{AttachOptions, BoundaryId};
+        let line = |xy: &[(f64, f64)]| Polyline::from_xy(xy).unwrap();
+        // Input pixels: three parallel lines; an exit forks off the middle one (id 1) at
+        // x = 100 and an entry (id 4) merges into the lowest (id 2).
+        let mut bs: Vec<LaneBoundary> = (0..3)
+            .map(|i| {
+                let y = 40.0 + 40.0 * f64::from(i);
+                LaneBoundary::new(i, line(&[(0.0, y), (200.0, y), (400.0, y)]))
+            })
+            .collect();
+        let mut exit = LaneBoundary::new(3, line(&[(100.0, 80.0), (200.0, 90.0), (300.0, 110.0)]));
+        exit.parent = Some(BoundaryId(1));
+        let mut entry =
+            LaneBoundary::new(4, line(&[(200.0, 150.0), (300.0, 125.0), (390.0, 120.0)]));
+        entry.merges_into = Some(BoundaryId(2));
+        bs.extend([exit, entry]);
+        let graph = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).unwrap();
+        let all = graph.to_boundaries();
+        let ids = |first: usize| -> Vec<u32> {
+            events_first(&graph, all.clone(), 4.0, 50, 100, first)
+                .iter()
+                .map(|b| b.id.0)
+                .collect()
+        };
+        // The fork's parent (1) and the merging entry (4) lead, in turn; the rest follow.
+        let a = ids(0);
+        let b = ids(1);
+        assert_eq!(a.len(), all.len());
+        let mut lead = a[..2].to_vec();
+        lead.sort();
+        assert_eq!(lead, vec![1, 4], "{a:?}");
+        assert_ne!(a[0], b[0], "{a:?} / {b:?}");
+        assert!(a[2..].iter().all(|i| ![1, 4].contains(i)));
     }
 }

@@ -81,8 +81,29 @@ fn window(crops: &[Crop], cfg: &Config, step: usize, dev: &Device) -> Result<Sam
     let crop = &crops[(rng.next_u64() % crops.len() as u64) as usize];
     let [rows, cols] = cfg.train.window;
     let (w, h) = (cols.min(crop.grid.width), rows.min(crop.grid.height));
-    let c0 = (rng.f64() * (crop.grid.width - w) as f64) as usize;
-    let r0 = (rng.f64() * (crop.grid.height - h) as f64) as usize;
+    let mut c0 = (rng.f64() * (crop.grid.width - w) as f64) as usize;
+    let mut r0 = (rng.f64() * (crop.grid.height - h) as f64) as usize;
+    // With `event_share`, centre the window (within its middle half) on a random fork or merge
+    // of the crop, if it has one. No draw at all when it is 0, so older runs replay the same.
+    if cfg.train.event_share > 0.0 && rng.f64() < cfg.train.event_share {
+        let events: Vec<Point2> = crop
+            .world
+            .forks()
+            .chain(crop.world.merges())
+            .map(|v| crop.grid.pixel_from_world(crop.world.vertex(v).position))
+            .filter(|p| p.x >= 0.0 && p.y >= 0.0)
+            .filter(|p| p.x < crop.grid.width as f64 && p.y < crop.grid.height as f64)
+            .collect();
+        if !events.is_empty() {
+            let e = events[(rng.next_u64() % events.len() as u64) as usize];
+            let place = |at: f64, size: usize, total: usize, u: f64| {
+                let at_in_window = size as f64 * (0.25 + 0.5 * u);
+                (at - at_in_window).clamp(0.0, (total - size) as f64) as usize
+            };
+            c0 = place(e.x, w, crop.grid.width, rng.f64());
+            r0 = place(e.y, h, crop.grid.height, rng.f64());
+        }
+    }
     let mut px = Vec::with_capacity(w * h);
     for r in r0..r0 + h {
         px.extend_from_slice(&crop.pixels[r * crop.grid.width + c0..r * crop.grid.width + c0 + w]);
@@ -282,4 +303,50 @@ fn plot_losses(rows: &[String], path: &Path) -> Result<()> {
     }
     canvas.write_png(path)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dagmap_graph::{AttachOptions, BoundaryId, LaneBoundary};
+
+    #[test]
+    fn event_windows_hold_a_fork_in_their_middle_half() {
+        // A 400 m x 40 m crop at 10 cm/px (top-left corner at y = 40 m) with one exit forking
+        // at x = 330 m.
+        let grid = BevGrid::new(Point2::new(0.0, 40.0), 0.1, 4000, 400).unwrap();
+        let line = |xy: &[(f64, f64)]| Polyline::from_xy(xy).unwrap();
+        let main = LaneBoundary::new(0, line(&[(0.0, 20.0), (200.0, 20.0), (400.0, 20.0)]));
+        let mut exit = LaneBoundary::new(1, line(&[(330.0, 20.0), (360.0, 18.0), (399.0, 12.0)]));
+        exit.parent = Some(BoundaryId(0));
+        let world = LaneGraph::from_boundaries(&[main, exit], &AttachOptions::default()).unwrap();
+        let crops = vec![Crop {
+            grid,
+            pixels: vec![0.0; 4000 * 400],
+            world,
+        }];
+        let mut cfg = Config::default();
+        cfg.train.window = [256, 512];
+        cfg.train.event_share = 1.0;
+        for step in 0..20 {
+            let s = window(&crops, &cfg, step, &Device::Cpu).unwrap();
+            let forks: Vec<Point2> = s
+                .graph
+                .forks()
+                .map(|v| s.graph.vertex(v).position)
+                .collect();
+            assert_eq!(forks.len(), 1, "step {step}");
+            let f = forks[0];
+            assert!((128.0..=384.0).contains(&f.x), "step {step}: fork at {f:?}");
+        }
+        // Uniform windows mostly miss it.
+        cfg.train.event_share = 0.0;
+        let hits = (0..20)
+            .filter(|&step| {
+                let s = window(&crops, &cfg, step, &Device::Cpu).unwrap();
+                s.graph.forks().count() > 0
+            })
+            .count();
+        assert!(hits < 10, "{hits} of 20 uniform windows hold the fork");
+    }
 }
