@@ -46,12 +46,12 @@ EXID := "../shared/data/commonroad/exiD"
 EXID_MAPS := "--map " + EXID + "/DEU_AachenBrand-1.xml --map " + EXID + "/DEU_AachenLaurensberg-1.xml --map " + EXID + "/DEU_BergheimRoemer-1.xml --map " + EXID + "/DEU_CologneButzweiler-1.xml --map " + EXID + "/DEU_CologneFortiib-1.xml"
 
 # Evaluate a model like the paper (synthetic test split, unseen procedural areas, exiD worlds) into docs/results.md; datasets are made first if missing
-eval model="models/cpu-s0" dt="models/dt-baseline/s0" cv="models/cv/s1 models/cv/s2":
+eval model="models/cpu-s0" dt="models/dt-baseline/s0" cv="models/cv/s1 models/cv/s2" cvdt="models/dt-baseline/s1 models/dt-baseline/s2":
     test -f datasets/synth-s0/manifest.json || cargo run --release -- synth --out datasets/synth-s0 --areas 12 --seed 0 --passes 2
     test -f datasets/synth-s1/manifest.json || cargo run --release -- synth --out datasets/synth-s1 --areas 10 --seed 1 --passes 2
     test -f datasets/synth-exid/manifest.json || cargo run --release -- synth --out datasets/synth-exid --areas 0 --seed 3 --passes 2 {{ EXID_MAPS }}
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-s0 --split 0 --part test --results docs/results.md --section synth-s0-test --json runs/eval/synth-s0-test.json
-    cargo run --release -- eval --model {{model}} --cv {{cv}} --data datasets/synth-s0 --part test --results docs/results.md --section synth-s0-cv --json runs/eval/synth-s0-cv.json
+    cargo run --release -- eval --model {{model}} --cv {{cv}} --dt-model {{dt}} {{cvdt}} --data datasets/synth-s0 --part test --results docs/results.md --section synth-s0-cv --json runs/eval/synth-s0-cv.json
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-s1 --part all --results docs/results.md --section synth-s1-all --json runs/eval/synth-s1-all.json --overlays runs/eval/synth-s1
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid --part all --results docs/results.md --section exid --json runs/eval/exid.json --overlays runs/eval/exid
 
@@ -62,12 +62,12 @@ ablation models="models/cpu-s0 models/ablation/no-g-m models/ablation/no-m model
     cargo run --release -- ablation --models {{models}} --data datasets/synth-s0 --split 0 --part test --results docs/results.md --section ablation-s0-test --json runs/eval/ablation-s0-test.json
     cargo run --release -- ablation --models {{models}} --data datasets/synth-s1 --part all --results docs/results.md --section ablation-s1-all --json runs/eval/ablation-s1-all.json
 
-# Train the models behind the ablation, cross-validation and DT-baseline rows (six runs, one thread each, one after another; each 25-60 min on a free core)
+# Train the models behind the ablation, cross-validation and DT-baseline rows (eight runs, one thread each, one after another; each 25-60 min on a free core)
 train-all data="datasets/synth-s0":
     test -f {{data}}/manifest.json || cargo run --release -- synth --out {{data}} --areas 12 --seed 0 --passes 2
     for c in no-g-m no-m no-s; do RAYON_NUM_THREADS=1 cargo run --release -- train --config configs/ablation/$c.toml --data {{data}} --out runs/abl-$c; done
     for s in 1 2; do RAYON_NUM_THREADS=1 cargo run --release -- train --config configs/cpu.toml --data {{data}} --split $s --out runs/cv-s$s; done
-    RAYON_NUM_THREADS=1 cargo run --release -- train --config configs/dt-baseline.toml --data {{data}} --out runs/dt-s0
+    for s in 0 1 2; do RAYON_NUM_THREADS=1 cargo run --release -- train --config configs/dt-baseline.toml --data {{data}} --split $s --out runs/dt-s$s; done
 
 # Train the CPU configuration on a synthetic dataset (made first if missing): about an hour on 2 cores
 train data="datasets/synth-s0" out="runs/cpu":
