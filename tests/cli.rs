@@ -418,8 +418,41 @@ fn rasterize_a_laz_cloud_keeps_paint_and_drops_the_car() {
         "paint under the car: the lowest return wins"
     );
     assert_eq!(at(6.0, 2.0), 7, "asphalt");
+    // Intensities all within 0-255 (the scale the models were trained on) are kept as recorded,
+    // whatever `--percentile` says; `--rescale` scales them (here: the brightest lowest return,
+    // the paint's 120, to 255).
+    let img = dagmap::geom::Raster::<u8>::read_png(&png, side.grid).expect("8-bit png");
+    let p = side
+        .grid
+        .pixel_from_world(dagmap::geom::Point2::new(1002.0, 2004.0));
+    assert_eq!(
+        img[(p.x as usize, p.y as usize)],
+        120,
+        "paint kept as recorded"
+    );
+    assert_eq!(img.data().iter().copied().max(), Some(120));
+    assert!(
+        side.values
+            .as_deref()
+            .is_some_and(|v| v.contains("as recorded"))
+    );
+    let out = dagmap(&[
+        "rasterize",
+        laz.to_str().expect("utf-8"),
+        "-o",
+        png.to_str().expect("utf-8"),
+        "--percentile",
+        "100",
+        "--rescale",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
     let img = dagmap::geom::Raster::<u8>::read_png(&png, side.grid).expect("8-bit png");
     assert_eq!(img.data().iter().copied().max(), Some(255));
+    assert_eq!(
+        img[(p.x as usize, p.y as usize)],
+        255,
+        "paint scaled to 255"
+    );
 }
 
 #[test]

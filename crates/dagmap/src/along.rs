@@ -78,17 +78,6 @@ fn drive_paths(traj: &Trajectory, crop_width_m: f64) -> Result<Vec<Polyline>> {
     Ok(kept)
 }
 
-/// The 8-bit image of a crop: the intensity as it is when the cloud's intensities are on the
-/// 0-255 scale the model was trained on (Argoverse 2, our simulator), else scaled so the 99.5th
-/// percentile is 255 (16-bit LAS intensities), as `dagmap map` does for a whole cloud.
-fn to_u8(image: &dagmap_cloud::BevImage) -> Raster<u8> {
-    if image.intensity.data().iter().all(|&v| v <= 255) {
-        image.intensity.map(|&v| v as u8)
-    } else {
-        image.intensity_u8(99.5).0
-    }
-}
-
 /// Columns `[lo, hi)` of `grid` between the points of `path` at arc lengths `a` and `b`.
 fn core_columns(grid: &BevGrid, path: &Polyline, a: f64, b: f64) -> (usize, usize) {
     let col = |s: f64| {
@@ -208,7 +197,7 @@ pub fn run(
             let k = g * CROPS_PER_PASS + j;
             let core = crops[k].1;
             bar.set_message(format!("mapping crop {}", k + 1));
-            let img = to_u8(&r.finish()?);
+            let (img, _) = crate::rasterize::to_u8(&r.finish()?, 99.5, false);
             if img.data().iter().all(|&v| v == 0) {
                 tracing::warn!(crop = k, "no return in this crop: nothing mapped");
             } else {

@@ -2,10 +2,10 @@
 
 use anyhow::{Context, Result, bail};
 use dagmap_cloud::{
-    Av2Log, CloudError, GroundBand, GroundModel, LasSource, LowestReturnRaster, PointBatch,
-    RasterizeConfig, Trajectory,
+    Av2Log, BevImage, CloudError, GroundBand, GroundModel, LasSource, LowestReturnRaster,
+    PointBatch, RasterizeConfig, Trajectory,
 };
-use dagmap_geom::{BevGrid, Point2, RasterSidecar};
+use dagmap_geom::{BevGrid, Point2, Raster, RasterSidecar};
 use std::path::PathBuf;
 
 /// Flags of `dagmap rasterize`.
@@ -20,9 +20,14 @@ pub struct Args {
     /// Metres per pixel (the paper: 0.05).
     #[arg(long, default_value_t = dagmap_geom::DEFAULT_METRES_PER_PIXEL)]
     pub res: f64,
-    /// Percentile of the covered pixels' intensity mapped to 255 in the 8-bit image.
+    /// Percentile of the covered pixels' intensity mapped to 255 in the 8-bit image, when some
+    /// intensity exceeds 255 (16-bit LAS); intensities all within 0-255 (Argoverse 2, our
+    /// simulator: the scale the models were trained on) are written as they are.
     #[arg(long, default_value_t = 99.5)]
     pub percentile: f64,
+    /// Scale by `--percentile` even when every intensity is within 0-255.
+    #[arg(long)]
+    pub rescale: bool,
     /// Also write the raw 16-bit intensity here.
     #[arg(long)]
     pub raw16: Option<PathBuf>,
@@ -60,6 +65,7 @@ impl Args {
             output: output.to_path_buf(),
             res,
             percentile: 99.5,
+            rescale: false,
             raw16: None,
             coverage: None,
             max_raster_bytes: dagmap_geom::DEFAULT_MAX_RASTER_BYTES,
@@ -259,15 +265,18 @@ pub fn run(args: &Args) -> Result<()> {
         }
         .into());
     }
-    let (u8img, p) = image.intensity_u8(args.percentile);
+    let (u8img, scaled_by) = to_u8(&image, args.percentile, args.rescale);
     u8img.write_png(&args.output)?;
     RasterSidecar {
         grid,
         crs: crs.clone(),
-        values: Some(format!(
-            "intensity of the lowest return per pixel, linearly scaled so that {p} (the {} percentile) is 255",
-            args.percentile
-        )),
+        values: Some(match scaled_by {
+            Some(p) => format!(
+                "intensity of the lowest return per pixel, linearly scaled so that {p} (the {} percentile) is 255",
+                args.percentile
+            ),
+            None => "intensity of the lowest return per pixel, as recorded (0-255)".to_string(),
+        }),
     }
     .write_for(&args.output)?;
     if let Some(path) = &args.raw16 {
@@ -312,4 +321,17 @@ pub fn run(args: &Args) -> Result<()> {
         image.covered()
     );
     Ok(())
+}
+
+/// The 8-bit image of a raster and the intensity scaled to 255 (`None`: kept as recorded).
+/// Intensities all within 0-255 are the scale the models were trained on (Argoverse 2, our
+/// simulator) and are kept, unless `rescale`; others (16-bit LAS) are scaled so that the
+/// `percentile` of the covered pixels is 255.
+pub fn to_u8(image: &BevImage, percentile: f64, rescale: bool) -> (Raster<u8>, Option<u16>) {
+    if !rescale && image.intensity.data().iter().all(|&v| v <= 255) {
+        (image.intensity.map(|&v| v as u8), None)
+    } else {
+        let (img, p) = image.intensity_u8(percentile);
+        (img, Some(p))
+    }
 }
