@@ -1055,6 +1055,7 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
         "HRAN-like",
         "Ours without recovery",
         "| Ours |",
+        "State header (Ours): mean probability of Fork or Terminate",
     ] {
         assert!(md.contains(m), "{m} missing: {md}");
     }
