@@ -26,6 +26,7 @@ mod error;
 mod follow;
 mod geojson_io;
 mod graph;
+mod ridge;
 mod stitch;
 
 pub use boundary::{AttachOptions, LaneBoundary, VisibilityOptions, infer_topology};
@@ -40,4 +41,5 @@ pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojs
 pub use graph::{
     BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
 };
+pub use ridge::RidgeConfig;
 pub use stitch::{AttachLooseConfig, StitchConfig};

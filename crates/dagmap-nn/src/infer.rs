@@ -14,8 +14,8 @@ use dagmap_geom::{
 };
 use dagmap_graph::{
     AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, LaneBoundary, LaneGraph,
-    Prediction, Step, StitchConfig, TraceStart, Vertex, VertexPredictor, VertexState, decode,
-    infer_topology,
+    Prediction, RidgeConfig, Step, StitchConfig, TraceStart, Vertex, VertexPredictor, VertexState,
+    decode, infer_topology,
 };
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -73,6 +73,9 @@ pub struct MapConfig {
     /// forks from (merges into) it (ours: recovery traces a branch from the end of D's skeleton
     /// left uncovered beside its parent).
     pub attach: Option<AttachLooseConfig>,
+    /// Last, move every vertex across its boundary onto D's ridge (ours: D's level sets locate
+    /// a line to a fraction of its H/4 cell, finer than the position header's softmax).
+    pub ridge: Option<RidgeConfig>,
 }
 
 impl Default for MapConfig {
@@ -102,6 +105,7 @@ impl Default for MapConfig {
             },
             stitch: Some(StitchConfig::default()),
             attach: Some(AttachLooseConfig::default()),
+            ridge: None,
         }
     }
 }
@@ -430,6 +434,9 @@ pub fn map_features(
     }
     if let Some(at) = &cfg.attach {
         graph = graph.attached(at)?;
+    }
+    if let Some(r) = &cfg.ridge {
+        graph = graph.snapped_to_ridge(&dt, r)?;
     }
     Ok(MapOutput {
         graph,

@@ -48,8 +48,10 @@ pub use infer::{
 };
 pub use loss::{chamfer, cosine, focal, l2, log_sigmoid};
 pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper};
-pub use ops::{Conv, conv2d_im2col, fast_ops_on, im2col, instance_norm, set_fast_ops};
-pub use roi::{bilinear_sample, roi_points};
+pub use ops::{
+    Conv, bilinear_sample_fused, conv2d_im2col, fast_ops_on, im2col, instance_norm, set_fast_ops,
+};
+pub use roi::{bilinear_sample, bilinear_sample_composed, roi_points};
 pub use train::{Losses, Sample, dt_target, image_tensor, roi_cell, train_step};
 
 pub use candle_core;

@@ -1,4 +1,4 @@
-//! Fast CPU versions of the backbone's two hot operations, as candle custom ops with backward
+//! Fast CPU versions of the network's hot operations, as candle custom ops with backward
 //! (`../shared/notes/candle-cpu.md`: stock candle's conv2d input gradient runs through a naive
 //! `conv_transpose2d`, and instance norm as `GroupNorm(C, C)` reduces over a strided path):
 //!
@@ -6,9 +6,12 @@
 //!   gemm (candle's matmul), so both gradients are gemms plus a scatter;
 //! - [`instance_norm`]: per-channel normalisation and its affine in one op, with a fused
 //!   one-pass backward giving dx, dw and db
-//!   (`dx = inv_std * w * (g - mean(g) - xhat * mean(g * xhat))`).
+//!   (`dx = inv_std * w * (g - mean(g) - xhat * mean(g * xhat))`);
+//! - [`bilinear_sample_fused`]: the headers' bilinear crops and rotated RoI in one op whose
+//!   backward gives the features' and the points' gradients in one pass (the stock version is
+//!   four `index_select`s, each with a full-map scatter in its backward, and a dozen small ops).
 //!
-//! Both run on the CPU only; callers fall back to the stock ops elsewhere.
+//! All run on the CPU only; callers fall back to the stock ops elsewhere.
 
 use candle_core::{CpuStorage, CustomOp1, CustomOp3, Layout, Result, Shape, Tensor, bail};
 use rayon::prelude::*;
@@ -421,4 +424,159 @@ pub fn instance_norm(x: &Tensor, weight: &Tensor, bias: &Tensor, eps: f64) -> Re
         &bias.contiguous()?,
         InstanceNorm { eps },
     )
+}
+
+/// The four bilinear taps of a sample at continuous pixel coordinates `(x, y)` (pixel `(c, r)`
+/// covers `[c, c+1) x [r, r+1)`) on an `h x w` map: for each tap its flat index (`None` outside
+/// the map, which reads as zero), its weight, and the weight's derivatives by x and by y.
+#[inline]
+fn taps(x: f32, y: f32, h: usize, w: usize) -> [(Option<usize>, f32, f32, f32); 4] {
+    let (x, y) = (x - 0.5, y - 0.5);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let (cx, cy) = (x0 as i64, y0 as i64);
+    let at = |dx: i64, dy: i64| {
+        let (c, r) = (cx + dx, cy + dy);
+        (c >= 0 && r >= 0 && (c as usize) < w && (r as usize) < h)
+            .then(|| r as usize * w + c as usize)
+    };
+    [
+        (at(0, 0), (1.0 - fx) * (1.0 - fy), -(1.0 - fy), -(1.0 - fx)),
+        (at(1, 0), fx * (1.0 - fy), 1.0 - fy, -fx),
+        (at(0, 1), (1.0 - fx) * fy, -fy, 1.0 - fx),
+        (at(1, 1), fx * fy, fy, fx),
+    ]
+}
+
+/// Bilinear sampling of `[C, H, W]` at the points `[2, P]` (x row, then y row) -> `[C, P]`.
+struct BilinearSample;
+
+impl candle_core::CustomOp2 for BilinearSample {
+    fn name(&self) -> &'static str {
+        "dagmap-bilinear-sample"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sf: &CpuStorage,
+        lf: &Layout,
+        sp: &CpuStorage,
+        lp: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let f = f32_slice(sf, lf, self.name())?;
+        let pts = f32_slice(sp, lp, self.name())?;
+        let (c, h, w) = lf.shape().dims3()?;
+        let p = pts.len() / 2;
+        let (xs, ys) = pts.split_at(p);
+        let taps: Vec<_> = xs.iter().zip(ys).map(|(&x, &y)| taps(x, y, h, w)).collect();
+        let mut out = vec![0f32; c * p];
+        let plane = h * w;
+        let body = |(ch, dst): (usize, &mut [f32])| {
+            let src = &f[ch * plane..(ch + 1) * plane];
+            for (d, t) in dst.iter_mut().zip(&taps) {
+                *d = t
+                    .iter()
+                    .map(|&(i, wt, _, _)| i.map_or(0.0, |i| wt * src[i]))
+                    .sum();
+            }
+        };
+        // Small RoIs (the headers' crops are a few hundred points) run serially: a rayon split
+        // costs more than the work.
+        if c * p >= 1 << 15 {
+            out.par_chunks_mut(p).enumerate().for_each(body);
+        } else {
+            out.chunks_mut(p).enumerate().for_each(body);
+        }
+        Ok((CpuStorage::F32(out), Shape::from((c, p))))
+    }
+
+    fn bwd(
+        &self,
+        f: &Tensor,
+        pts: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let (c, h, w) = f.dims3()?;
+        let p = pts.dim(1)?;
+        // [C H W + 2 P]: d features, then d x, then d y.
+        let packed = f.apply_op3_no_bwd(pts, &grad_res.contiguous()?, &BilinearSampleBwd)?;
+        let df = packed.narrow(0, 0, c * h * w)?.reshape((c, h, w))?;
+        let dp = packed.narrow(0, c * h * w, 2 * p)?.reshape((2, p))?;
+        Ok((Some(df), Some(dp)))
+    }
+}
+
+/// The backward of [`BilinearSample`] over (features, points, output gradient): the features'
+/// gradient scatters each output gradient to its four taps with their weights; a point's
+/// gradient is the sum over channels of the output gradient times the weights' derivatives
+/// times the tapped features. Packed as `[dF, dx, dy]`.
+struct BilinearSampleBwd;
+
+impl CustomOp3 for BilinearSampleBwd {
+    fn name(&self) -> &'static str {
+        "dagmap-bilinear-sample-bwd"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sf: &CpuStorage,
+        lf: &Layout,
+        sp: &CpuStorage,
+        lp: &Layout,
+        sg: &CpuStorage,
+        lg: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let f = f32_slice(sf, lf, self.name())?;
+        let pts = f32_slice(sp, lp, self.name())?;
+        let g = f32_slice(sg, lg, self.name())?;
+        let (c, h, w) = lf.shape().dims3()?;
+        let p = pts.len() / 2;
+        if g.len() != c * p {
+            bail!("{}: gradient {:?} for {c} x {p}", self.name(), lg.shape());
+        }
+        let (xs, ys) = pts.split_at(p);
+        let taps: Vec<_> = xs.iter().zip(ys).map(|(&x, &y)| taps(x, y, h, w)).collect();
+        let plane = h * w;
+        let mut out = vec![0f32; c * plane + 2 * p];
+        let (df, dp) = out.split_at_mut(c * plane);
+        // Per channel: its plane of dF, and its share of dx and dy.
+        let body = |(ch, dst): (usize, &mut [f32])| -> Vec<f32> {
+            let src = &f[ch * plane..(ch + 1) * plane];
+            let gs = &g[ch * p..(ch + 1) * p];
+            let mut dxy = vec![0f32; 2 * p];
+            for (k, (t, &gv)) in taps.iter().zip(gs).enumerate() {
+                let (mut sx, mut sy) = (0f32, 0f32);
+                for &(i, wt, wx, wy) in t {
+                    if let Some(i) = i {
+                        dst[i] += wt * gv;
+                        sx += wx * src[i];
+                        sy += wy * src[i];
+                    }
+                }
+                dxy[k] = sx * gv;
+                dxy[p + k] = sy * gv;
+            }
+            dxy
+        };
+        let parts: Vec<Vec<f32>> = if c * p >= 1 << 15 {
+            df.par_chunks_mut(plane).enumerate().map(body).collect()
+        } else {
+            df.chunks_mut(plane).enumerate().map(body).collect()
+        };
+        for part in parts {
+            for (d, v) in dp.iter_mut().zip(part) {
+                *d += v;
+            }
+        }
+        Ok((CpuStorage::F32(out), Shape::from(c * plane + 2 * p)))
+    }
+}
+
+/// [`crate::bilinear_sample`] as one custom op with a fused backward (CPU, f32): `features`
+/// `[C, H, W]` at the points `(gx, gy)` (`[P]` each) -> `[C, P]`, differentiable with respect to
+/// the features and the points, zero outside the map.
+pub fn bilinear_sample_fused(features: &Tensor, gx: &Tensor, gy: &Tensor) -> Result<Tensor> {
+    let pts = Tensor::stack(&[gx, gy], 0)?.contiguous()?; // [2, P]
+    features.contiguous()?.apply_op2(&pts, BilinearSample)
 }

@@ -1,14 +1,26 @@
 //! Bilinear sampling of a feature map at arbitrary points, differentiable with respect to the
 //! features and to the points: the axis-aligned crops of the direction and state headers and the
 //! rotated RoI of the position header (DAGMapper, "Network Design"). candle has no
-//! `grid_sample`; this is `index_select` of the four neighbours with bilinear weights, zero
-//! outside the map.
+//! `grid_sample`: on the CPU it is our custom op ([`crate::ops::bilinear_sample_fused`]), elsewhere
+//! (and with [`crate::set_fast_ops`] off) `index_select` of the four neighbours with bilinear
+//! weights, zero outside the map.
 
+use crate::ops::bilinear_sample_fused;
 use candle_core::{DType, Result, Tensor};
 
 /// Sample `features` (`[C, H, W]`) at continuous pixel coordinates `(gx, gy)` (`[P]` each, pixel
 /// `(c, r)` covering `[c, c+1) x [r, r+1)`, so its centre is `c + 0.5`). Returns `[C, P]`.
 pub fn bilinear_sample(features: &Tensor, gx: &Tensor, gy: &Tensor) -> Result<Tensor> {
+    if crate::fast_ops_on(features.device()) && features.dtype() == DType::F32 {
+        bilinear_sample_fused(features, gx, gy)
+    } else {
+        bilinear_sample_composed(features, gx, gy)
+    }
+}
+
+/// [`bilinear_sample`] from stock candle ops (four `index_select`s with bilinear weights), on any
+/// device and dtype.
+pub fn bilinear_sample_composed(features: &Tensor, gx: &Tensor, gy: &Tensor) -> Result<Tensor> {
     let (c, h, w) = features.dims3()?;
     let dev = features.device();
     let xs: Vec<f32> = gx.to_dtype(DType::F32)?.to_vec1()?;

@@ -188,3 +188,59 @@ fn backbone_with_custom_ops_matches_the_stock_ops_in_value_and_gradient() {
         );
     }
 }
+
+/// Features `[3, 5, 6]` and 9 points: inside, near the edges, one outside (zero padding), none
+/// on a pixel centre.
+fn sampler_inputs() -> (Var, Var, Var) {
+    let f = Var::from_tensor(&Tensor::from_vec(pseudo(3 * 5 * 6, 21), (3, 5, 6), &cpu()).unwrap())
+        .unwrap();
+    let xs = [1.3f32, 2.7, 0.2, 5.9, 3.33, -0.4, 4.1, 6.2, 0.45];
+    let ys = [1.1f32, 3.6, 0.7, 4.2, 2.21, 2.0, 5.3, 1.7, -0.3];
+    let gx = Var::from_tensor(&Tensor::new(&xs, &cpu()).unwrap()).unwrap();
+    let gy = Var::from_tensor(&Tensor::new(&ys, &cpu()).unwrap()).unwrap();
+    (f, gx, gy)
+}
+
+#[test]
+fn fused_bilinear_sampler_matches_the_composed_one_in_value_and_gradient() {
+    let (f, gx, gy) = sampler_inputs();
+    let r = Tensor::from_vec(pseudo(3 * 9, 22), (3, 9), &cpu()).unwrap();
+    type Sampler = fn(&Tensor, &Tensor, &Tensor) -> candle_core::Result<Tensor>;
+    let run = |sample: Sampler| {
+        let y = sample(f.as_tensor(), gx.as_tensor(), gy.as_tensor()).unwrap();
+        let grads = (&y * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        let g = |v: &Var| grads.get(v.as_tensor()).unwrap().clone();
+        (y, [g(&f), g(&gx), g(&gy)])
+    };
+    let (y_fused, g_fused) = run(bilinear_sample_fused);
+    let (y_stock, g_stock) = run(bilinear_sample_composed);
+    assert_eq!(y_fused.dims(), [3, 9]);
+    assert!(max_abs_diff(&y_fused, &y_stock) < 1e-6);
+    for (what, a, b) in [
+        ("d features", &g_fused[0], &g_stock[0]),
+        ("d x", &g_fused[1], &g_stock[1]),
+        ("d y", &g_fused[2], &g_stock[2]),
+    ] {
+        assert_eq!(a.dims(), b.dims(), "{what}");
+        assert!(max_abs_diff(a, b) < 1e-5, "{what}");
+        assert!(max_abs(a) > 0.0, "{what} is all zero");
+    }
+}
+
+#[test]
+fn fused_bilinear_sampler_gradients_match_finite_differences() {
+    let (f, gx, gy) = sampler_inputs();
+    let r = Tensor::from_vec(pseudo(3 * 9, 23), (3, 9), &cpu()).unwrap();
+    // A loss quadratic in the samples, so d/dF depends on where the points are.
+    grad_check(
+        &[f.clone(), gx.clone(), gy.clone()],
+        || {
+            let y = bilinear_sample_fused(f.as_tensor(), gx.as_tensor(), gy.as_tensor()).unwrap();
+            ((y.sqr().unwrap() + &y).unwrap() * &r)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+        },
+        "fused bilinear sampler",
+    );
+}
