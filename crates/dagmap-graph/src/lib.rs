@@ -22,6 +22,7 @@
 mod boundary;
 mod clip;
 mod decoder;
+mod dedupe;
 mod error;
 mod follow;
 mod geojson_io;
@@ -35,6 +36,7 @@ pub use decoder::{
     DecodeStats, Decoded, DecoderConfig, Prediction, Step, TraceEnd, TraceStart, VertexPredictor,
     decode,
 };
+pub use dedupe::DuplicateConfig;
 pub use error::{GraphError, Result};
 pub use follow::{FollowError, GroundTruthPredictor};
 pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojson};

@@ -24,6 +24,9 @@ pub struct RidgeConfig {
     pub min_peak: f32,
     /// A vertex moves at most this far; a band whose middle is further stays unused.
     pub max_shift_m: f64,
+    /// The share of the way to the band's middle a vertex moves: 1 trusts the field alone, 0.5
+    /// averages it with the decoded position (two estimates with independent errors).
+    pub weight: f64,
 }
 
 impl Default for RidgeConfig {
@@ -31,9 +34,10 @@ impl Default for RidgeConfig {
         Self {
             search_m: 1.5,
             step_m: 0.05,
-            drop: 1.5,
+            drop: 0.7,
             min_peak: 6.0,
             max_shift_m: 0.6,
+            weight: 0.5,
         }
     }
 }
@@ -89,7 +93,7 @@ impl LaneGraph {
     /// Every vertex moved across its boundary to the ridge of `field` (a raster on any grid,
     /// sampled bilinearly; D of the DT header on the input grid): the middle of the band where
     /// the field stays within `cfg.drop` of the peak nearest the vertex on a profile across the
-    /// local tangent. Vertices without such a peak within `cfg.max_shift_m` stay. Topology,
+    /// local tangent, or `cfg.weight` of the way there. Vertices without such a peak within `cfg.max_shift_m` stay. Topology,
     /// states and confidences are unchanged; directions are recomputed from the moved
     /// positions.
     pub fn snapped_to_ridge(&self, field: &Raster<f32>, cfg: &RidgeConfig) -> Result<LaneGraph> {
@@ -120,7 +124,7 @@ impl LaneGraph {
             let shift = band_middle(&profile, half, t0, step, cfg)
                 .filter(|t| t.abs() <= cfg.max_shift_m)
                 .unwrap_or(0.0);
-            moved.push(v.position + normal * shift);
+            moved.push(v.position + normal * (cfg.weight * shift));
         }
         self.with_positions(&moved)
     }
@@ -215,7 +219,15 @@ mod tests {
             LaneBoundary::new(1, Polyline::new(far.clone()).unwrap()),
         ];
         let g = LaneGraph::from_boundaries(&boundaries, &AttachOptions::default()).unwrap();
-        let snapped = g.snapped_to_ridge(&field, &RidgeConfig::default()).unwrap();
+        let cfg = RidgeConfig {
+            weight: 1.0,
+            ..RidgeConfig::default()
+        };
+        let snapped = g.snapped_to_ridge(&field, &cfg).unwrap();
+        // Half way: 12.5 cm off.
+        let half = g.snapped_to_ridge(&field, &RidgeConfig::default()).unwrap();
+        let v = half.vertex(10).position;
+        assert!((v.y - ridge_y(v.x) - 0.125).abs() < 0.02, "{v:?}");
         assert_eq!(snapped.num_vertices(), g.num_vertices());
         assert_eq!(snapped.num_edges(), g.num_edges());
         for id in 0..g.num_vertices() {

@@ -13,9 +13,9 @@ use dagmap_geom::{
     skeletonize, trace_skeleton, wrap_angle,
 };
 use dagmap_graph::{
-    AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, LaneBoundary, LaneGraph,
-    Prediction, RidgeConfig, Step, StitchConfig, TraceStart, Vertex, VertexPredictor, VertexState,
-    decode, infer_topology,
+    AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, DuplicateConfig, LaneBoundary,
+    LaneGraph, Prediction, RidgeConfig, Step, StitchConfig, TraceStart, Vertex, VertexPredictor,
+    VertexState, decode, infer_topology,
 };
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -49,6 +49,9 @@ pub struct MapConfig {
     /// often still touches what is left of its parent's band, so its upstream end is a
     /// junction, not a free end, and the paper's rule gives it no initial vertex.
     pub recovery_from_junctions: bool,
+    /// After recovery, cut the leading and trailing stretches of boundaries that retrace
+    /// another (ours: a recovery trace often starts on a traced line and follows it).
+    pub dedupe: Option<DuplicateConfig>,
     /// The S of the ablation: when off, every vertex is Normal and the headers are fed Normal
     /// (no forks, no merges; traces end at the image border or where the DT ends).
     pub use_state: bool,
@@ -73,8 +76,10 @@ pub struct MapConfig {
     /// forks from (merges into) it (ours: recovery traces a branch from the end of D's skeleton
     /// left uncovered beside its parent).
     pub attach: Option<AttachLooseConfig>,
-    /// Last, move every vertex across its boundary onto D's ridge (ours: D's level sets locate
-    /// a line to a fraction of its H/4 cell, finer than the position header's softmax).
+    /// Last, move every vertex across its boundary towards D's ridge (ours: D's level sets
+    /// locate a line to a fraction of its H/4 cell). Off by default: it helps a model whose
+    /// position header is less precise than its D and hurts one whose header is more precise
+    /// (docs/inference.md).
     pub ridge: Option<RidgeConfig>,
 }
 
@@ -90,6 +95,7 @@ impl Default for MapConfig {
             recovery_min_px: 150.0,
             recovery_rounds: 3,
             recovery_from_junctions: true,
+            dedupe: Some(DuplicateConfig::default()),
             use_state: true,
             end_after: 2,
             end_dt: 2.0,
@@ -428,6 +434,9 @@ pub fn map_features(
             }
         }
         times.recovery_s = t.elapsed().as_secs_f64();
+    }
+    if let Some(d) = &cfg.dedupe {
+        graph = graph.without_duplicate_runs(d)?;
     }
     if let Some(st) = &cfg.stitch {
         graph = graph.stitched(st)?;
