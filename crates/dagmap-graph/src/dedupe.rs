@@ -206,16 +206,7 @@ impl LaneGraph {
                 new_id[v] = builder.add_vertex(*self.vertex(v), index[b]);
             }
         }
-        for v in 0..self.num_vertices() {
-            if new_id[v] == usize::MAX {
-                continue;
-            }
-            for &c in self.children(v) {
-                if new_id[c] != usize::MAX {
-                    builder.add_edge(new_id[v], new_id[c]);
-                }
-            }
-        }
+        self.copy_kept_edges(&new_id, &mut builder);
         // A boundary whose end was cut ends on a Normal vertex.
         for v in 0..self.num_vertices() {
             if new_id[v] == usize::MAX {

@@ -352,6 +352,22 @@ impl LaneGraph {
         b.build()
     }
 
+    /// Add to `builder` every edge of `self` whose two vertices were kept: `new_id[v]` is the
+    /// builder's id of vertex `v`, `usize::MAX` for one that was dropped. Children keep their
+    /// order (a Fork's continuation first).
+    pub(crate) fn copy_kept_edges(&self, new_id: &[VertexId], builder: &mut GraphBuilder) {
+        for (v, children) in self.children.iter().enumerate() {
+            if new_id[v] == usize::MAX {
+                continue;
+            }
+            for &c in children {
+                if new_id[c] != usize::MAX {
+                    builder.add_edge(new_id[v], new_id[c]);
+                }
+            }
+        }
+    }
+
     /// The empty graph.
     pub fn empty() -> Self {
         Self {

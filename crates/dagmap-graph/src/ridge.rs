@@ -152,11 +152,8 @@ impl LaneGraph {
             }
             b.add_vertex(v, boundary_index[&self.boundary_of(id).id]);
         }
-        for id in 0..self.num_vertices() {
-            for &c in self.children(id) {
-                b.add_edge(id, c);
-            }
-        }
+        let same: Vec<VertexId> = (0..self.num_vertices()).collect();
+        self.copy_kept_edges(&same, &mut b);
         b.build()
     }
 }

@@ -239,16 +239,7 @@ impl LaneGraph {
                 new_id[v] = builder.add_vertex(*self.vertex(v), new_index[ci]);
             }
         }
-        for v in 0..self.num_vertices() {
-            if new_id[v] == usize::MAX {
-                continue;
-            }
-            for &c in self.children(v) {
-                if new_id[c] != usize::MAX {
-                    builder.add_edge(new_id[v], new_id[c]);
-                }
-            }
-        }
+        self.copy_kept_edges(&new_id, &mut builder);
         for a in 0..n {
             if let Some(b) = next[a]
                 && keep[chain_of[a]]

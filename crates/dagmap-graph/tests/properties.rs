@@ -82,6 +82,17 @@ proptest! {
     }
 
     #[test]
+    fn cutting_retraced_stretches_keeps_a_valid_graph_no_longer_than_before(bs in random_boundaries()) {
+        let g = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("valid by construction");
+        let cut = g.without_duplicate_runs(&DuplicateConfig::default()).expect("a valid graph");
+        let length = |g: &LaneGraph| -> f64 { g.to_boundaries().iter().map(|b| b.polyline.length()).sum() };
+        prop_assert!(length(&cut) <= length(&g) + 1e-9);
+        prop_assert!(cut.num_vertices() <= g.num_vertices());
+        // Forks stay (they and the vertex after them are never cut).
+        prop_assert_eq!(cut.forks().count(), g.forks().count());
+    }
+
+    #[test]
     fn decoding_with_the_follower_reproduces_the_topology(bs in random_boundaries(), step in 0.5..5.0f64) {
         let g = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("valid");
         let grid = dagmap_geom::BevGrid::covering(Point2::new(-45.0, -50.0), Point2::new(240.0, 60.0), 0.05, 0.0).expect("grid");
