@@ -105,8 +105,9 @@ impl LaneGraph {
                 .map(|w| (self.vertex(w[1]).position - self.vertex(w[0]).position).norm())
                 .sum()
         };
+        let own_length: Vec<f64> = own.iter().map(|vs| length(vs)).collect();
         let mut order: Vec<usize> = (0..metas.len()).collect();
-        order.sort_by(|&a, &b| length(own[a]).total_cmp(&length(own[b])));
+        order.sort_by(|&a, &b| own_length[a].total_cmp(&own_length[b]));
         for b in order {
             let vs = own[b];
             if vs.len() < 2 {
@@ -157,7 +158,7 @@ impl LaneGraph {
                 if metas[b].parent.is_none()
                     && first_fork.is_none()
                     && !referenced(b)
-                    && length(vs) >= cfg.min_run_m
+                    && own_length[b] >= cfg.min_run_m
                 {
                     dropped[b] = true;
                     for &v in vs {
@@ -197,11 +198,9 @@ impl LaneGraph {
                 ..*m
             });
         }
-        let boundary_index: HashMap<_, _> =
-            metas.iter().enumerate().map(|(i, m)| (m.id, i)).collect();
         let mut new_id = vec![usize::MAX; self.num_vertices()];
         for v in 0..self.num_vertices() {
-            let b = boundary_index[&self.boundary_of(v).id];
+            let b = self.boundary_index_of(v);
             if alive[v] && !dropped[b] {
                 new_id[v] = builder.add_vertex(*self.vertex(v), index[b]);
             }

@@ -404,6 +404,11 @@ impl LaneGraph {
         &self.boundaries[self.boundary_of[id]]
     }
 
+    /// The index in [`LaneGraph::boundary_metas`] of the boundary vertex `id` belongs to.
+    pub(crate) fn boundary_index_of(&self, id: VertexId) -> usize {
+        self.boundary_of[id]
+    }
+
     /// All boundary metadata, in graph order.
     pub fn boundary_metas(&self) -> &[BoundaryMeta] {
         &self.boundaries

@@ -136,12 +136,6 @@ impl LaneGraph {
         for m in self.boundary_metas() {
             b.add_boundary(*m);
         }
-        let boundary_index: std::collections::HashMap<_, _> = self
-            .boundary_metas()
-            .iter()
-            .enumerate()
-            .map(|(i, m)| (m.id, i))
-            .collect();
         for (id, &p) in positions.iter().enumerate() {
             let mut v = *self.vertex(id);
             v.position = p;
@@ -150,7 +144,7 @@ impl LaneGraph {
             {
                 v.direction = heading_of(p - q);
             }
-            b.add_vertex(v, boundary_index[&self.boundary_of(id).id]);
+            b.add_vertex(v, self.boundary_index_of(id));
         }
         let same: Vec<VertexId> = (0..self.num_vertices()).collect();
         self.copy_kept_edges(&same, &mut b);
