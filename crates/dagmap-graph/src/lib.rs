@@ -43,5 +43,5 @@ pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojs
 pub use graph::{
     BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
 };
-pub use ridge::RidgeConfig;
+pub use ridge::{RidgeConfig, RidgeFit, RidgeShift};
 pub use stitch::{AttachLooseConfig, StitchConfig};

@@ -66,7 +66,6 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
         &args.set.part,
         args.set.limit,
     )?;
-    let base = crate::map::read_map_config(args.config.as_deref())?;
     let metrics = MetricsConfig {
         metres_per_pixel: crops[0].grid.metres_per_pixel,
         ..MetricsConfig::default()
@@ -83,6 +82,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
     );
     let mut rows = Vec::new();
     for model in &models {
+        let base = crate::map::model_map_config(args.config.as_deref(), &model.path)?;
         let mut evs = [
             Evaluator::new(metrics.clone())?,
             Evaluator::new(metrics.clone())?,

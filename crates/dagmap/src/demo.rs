@@ -5,7 +5,6 @@ use crate::eval::observed_gt;
 use crate::map::{load_model, map_raster, score_one, write_graph, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{Raster, RasterSidecar};
-use dagmap_nn::MapConfig;
 use dagmap_nn::candle_core::Device;
 use dagmap_synth::{SynthConfig, World, make_area};
 use std::path::PathBuf;
@@ -86,7 +85,8 @@ pub fn run(args: &Args) -> Result<()> {
         img.height() as f64 * crop.grid.metres_per_pixel,
         model.path.display()
     );
-    let out = map_raster(&model, &img, &MapConfig::default(), &input, &dev)?;
+    let cfg = crate::map::model_map_config(None, &model.path)?;
+    let out = map_raster(&model, &img, &cfg, &input, &dev)?;
     let geojson = args.out.join("prediction.geojson");
     let osm = args.out.join("prediction.osm");
     write_graph(&out.graph, &geojson, Some(&osm), None)?;

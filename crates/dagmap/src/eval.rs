@@ -232,7 +232,6 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         .map(|p| load_dt_model(p, &dev))
         .collect::<Result<_>>()?;
     let manifest = Manifest::read(&args.set.data)?;
-    let base = crate::map::read_map_config(args.config.as_deref())?;
     if let Some(dir) = &args.overlays {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -244,6 +243,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let mut signal = StateSignal::default();
     for (k, (split, path)) in models.iter().enumerate() {
         let model = load_model(path, &dev)?;
+        let base = crate::map::model_map_config(args.config.as_deref(), path)?;
         let crops = select_crops(
             &manifest,
             &args.set.data,

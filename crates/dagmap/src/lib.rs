@@ -14,10 +14,12 @@
 //! - `dagmap rasterize`: a LAS/LAZ cloud to the BEV intensity image ([`rasterize`]);
 //! - `dagmap synth`, `dagmap train`: datasets and training ([`synth`], [`train`]);
 //! - `dagmap map`, `dagmap demo`: inference on one input ([`map`], [`demo`]);
-//! - `dagmap eval`, `dagmap ablation`: the paper's Tables 1 and 2 ([`eval`], [`ablation`]).
+//! - `dagmap eval`, `dagmap ablation`: the paper's Tables 1 and 2 ([`eval`], [`ablation`]);
+//! - `dagmap calibrate`: a model's inference settings fitted on its training crops ([`calibrate`]).
 
 pub mod ablation;
 pub mod along;
+pub mod calibrate;
 pub mod demo;
 pub mod eval;
 pub mod map;

@@ -36,6 +36,9 @@ enum Command {
     /// The paper's Table 2: models trained with G, M or S switched off (configs/ablation/),
     /// each without and with recovery (R), on the same crops.
     Ablation(dagmap::ablation::Args),
+    /// Fit a model's inference settings (how far vertices move towards D's ridge) on crops
+    /// with ground truth, its training crops; `--write` stores them in the model's map.json.
+    Calibrate(dagmap::calibrate::Args),
     /// Synthesize one highway crop with a fork and a merge, map it with the bundled model, and
     /// write the overlay, GeoJSON, Lanelet2 and scores to ./dagmap-demo/.
     Demo(dagmap::demo::Args),
@@ -69,6 +72,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Map(args) => dagmap::map::run(&args),
         Command::Eval(args) => dagmap::eval::run(&args).map(|_| ()),
         Command::Ablation(args) => dagmap::ablation::run(&args).map(|_| ()),
+        Command::Calibrate(args) => dagmap::calibrate::run(&args),
         Command::Demo(args) => dagmap::demo::run(&args),
     }
 }

@@ -326,6 +326,22 @@ pub fn write_graph(
 }
 
 /// Inference settings: `MapConfig` JSON at `path`, or the defaults.
+/// A model folder's own inference settings (a `MapConfig` as JSON, only the fields that differ
+/// from the defaults), written by `dagmap calibrate --write`.
+pub const MODEL_MAP_CONFIG: &str = "map.json";
+
+/// The inference settings for `model`: `--config`'s file when given, else the model folder's
+/// [`MODEL_MAP_CONFIG`] when it has one, else the defaults.
+pub fn model_map_config(config: Option<&Path>, model: &Path) -> Result<MapConfig> {
+    let own = model.join(MODEL_MAP_CONFIG);
+    match config {
+        Some(p) => read_map_config(Some(p)),
+        None if own.exists() => read_map_config(Some(&own)),
+        None => Ok(MapConfig::default()),
+    }
+}
+
+/// Inference settings from a JSON file (missing fields take their defaults), or the defaults.
 pub fn read_map_config(path: Option<&Path>) -> Result<MapConfig> {
     match path {
         None => Ok(MapConfig::default()),
@@ -353,7 +369,7 @@ pub fn load_gt(path: &Path, grid: &BevGrid) -> Result<LaneGraph> {
 pub fn run(args: &Args) -> Result<()> {
     let dev = Device::Cpu;
     let model = load_model(&args.model, &dev)?;
-    let mut cfg = read_map_config(args.config.as_deref())?;
+    let mut cfg = model_map_config(args.config.as_deref(), &args.model)?;
     if args.no_recovery {
         cfg.recovery = false;
     }
