@@ -44,4 +44,4 @@ pub use graph::{
     BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
 };
 pub use ridge::{RidgeConfig, RidgeFit, RidgeShift};
-pub use stitch::{AttachLooseConfig, StitchConfig};
+pub use stitch::{AttachLooseConfig, MERGE_LANDED_M, StitchConfig};

@@ -238,7 +238,8 @@ impl LaneGraph {
     /// the field stays within `cfg.drop` of the peak nearest the vertex on a profile across the
     /// local tangent, or `cfg.weight` of the way there. Vertices without such a peak within
     /// `cfg.max_shift_m` stay. Topology, states and confidences are unchanged; directions are
-    /// recomputed from the moved positions.
+    /// recomputed from the moved positions; a merge that the moves left off its target lands
+    /// on it again ([`LaneGraph::with_merges_on_target`]).
     pub fn snapped_to_ridge(&self, field: &Raster<f32>, cfg: &RidgeConfig) -> Result<LaneGraph> {
         let moved: Vec<Point2> = self
             .ridge_shifts(field, cfg)
@@ -249,7 +250,7 @@ impl LaneGraph {
                 s.map_or(p, |s| p + s.normal * (cfg.weight * s.shift))
             })
             .collect();
-        self.with_positions(&moved)
+        self.with_positions(&moved)?.with_merges_on_target()
     }
 
     /// The same graph with vertex `i` at `positions[i]`; each vertex's direction becomes the

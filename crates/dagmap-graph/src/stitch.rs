@@ -316,6 +316,10 @@ impl Default for AttachLooseConfig {
     }
 }
 
+/// A merging boundary whose last vertex lies within this distance (metres) of the boundary it
+/// merges into has landed on it; a further one gets a last vertex on it.
+pub const MERGE_LANDED_M: f64 = 0.05;
+
 /// Slowest departure (d(sqrt(offset)) per metre along, in m^-1/2) counted as converging: a
 /// ramp of radius R departs at `1 / sqrt(2 R)` (0.045 for R = 250 m); a parallel line at 0.
 const MIN_DEPARTURE_SLOPE: f64 = 0.015;
@@ -465,7 +469,11 @@ impl LaneGraph {
                 && t.state == VertexState::Normal
                 && let Some((a, near, extended)) = beside(b, false)
             {
-                if extended && (near.point - t.position).norm() > 0.5 {
+                // The merge ends on its target (a reader of the graph's GeoJSON checks it):
+                // the point reached is appended unless the tail is already there.
+                if (extended || near.distance > MERGE_LANDED_M)
+                    && (near.point - t.position).norm() > MERGE_LANDED_M
+                {
                     merge_at.push((b, near.point));
                 } else {
                     terminate.push(tail);
@@ -553,6 +561,56 @@ impl LaneGraph {
         }
         for (f, h) in branch_edges {
             builder.add_edge(f, h);
+        }
+        builder.build()
+    }
+
+    /// Every merging boundary ends on the boundary it merges into: one whose last vertex lies
+    /// more than [`MERGE_LANDED_M`] from it gets a new Terminate vertex at the nearest point
+    /// of it (its old last vertex becomes Normal). The decoder merges a trace that ends within
+    /// `merge_tolerance_m` of another boundary, and [`LaneGraph::snapped_to_ridge`] moves
+    /// both; readers of the GeoJSON (`AttachOptions::tolerance_m`, 0.5 m) require the end on
+    /// the target.
+    pub fn with_merges_on_target(&self) -> Result<LaneGraph> {
+        let metas = self.boundary_metas();
+        let paths = self.boundary_paths();
+        let lines = self.path_lines(&paths);
+        let index_of = |id: BoundaryId| metas.iter().position(|m| m.id == id);
+        let landing: Vec<(usize, VertexId, Point2)> = (0..metas.len())
+            .filter_map(|b| {
+                let target = metas[b].merges_into.and_then(index_of)?;
+                let line = lines[target].as_ref()?;
+                let &tail = paths[b].last()?;
+                let near = line.nearest(self.vertex(tail).position);
+                (near.distance > MERGE_LANDED_M).then_some((b, tail, near.point))
+            })
+            .collect();
+        if landing.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut builder = GraphBuilder::new();
+        for m in metas {
+            builder.add_boundary(*m);
+        }
+        for v in 0..self.num_vertices() {
+            let mut x = *self.vertex(v);
+            if landing.iter().any(|l| l.1 == v) {
+                x.state = VertexState::Normal;
+            }
+            builder.add_vertex(x, self.boundary_index_of(v));
+        }
+        let same: Vec<VertexId> = (0..self.num_vertices()).collect();
+        self.copy_kept_edges(&same, &mut builder);
+        for (b, tail, q) in landing {
+            let last = *self.vertex(tail);
+            let v = builder.add_vertex(
+                Vertex {
+                    confidence: last.confidence,
+                    ..Vertex::new(q, heading_of(q - last.position), VertexState::Terminate)
+                },
+                b,
+            );
+            builder.add_edge(tail, v);
         }
         builder.build()
     }

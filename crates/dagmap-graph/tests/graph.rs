@@ -449,6 +449,15 @@ fn loose_ends_beside_a_boundary_become_forks_and_merges() {
     let merge = g.merges().next().unwrap();
     assert_eq!(g.boundary_of(merge).id, BoundaryId(3));
     assert_eq!(g.boundary_of(merge).merges_into, Some(BoundaryId(1)));
+    // The merge ends on the carriageway (its end was 1 m off), so its GeoJSON reads back.
+    assert!(
+        g.vertex(merge).position.y.abs() < 1e-9,
+        "{:?}",
+        g.vertex(merge)
+    );
+    let text = serde_json::to_string(&g.to_geojson()).unwrap();
+    let back = LaneGraph::from_geojson_str(&text, "mem", &AttachOptions::default()).unwrap();
+    assert_eq!((back.forks().count(), back.merges().count()), (1, 1));
     // Boundaries too far away stay loose; a graph with its topology is left as it is.
     let far = loose
         .attached(&AttachLooseConfig {
@@ -462,6 +471,34 @@ fn loose_ends_beside_a_boundary_become_forks_and_merges() {
         clean.attached(&AttachLooseConfig::default()).unwrap(),
         clean
     );
+}
+
+#[test]
+fn merges_left_off_their_target_land_on_it() {
+    // A decoded merge (the decoder accepts ends within 1 m) and one moved off by the ridge.
+    let mut bs = fork_and_merge();
+    for b in &mut bs {
+        b.parent = None;
+    }
+    let mut p = bs[3].polyline.points().to_vec();
+    let k = p.len() - 1;
+    p[k].y -= 0.8;
+    bs[3].polyline = dagmap_geom::Polyline::new(p).unwrap();
+    let off = LaneGraph::from_boundaries(&bs, &AttachOptions { tolerance_m: 1.0 }).unwrap();
+    let text = serde_json::to_string(&off.to_geojson()).unwrap();
+    assert!(
+        LaneGraph::from_geojson_str(&text, "mem", &AttachOptions::default()).is_err(),
+        "0.8 m off its target: the reader refuses it"
+    );
+    let landed = off.with_merges_on_target().unwrap();
+    assert_eq!(landed.num_vertices(), off.num_vertices() + 1);
+    let merge = landed.merges().next().unwrap();
+    assert!(landed.vertex(merge).position.y.abs() < 1e-9);
+    let text = serde_json::to_string(&landed.to_geojson()).unwrap();
+    let back = LaneGraph::from_geojson_str(&text, "mem", &AttachOptions::default()).unwrap();
+    assert_eq!(back.merges().count(), 1);
+    // Landed graphs stay as they are.
+    assert_eq!(landed.with_merges_on_target().unwrap(), landed);
 }
 
 /// A branch leaving `y = 0` tangentially at `x0` on a 200 m circle (offset `(x - x0)^2 / 400`),

@@ -82,6 +82,34 @@ proptest! {
     }
 
     #[test]
+    fn attached_loose_ends_read_back_from_geojson(bs in random_boundaries(), off in 0.0..1.5f64) {
+        // What recovery decodes: no topology links, and the ramps' ends short of their target.
+        let loose: Vec<LaneBoundary> = bs
+            .iter()
+            .map(|b| {
+                let mut b = b.clone();
+                if b.merges_into.is_some() {
+                    let mut p = b.polyline.points().to_vec();
+                    let k = p.len() - 1;
+                    p[k].y += off;
+                    b.polyline = Polyline::new(p).expect("ramp");
+                }
+                b.parent = None;
+                b.merges_into = None;
+                b
+            })
+            .collect();
+        let g = LaneGraph::from_boundaries(&loose, &AttachOptions::default()).expect("loose graph");
+        let a = g.attached(&AttachLooseConfig::default()).expect("a valid graph");
+        let text = serde_json::to_string(&a.to_geojson()).expect("geojson");
+        let back = LaneGraph::from_geojson_str(&text, "prop", &AttachOptions::default());
+        prop_assert!(back.is_ok(), "{:?}", back.err());
+        let back = back.expect("checked");
+        prop_assert_eq!(back.merges().count(), a.merges().count());
+        prop_assert_eq!(back.forks().count(), a.forks().count());
+    }
+
+    #[test]
     fn cutting_retraced_stretches_keeps_a_valid_graph_no_longer_than_before(bs in random_boundaries()) {
         let g = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("valid by construction");
         let cut = g.without_duplicate_runs(&DuplicateConfig::default()).expect("a valid graph");

@@ -447,6 +447,9 @@ pub fn map_features(
     if let Some(r) = &cfg.ridge {
         graph = graph.snapped_to_ridge(&dt, r)?;
     }
+    // The decoder merges traces ending within `merge_tolerance_m` of another boundary; readers
+    // of the output want the end on it.
+    graph = graph.with_merges_on_target()?;
     Ok(MapOutput {
         graph,
         dt,
