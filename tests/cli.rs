@@ -1535,33 +1535,42 @@ fn calibrate_fits_the_ridge_weight_into_the_model_folder_and_map_reads_it() {
     };
     assert!(score(1) >= score(0) && score(1) >= score(2), "{stored}");
 
-    // `map` reads the model's map.json: a broken one is refused by name, and `--config` wins.
-    std::fs::write(model.join("map.json"), "{ not json").unwrap();
+    // `map` reads the model's map.json, and what it writes `score` reads back (merges end on
+    // their target).
     let crop = data.join("crops/area0000_0.png");
     let out = dir.path().join("out.geojson");
+    let map_with = |extra: &[&str]| {
+        let mut a = vec![
+            "map",
+            "--model",
+            model.to_str().unwrap(),
+            crop.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        dagmap(&a)
+    };
+    let o = map_with(&[]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
     let o = dagmap(&[
-        "map",
-        "--model",
-        model.to_str().unwrap(),
-        crop.to_str().unwrap(),
-        "-o",
+        "score",
+        "--pred",
+        out.to_str().unwrap(),
+        "--gt",
         out.to_str().unwrap(),
     ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    std::fs::remove_file(&out).unwrap();
+    // A broken map.json is refused by name, and `--config` replaces it.
+    std::fs::write(model.join("map.json"), "{ not json").unwrap();
+    let o = map_with(&[]);
     assert!(!o.status.success());
     assert!(text(&o.stderr).contains("map.json"), "{}", text(&o.stderr));
     assert!(!out.exists());
     let defaults = dir.path().join("defaults.json");
     std::fs::write(&defaults, "{}").unwrap();
-    let o = dagmap(&[
-        "map",
-        "--model",
-        model.to_str().unwrap(),
-        crop.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--config",
-        defaults.to_str().unwrap(),
-    ]);
+    let o = map_with(&["--config", defaults.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(out.exists());
 }
