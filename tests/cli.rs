@@ -724,6 +724,27 @@ const SMALL_SYNTH: &str = r#"{
   "sensor": { "beams": 32, "max_elevation_deg": 15.0, "min_elevation_deg": -25.0 }
 }"#;
 
+/// A one-area dataset of `SMALL_SYNTH` highways at `dir/ds`, made with `seed`.
+fn small_dataset(dir: &Path, seed: u64) -> PathBuf {
+    let cfg = dir.join("small.json");
+    std::fs::write(&cfg, SMALL_SYNTH).expect("write");
+    let data = dir.join("ds");
+    let seed = seed.to_string();
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        data.to_str().unwrap(),
+        "--areas",
+        "1",
+        "--seed",
+        &seed,
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    data
+}
+
 #[test]
 fn synth_writes_a_dataset_with_manifest_splits_and_previews() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -850,21 +871,7 @@ checkpoint_every_s = 100000.0
 #[test]
 fn train_checkpoints_and_resumes_exactly() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let cfg = dir.path().join("small.json");
-    std::fs::write(&cfg, SMALL_SYNTH).expect("write");
-    let data = dir.path().join("ds");
-    let o = dagmap(&[
-        "synth",
-        "--out",
-        data.to_str().unwrap(),
-        "--areas",
-        "1",
-        "--seed",
-        "2",
-        "--config",
-        cfg.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    let data = small_dataset(dir.path(), 2);
     let net = dir.path().join("tiny.toml");
     std::fs::write(&net, TINY_NET).expect("write");
     let train = |out: &Path, extra: &[&str]| {
@@ -943,21 +950,7 @@ fn train_checkpoints_and_resumes_exactly() {
 /// A tiny synthetic dataset and a tiny model trained on it for 3 steps: enough to run every
 /// path of `map` and `eval` (the predictions of such a model are not meant to be good).
 fn tiny_model(dir: &Path) -> (PathBuf, PathBuf) {
-    let cfg = dir.join("small.json");
-    std::fs::write(&cfg, SMALL_SYNTH).expect("write");
-    let data = dir.join("ds");
-    let o = dagmap(&[
-        "synth",
-        "--out",
-        data.to_str().unwrap(),
-        "--areas",
-        "1",
-        "--seed",
-        "5",
-        "--config",
-        cfg.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    let data = small_dataset(dir, 5);
     let net = dir.join("tiny.toml");
     std::fs::write(&net, TINY_NET).expect("write");
     let run = dir.join("run");
@@ -1486,21 +1479,7 @@ fn map_an_argoverse2_log_with_the_bundled_model() {
 #[test]
 fn calibrate_fits_the_ridge_weight_into_the_model_folder_and_map_reads_it() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let cfg = dir.path().join("small.json");
-    std::fs::write(&cfg, SMALL_SYNTH).expect("write");
-    let data = dir.path().join("ds");
-    let o = dagmap(&[
-        "synth",
-        "--out",
-        data.to_str().unwrap(),
-        "--areas",
-        "1",
-        "--seed",
-        "5",
-        "--config",
-        cfg.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    let data = small_dataset(dir.path(), 5);
     // The bundled model's weights in a folder of our own, without its map.json.
     let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-s0");
     let model = dir.path().join("model");

@@ -4,7 +4,7 @@
 //! switched at inference, so every model gives two rows, without and with recovery. Scored with
 //! `dagmap eval`'s metrics on the same crops.
 
-use crate::eval::{CropSet, read_crop, replace_section, select_crops, topology_markdown};
+use crate::eval::{CropSet, read_crop, replace_section, topology_markdown};
 use crate::map::{Model, downsample, load_model};
 use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
@@ -59,13 +59,7 @@ pub struct Row {
 pub fn run(args: &Args) -> Result<Vec<Row>> {
     let dev = Device::Cpu;
     let manifest = Manifest::read(&args.set.data)?;
-    let crops = select_crops(
-        &manifest,
-        &args.set.data,
-        args.set.split,
-        &args.set.part,
-        args.set.limit,
-    )?;
+    let crops = args.set.select(&manifest)?;
     let metrics = MetricsConfig {
         metres_per_pixel: crops[0].grid.metres_per_pixel,
         ..MetricsConfig::default()

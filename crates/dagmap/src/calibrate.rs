@@ -6,7 +6,7 @@
 //! in the model's folder as `map.json`, which `map`, `eval`, `ablation` and `demo` read when
 //! no `--config` is given.
 
-use crate::eval::{CropSet, read_crop, select_crops};
+use crate::eval::{CropSet, read_crop};
 use crate::map::{MODEL_MAP_CONFIG, downsample, load_model, read_map_config};
 use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
@@ -62,13 +62,7 @@ pub fn run(args: &Args) -> Result<()> {
     let dev = Device::Cpu;
     let model = load_model(&args.model, &dev)?;
     let manifest = Manifest::read(&args.set.data)?;
-    let crops = select_crops(
-        &manifest,
-        &args.set.data,
-        args.set.split,
-        &args.set.part,
-        args.set.limit,
-    )?;
+    let crops = args.set.select(&manifest)?;
     let mut cfg: MapConfig = read_map_config(args.config.as_deref())?;
     let ridge = cfg.ridge.take().unwrap_or_default();
     let mut fit = RidgeFit::default();

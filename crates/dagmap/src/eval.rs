@@ -74,6 +74,14 @@ pub struct CropSet {
     pub limit: usize,
 }
 
+impl CropSet {
+    /// The crops of `manifest` (read from `self.data`) that these flags select
+    /// ([`select_crops`]).
+    pub fn select<'a>(&self, manifest: &'a Manifest) -> Result<Vec<&'a ManifestCrop>> {
+        select_crops(manifest, &self.data, self.split, &self.part, self.limit)
+    }
+}
+
 /// The methods compared, in table order (then [`DT_NET`] with `--dt-model`).
 const METHODS: [&str; 4] = [
     "DT baseline (our DT header)",
