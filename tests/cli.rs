@@ -887,13 +887,32 @@ fn train_checkpoints_and_resumes_exactly() {
         a.extend_from_slice(extra);
         dagmap(&a)
     };
-    // Straight through: 6 steps.
+    // Straight through: 6 steps, then calibrated on the training crops (a model this young
+    // may trace nothing near the ground truth: then it says so and keeps the defaults).
     let a = dir.path().join("a");
     let o = train(&a, &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
+    if a.join("checkpoint/map.json").exists() {
+        assert!(
+            text(&o.stdout).contains("ridge weight"),
+            "{}",
+            text(&o.stdout)
+        );
+    } else {
+        assert!(
+            text(&o.stderr).contains("not calibrated"),
+            "{}",
+            text(&o.stderr)
+        );
+    }
     // 3 steps, then resumed to 6.
     let b = dir.path().join("b");
-    assert!(train(&b, &["--steps", "3"]).status.success());
+    assert!(
+        train(&b, &["--steps", "3", "--no-calibrate"])
+            .status
+            .success()
+    );
+    assert!(!b.join("checkpoint/map.json").exists());
     let o = train(&b, &[]);
     assert!(
         !o.status.success(),

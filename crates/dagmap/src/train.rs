@@ -36,6 +36,10 @@ pub struct Args {
     /// Which of the dataset's three splits to train on (its `train` part).
     #[arg(long, default_value_t = 0)]
     pub split: usize,
+    /// Do not calibrate the trained model's inference settings on its training crops
+    /// (`dagmap calibrate --write`, otherwise run at the end; about 6 s per crop).
+    #[arg(long)]
+    pub no_calibrate: bool,
 }
 
 /// A training crop in memory, at the configured resolution.
@@ -230,6 +234,24 @@ pub fn run(args: &Args) -> Result<()> {
         ckpt.display(),
         csv_path.display()
     );
+    if matches!(net, Net::Dag(_)) && !args.no_calibrate {
+        // The model's own inference settings, from the crops it was trained on. A model too
+        // young to trace anything near the ground truth has none: the defaults apply.
+        let cal = crate::calibrate::Args {
+            model: ckpt.clone(),
+            set: crate::eval::CropSet {
+                data: args.data.clone(),
+                split: args.split,
+                part: "train".into(),
+                limit: 0,
+            },
+            config: None,
+            write: true,
+        };
+        if let Err(e) = crate::calibrate::run(&cal) {
+            eprintln!("not calibrated (the defaults apply): {e:#}");
+        }
+    }
     Ok(())
 }
 
