@@ -44,7 +44,25 @@ enum Command {
     Demo(dagmap::demo::Args),
 }
 
+/// Pin the thread count candle would choose in `RAYON_NUM_THREADS`, when it is unset.
+///
+/// candle-core 0.11 asks `utils::get_num_threads()` for every CPU matmul; without the variable
+/// that falls through to `num_cpus::get_physical()`, which reads and parses `/proc/cpuinfo`
+/// each time (7% of an evaluation's samples under `perf`). Set once, the answer is the same
+/// and the matmuls skip the file: `dagmap eval` on two crops 18.3/19.5 s -> 15.2/14.4 s,
+/// the backbone bench 250 -> 234 ms (docs/benchmarks.md).
+#[allow(unsafe_code)]
+fn pin_thread_count() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        let n = dagmap_nn::candle_core::utils::get_num_threads();
+        // SAFETY: the first statement of `main`: no other thread exists yet, so nothing reads
+        // or writes the environment concurrently.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", n.to_string()) };
+    }
+}
+
 fn main() -> std::process::ExitCode {
+    pin_thread_count();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
