@@ -23,9 +23,19 @@ pub struct Args {
     /// The model (a checkpoint directory).
     #[arg(long)]
     pub model: PathBuf,
-    /// The crops to fit on: the training part of the model's split (`--part train`).
-    #[command(flatten)]
-    pub set: CropSet,
+    /// A dataset written by `dagmap synth`: the one the model was trained on.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The model's split.
+    #[arg(long, default_value_t = 0)]
+    pub split: usize,
+    /// Which part of the split to fit on: `train` (the default: the crops the model was
+    /// trained on, so that no dev or test crop chooses its settings), `val`, `test` or `all`.
+    #[arg(long, default_value = "train")]
+    pub part: String,
+    /// At most this many crops (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub limit: usize,
     /// Inference settings as JSON (`MapConfig`) for the decoding the fit starts from; its
     /// `ridge` (or the defaults) gives the ridge's other settings. Default: the defaults,
     /// whatever the model's `map.json` says.
@@ -61,15 +71,21 @@ struct Summary {
 pub fn run(args: &Args) -> Result<()> {
     let dev = Device::Cpu;
     let model = load_model(&args.model, &dev)?;
-    let manifest = Manifest::read(&args.set.data)?;
-    let crops = args.set.select(&manifest)?;
+    let set = CropSet {
+        data: args.data.clone(),
+        split: args.split,
+        part: args.part.clone(),
+        limit: args.limit,
+    };
+    let manifest = Manifest::read(&set.data)?;
+    let crops = set.select(&manifest)?;
     let mut cfg: MapConfig = read_map_config(args.config.as_deref())?;
     let ridge = cfg.ridge.take().unwrap_or_default();
     let mut fit = RidgeFit::default();
     let bar = indicatif::ProgressBar::new(crops.len() as u64);
     for c in &crops {
         bar.set_message(c.id.clone());
-        let (img, gt) = read_crop(&args.set.data, c)?;
+        let (img, gt) = read_crop(&set.data, c)?;
         let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
         let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
         let out = map_features(&model.net, &feats, dt, &grid, &cfg, None)?;
@@ -84,9 +100,9 @@ pub fn run(args: &Args) -> Result<()> {
         .context("no decoded vertex near the ground truth had a ridge to move to")?;
     let ws = [0.0, weight, 1.0];
     let summary = Summary {
-        data: args.set.data.display().to_string(),
-        split: args.set.split,
-        part: args.set.part.clone(),
+        data: set.data.display().to_string(),
+        split: set.split,
+        part: set.part.clone(),
         crops: crops.len(),
         vertices: fit.offsets.len(),
         weight: (weight * 1000.0).round() / 1000.0,

@@ -239,12 +239,10 @@ pub fn run(args: &Args) -> Result<()> {
         // young to trace anything near the ground truth has none: the defaults apply.
         let cal = crate::calibrate::Args {
             model: ckpt.clone(),
-            set: crate::eval::CropSet {
-                data: args.data.clone(),
-                split: args.split,
-                part: "train".into(),
-                limit: 0,
-            },
+            data: args.data.clone(),
+            split: args.split,
+            part: "train".into(),
+            limit: 0,
             config: None,
             write: true,
         };
