@@ -78,8 +78,9 @@ pub struct MapConfig {
     pub attach: Option<AttachLooseConfig>,
     /// Last, move every vertex across its boundary towards D's ridge (ours: D's level sets
     /// locate a line to a fraction of its H/4 cell). Off by default: it helps a model whose
-    /// position header is less precise than its D and hurts one whose header is more precise
-    /// (docs/inference.md).
+    /// position header is less precise than its D and hurts one whose header is more precise,
+    /// so each model's weight is fitted on its training crops (`dagmap calibrate`,
+    /// `dagmap_graph::RidgeFit`, docs/inference.md).
     pub ridge: Option<RidgeConfig>,
 }
 
