@@ -726,11 +726,16 @@ const SMALL_SYNTH: &str = r#"{
 
 /// A one-area dataset of `SMALL_SYNTH` highways at `dir/ds`, made with `seed`.
 fn small_dataset(dir: &Path, seed: u64) -> PathBuf {
+    small_dataset_with(dir, "ds", seed, &[])
+}
+
+/// [`small_dataset`] at `dir/name`, with `extra` flags for `dagmap synth`.
+fn small_dataset_with(dir: &Path, name: &str, seed: u64, extra: &[&str]) -> PathBuf {
     let cfg = dir.join("small.json");
     std::fs::write(&cfg, SMALL_SYNTH).expect("write");
-    let data = dir.join("ds");
+    let data = dir.join(name);
     let seed = seed.to_string();
-    let o = dagmap(&[
+    let mut args = vec![
         "synth",
         "--out",
         data.to_str().unwrap(),
@@ -740,7 +745,9 @@ fn small_dataset(dir: &Path, seed: u64) -> PathBuf {
         &seed,
         "--config",
         cfg.to_str().unwrap(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let o = dagmap(&args);
     assert!(o.status.success(), "{}", text(&o.stderr));
     data
 }
@@ -1369,21 +1376,7 @@ fn ablation_and_dt_baseline_models_train_and_evaluate() {
 fn map_a_point_cloud_along_its_trajectory() {
     let dir = tempfile::tempdir().expect("tempdir");
     let (_, model) = tiny_model(dir.path());
-    let cfg = dir.path().join("small.json");
-    let data = dir.path().join("clouds-ds");
-    let o = dagmap(&[
-        "synth",
-        "--out",
-        data.to_str().unwrap(),
-        "--areas",
-        "1",
-        "--seed",
-        "5",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--clouds",
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    let data = small_dataset_with(dir.path(), "clouds-ds", 5, &["--clouds"]);
     let laz = data.join("clouds/area0000.laz");
     let traj = data.join("clouds/area0000_trajectory.csv");
     let geo = dir.path().join("along.geojson");

@@ -445,12 +445,12 @@ pub fn map_features(
     if let Some(at) = &cfg.attach {
         graph = graph.attached(at)?;
     }
-    if let Some(r) = &cfg.ridge {
-        graph = graph.snapped_to_ridge(&dt, r)?;
-    }
     // The decoder merges traces ending within `merge_tolerance_m` of another boundary; readers
-    // of the output want the end on it.
-    graph = graph.with_merges_on_target()?;
+    // of the output want the end on it (the ridge step lands them itself).
+    graph = match &cfg.ridge {
+        Some(r) => graph.snapped_to_ridge(&dt, r)?,
+        None => graph.with_merges_on_target()?,
+    };
     Ok(MapOutput {
         graph,
         dt,
