@@ -3,13 +3,14 @@
 //! AdamW, at 256 x 1024, w = 16, 16 output channels, 2 blocks per stage, on the threads candle
 //! uses (`RAYON_NUM_THREADS`, default the physical cores). Stock candle ops and our custom ops
 //! side by side in one run; the PyTorch twin is timed by the script above (docs/benchmarks.md).
+//! Each step runs on a rayon worker ([`in_rayon_pool`]), as the `dagmap` CLI runs it.
 //!
 //! `cargo bench -p dagmap-nn --bench backbone`
 
 use candle_core::{DType, Device, Module, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use criterion::{Criterion, criterion_group, criterion_main};
-use dagmap_nn::{NetConfig, backbone, set_fast_ops};
+use dagmap_nn::{NetConfig, backbone, in_rayon_pool, set_fast_ops};
 
 fn bench(c: &mut Criterion) {
     let dev = Device::Cpu;
@@ -38,12 +39,14 @@ fn bench(c: &mut Criterion) {
         set_fast_ops(fast);
         g.bench_function(name, |b| {
             b.iter(|| {
-                let y = net.forward(&x).expect("forward");
-                let loss = (y - &target)
-                    .and_then(|d| d.sqr())
-                    .and_then(|d| d.mean_all())
-                    .expect("loss");
-                opt.backward_step(&loss).expect("step");
+                in_rayon_pool(|| {
+                    let y = net.forward(&x).expect("forward");
+                    let loss = (y - &target)
+                        .and_then(|d| d.sqr())
+                        .and_then(|d| d.mean_all())
+                        .expect("loss");
+                    opt.backward_step(&loss).expect("step");
+                })
             })
         });
     }

@@ -368,8 +368,20 @@ pub fn map_image(
 }
 
 /// Everything after the global stage of [`map_image`]: initial vertices, Algorithm 1, recovery.
-/// `dt` is D on `grid` from [`image_features`].
+/// `dt` is D on `grid` from [`image_features`]. Runs on a rayon worker ([`crate::in_rayon_pool`]).
 pub fn map_features(
+    net: &DagMapperNet,
+    feats: &Features,
+    dt: Raster<f32>,
+    grid: &BevGrid,
+    cfg: &MapConfig,
+    initial: Option<&[Vertex]>,
+) -> Result<MapOutput> {
+    // Thousands of small ops per vertex: on a rayon worker they skip the pool's round trip.
+    crate::in_rayon_pool(|| map_features_on_worker(net, feats, dt, grid, cfg, initial))
+}
+
+fn map_features_on_worker(
     net: &DagMapperNet,
     feats: &Features,
     dt: Raster<f32>,

@@ -10,6 +10,7 @@
 //!   concat(F, D) ([`bilinear_sample`], differentiable in the features and the points);
 //! - [`DtNet`]: the paper's DT baseline, the backbone with upsampling and residual layers
 //!   predicting the DT at full resolution ([`train_dt_step`]);
+//! - [`in_rayon_pool`]: run the CPU work on a rayon worker (call the network from there);
 //! - losses ([`chamfer`], [`cosine`], [`focal`], [`l2`]), [`AmsGrad`], [`train_step`], and
 //!   atomic checkpoints ([`save_checkpoint`], [`load_checkpoint`]).
 //!
@@ -27,6 +28,7 @@ mod infer;
 mod loss;
 mod model;
 mod ops;
+mod pool;
 mod roi;
 mod train;
 
@@ -51,6 +53,7 @@ pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper};
 pub use ops::{
     Conv, bilinear_sample_fused, conv2d_im2col, fast_ops_on, im2col, instance_norm, set_fast_ops,
 };
+pub use pool::in_rayon_pool;
 pub use roi::{bilinear_sample, bilinear_sample_composed, roi_points};
 pub use train::{Losses, Sample, dt_target, image_tensor, roi_cell, train_step};
 

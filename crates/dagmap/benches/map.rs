@@ -1,15 +1,16 @@
 //! `dagmap map` on one crop of the paper's size: 400 m along the road at 5 cm/px, padded to
 //! 60 m across (8000 x 1200 px), with the bundled model, both threads. Prints the time per stage
 //! of one run, then criterion's timing of the whole of `map_raster` (the resolution change to
-//! the model's 10 cm/px included).
+//! the model's 10 cm/px included), with the model's own `map.json`, on a rayon worker as the
+//! CLI runs it.
 //!
 //! `cargo bench -p dagmap --bench map` (needs `models/cpu-s0`, the bundled model).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dagmap::map::{load_model, map_raster};
+use dagmap::map::{load_model, map_raster, model_map_config};
 use dagmap_geom::{BevGrid, Raster};
-use dagmap_nn::MapConfig;
 use dagmap_nn::candle_core::Device;
+use dagmap_nn::in_rayon_pool;
 use dagmap_synth::{SynthConfig, World, make_area};
 use std::path::Path;
 
@@ -39,9 +40,9 @@ fn bench(c: &mut Criterion) {
     let dev = Device::Cpu;
     let model = load_model(&root, &dev).expect("model");
     let img = crop();
-    let cfg = MapConfig::default();
+    let cfg = model_map_config(None, &root).expect("the model's map.json");
     let what = Path::new("bench crop");
-    let out = map_raster(&model, &img, &cfg, what, &dev).expect("map");
+    let out = in_rayon_pool(|| map_raster(&model, &img, &cfg, what, &dev)).expect("map");
     let t = out.times;
     eprintln!(
         "{} x {} px: features {:.2} s, initial vertices {:.2} s, decoding {:.2} s, recovery {:.2} s; {} boundaries",
@@ -56,7 +57,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("map");
     g.sample_size(10);
     g.bench_function("400m_x_60m_crop_5cm", |b| {
-        b.iter(|| map_raster(&model, &img, &cfg, what, &dev).expect("map"))
+        b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &cfg, what, &dev)).expect("map"))
     });
     g.finish();
 }

@@ -437,21 +437,21 @@ fn predict_all(
         recovery: false,
         ..base.clone()
     };
-    let hran = map_features(
-        &model.net,
-        &feats,
-        dt.clone(),
-        &grid,
-        &hran_cfg,
-        Some(&gt_starts(gt)),
-    )?;
     let no_r = MapConfig {
         recovery: false,
         ..base.clone()
     };
-    let ours_no_r = map_features(&model.net, &feats, dt.clone(), &grid, &no_r, None)?;
-    let ours = map_features(&model.net, &feats, dt, &grid, base, None)?;
-    Ok(vec![dt_graph, hran.graph, ours_no_r.graph, ours.graph])
+    let starts = gt_starts(gt);
+    let decode = |cfg: &MapConfig, starts: Option<&[Vertex]>| {
+        map_features(&model.net, &feats, dt.clone(), &grid, cfg, starts)
+    };
+    // The three decodings are independent: side by side, they keep both threads busy, where
+    // each alone is a chain of small ops that barely splits (docs/benchmarks.md).
+    let (hran, (ours_no_r, ours)) = rayon::join(
+        || decode(&hran_cfg, Some(&starts)),
+        || rayon::join(|| decode(&no_r, None), || decode(base, None)),
+    );
+    Ok(vec![dt_graph, hran?.graph, ours_no_r?.graph, ours?.graph])
 }
 
 fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, secs: f64) -> String {

@@ -70,13 +70,25 @@ fn main() -> std::process::ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
-    match run(Cli::parse()) {
+    let cli = Cli::parse();
+    build_pool();
+    match dagmap_nn::in_rayon_pool(move || run(cli)) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// Give rayon's global pool, where the whole command runs ([`dagmap_nn::in_rayon_pool`]),
+/// a main thread's stack (8 MiB; rayon's default is the 2 MiB of spawned threads).
+fn build_pool() {
+    // Fails only if the pool already exists, which it cannot before this point of `main`;
+    // the command then runs on that pool's workers all the same.
+    let _ = rayon::ThreadPoolBuilder::new()
+        .stack_size(8 << 20)
+        .build_global();
 }
 
 fn run(cli: Cli) -> Result<()> {
