@@ -46,6 +46,10 @@ impl Default for StitchConfig {
     }
 }
 
+/// Boundaries shorter than this (metres) are never joined ([`LaneGraph::stitched`]): about
+/// four vertex spacings, the stretch a tail's heading is measured over.
+const MIN_PARTNER_M: f64 = 6.0;
+
 fn find(up: &mut [usize], mut i: usize) -> usize {
     while up[i] != i {
         up[i] = up[up[i]];
@@ -88,10 +92,23 @@ impl LaneGraph {
                 .any(|(i, m)| i != a && m.merges_into == Some(metas[b].id))
         };
         let lines = self.path_lines(&paths);
+        // A boundary shorter than this (a recovery trace of two or three vertices, often
+        // zigzagging) is no stitch partner: its heading cannot be measured, and joined first
+        // (its gaps are the shortest) it blocks the joint of the two traces around it. Those
+        // join across it, and it is dropped as a stub.
+        let too_short: Vec<bool> = paths
+            .iter()
+            .map(|p| {
+                p.windows(2)
+                    .map(|w| (self.vertex(w[1]).position - self.vertex(w[0]).position).norm())
+                    .sum::<f64>()
+                    < MIN_PARTNER_M
+            })
+            .collect();
         // Candidate joints (gap, tail boundary, head boundary, head vertices dropped).
         let mut joints = Vec::new();
         for (a, pa) in paths.iter().enumerate() {
-            if pa.len() < 2 {
+            if pa.len() < 2 || too_short[a] {
                 continue;
             }
             let tail = pa[pa.len() - 1];
@@ -103,6 +120,7 @@ impl LaneGraph {
             };
             for b in 0..n {
                 if a == b
+                    || too_short[b]
                     || metas[b].parent.is_some()
                     || own[b].len() < 2
                     || merged_into_by_other(b, a)

@@ -417,6 +417,62 @@ fn stitching_joins_continuations_and_drops_stubs() {
 }
 
 #[test]
+fn stitching_joins_across_a_zigzag_scrap_and_drops_it() {
+    // What recovery decodes where a trace lost its line: a line to x = 40, a three-vertex scrap
+    // zigzagging off it (3.6 m long), and the line again from x = 47. The scrap's second
+    // vertex is the nearest head (3.7 m) and its last step turns 16 degrees, so it was joined
+    // first; its own first step turns 19 degrees, so nothing joined on and the line stayed in
+    // two. Now the two traces join across it, and it is dropped as a stub (from the dev set).
+    let mut b = GraphBuilder::new();
+    let meta = |id: u32| BoundaryMeta {
+        id: BoundaryId(id),
+        marking: Marking::Unknown,
+        parent: None,
+        merges_into: None,
+    };
+    let mut add = |id: u32, pts: &[(f64, f64)]| {
+        let k = b.add_boundary(meta(id));
+        let vs: Vec<usize> = pts
+            .iter()
+            .map(|&(x, y)| {
+                b.add_vertex(Vertex::new(Point2::new(x, y), 0.0, VertexState::Normal), k)
+            })
+            .collect();
+        for w in vs.windows(2) {
+            b.add_edge(w[0], w[1]);
+        }
+    };
+    add(
+        0,
+        &[
+            (0.0, 0.0),
+            (10.0, 0.0),
+            (20.0, 0.0),
+            (30.0, 0.0),
+            (40.0, 0.0),
+        ],
+    );
+    add(1, &[(42.0, 0.6), (43.7, 0.0), (45.4, 0.5)]);
+    add(
+        2,
+        &[
+            (47.0, 0.0),
+            (57.0, 0.0),
+            (67.0, 0.0),
+            (77.0, 0.0),
+            (90.0, 0.0),
+        ],
+    );
+    let g = b.build().expect("graph");
+    let s = check_stitch(&g, (1, 0, 0, 10));
+    let line = s.boundary_vertices(BoundaryId(0)).expect("boundary 0");
+    assert!(
+        line.iter().all(|&v| s.vertex(v).position.y == 0.0),
+        "the scrap is gone"
+    );
+}
+
+#[test]
 fn loose_ends_beside_a_boundary_become_forks_and_merges() {
     // The fork-and-merge fixture with its topology links removed, and the ramps' ends pulled
     // 1 m off the carriageway: what recovery decodes.
