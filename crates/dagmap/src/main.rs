@@ -75,10 +75,28 @@ fn main() -> std::process::ExitCode {
     match dagmap_nn::in_rayon_pool(move || run(cli)) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_text(&e));
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes, joined by ": ", each cause left out when the message before it
+/// already ends with it (our error types print their source in their own message, so
+/// anyhow's `{:#}` said "No such file or directory (os error 2)" twice).
+fn error_text(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.ends_with(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }
 
 /// Give rayon's global pool, where the whole command runs ([`dagmap_nn::in_rayon_pool`]),
@@ -104,5 +122,20 @@ fn run(cli: Cli) -> Result<()> {
         Command::Ablation(args) => dagmap::ablation::run(&args).map(|_| ()),
         Command::Calibrate(args) => dagmap::calibrate::run(&args),
         Command::Demo(args) => dagmap::demo::run(&args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cause_already_in_the_message_is_said_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(io).context("x.png: no such file");
+        assert_eq!(error_text(&e), "x.png: no such file");
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(io).context("reading x.png");
+        assert_eq!(error_text(&e), "reading x.png: no such file");
     }
 }
