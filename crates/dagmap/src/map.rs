@@ -82,7 +82,6 @@ pub struct Model {
     pub config: Config,
     /// Where it came from.
     pub path: PathBuf,
-    _vars: VarMap,
 }
 
 /// Load a checkpoint directory for inference.
@@ -100,26 +99,41 @@ pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
             dir.display()
         );
     }
-    let (net, vars) = build_and_load(dir, &config, dev, |c, vb| dagmapper(c, vb))?;
+    let net = build_and_load(dir, &config, dev, |c, vb| dagmapper(c, vb))?;
     Ok(Model {
         net,
         config,
         path: dir.to_path_buf(),
-        _vars: vars,
     })
 }
 
-/// Build a network for `config` with `build` and load the checkpoint `dir`'s weights into it.
+/// Build a network for `config` with `build`, load the checkpoint `dir`'s weights, and build
+/// it again on those weights as constants, for inference.
+///
+/// Built on the `VarMap`'s variables, every forward pass records its graph for a backward that
+/// never comes: each result holds its inputs, so all of a pass's activations live until its
+/// output is dropped (the DT network at 8000 x 1200 px peaked at 6.9 GB). On constants the
+/// activations are freed as soon as the next layer has read them (docs/benchmarks.md).
 fn build_and_load<N>(
     dir: &Path,
     config: &Config,
     dev: &Device,
-    build: impl FnOnce(&dagmap_nn::NetConfig, VarBuilder<'_>) -> dagmap_nn::candle_core::Result<N>,
-) -> Result<(N, VarMap)> {
+    build: impl Fn(&dagmap_nn::NetConfig, VarBuilder<'_>) -> dagmap_nn::candle_core::Result<N>,
+) -> Result<N> {
     let vars = VarMap::new();
-    let net = build(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
+    build(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
     load_checkpoint(dir, &vars, config, None, dev)?;
-    Ok((net, vars))
+    let constants = vars
+        .data()
+        .lock()
+        .map_err(|_| anyhow::anyhow!("{}: the loaded weights' lock is poisoned", dir.display()))?
+        .iter()
+        .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
+        .collect();
+    Ok(build(
+        &config.net,
+        VarBuilder::from_tensors(constants, DType::F32, dev),
+    )?)
 }
 
 /// `--origin` as (lat, lon).
@@ -139,7 +153,6 @@ pub struct DtModel {
     pub config: Config,
     /// Where it came from.
     pub path: PathBuf,
-    _vars: VarMap,
 }
 
 /// Load a DT-baseline checkpoint directory.
@@ -155,12 +168,11 @@ pub fn load_dt_model(dir: &Path, dev: &Device) -> Result<DtModel> {
             config.net.kind
         );
     }
-    let (net, vars) = build_and_load(dir, &config, dev, |c, vb| dt_net(c, vb))?;
+    let net = build_and_load(dir, &config, dev, |c, vb| dt_net(c, vb))?;
     Ok(DtModel {
         net,
         config,
         path: dir.to_path_buf(),
-        _vars: vars,
     })
 }
 
@@ -544,5 +556,25 @@ pub(crate) fn report_times(input: &Path, out: &MapOutput) {
             },
             st.dropped_traces
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dagmap_nn::candle_core::Tensor;
+
+    /// Loaded for inference, a model's weights are constants: a forward pass records no graph,
+    /// so its activations are freed as it goes (the bundled models, committed in the repo).
+    #[test]
+    fn loaded_models_record_no_graph() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+        let dev = Device::Cpu;
+        let image = Tensor::zeros((1, 1, 64, 64), DType::F32, &dev).unwrap();
+        let model = load_model(&root.join("cpu-s0"), &dev).unwrap();
+        let feats = model.net.features(&image).unwrap();
+        assert!(!feats.d.track_op(), "D of a loaded model tracks its graph");
+        let dt = load_dt_model(&root.join("dt-baseline/s0"), &dev).unwrap();
+        assert!(!dt.net.forward(&image).unwrap().track_op());
     }
 }
