@@ -96,15 +96,13 @@ impl LaneGraph {
         // zigzagging) is no stitch partner: its heading cannot be measured, and joined first
         // (its gaps are the shortest) it blocks the joint of the two traces around it. Those
         // join across it, and it is dropped as a stub.
-        let too_short: Vec<bool> = paths
-            .iter()
-            .map(|p| {
-                p.windows(2)
-                    .map(|w| (self.vertex(w[1]).position - self.vertex(w[0]).position).norm())
-                    .sum::<f64>()
-                    < MIN_PARTNER_M
-            })
-            .collect();
+        let length = |b: usize| -> f64 {
+            paths[b]
+                .windows(2)
+                .map(|w| (self.vertex(w[1]).position - self.vertex(w[0]).position).norm())
+                .sum()
+        };
+        let too_short: Vec<bool> = (0..n).map(|b| length(b) < MIN_PARTNER_M).collect();
         // Candidate joints (gap, tail boundary, head boundary, head vertices dropped).
         let mut joints = Vec::new();
         for (a, pa) in paths.iter().enumerate() {
@@ -210,12 +208,6 @@ impl LaneGraph {
             chains.push(c);
         }
         // Stubs: short, unstitched, nothing hangs off them or ends on them.
-        let length = |b: usize| -> f64 {
-            paths[b]
-                .windows(2)
-                .map(|w| (self.vertex(w[1]).position - self.vertex(w[0]).position).norm())
-                .sum()
-        };
         let referenced = |c: &[usize]| {
             metas.iter().any(|m| {
                 c.iter()

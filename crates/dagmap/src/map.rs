@@ -112,7 +112,7 @@ pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
 ///
 /// Built on the `VarMap`'s variables, every forward pass records its graph for a backward that
 /// never comes: each result holds its inputs, so all of a pass's activations live until its
-/// output is dropped (the DT network at 8000 x 1200 px peaked at 6.9 GB). On constants the
+/// output is dropped (`eval` with the DT network peaked at 6.9 GB on two 400 m x 60 m crops). On constants the
 /// activations are freed as soon as the next layer has read them (docs/benchmarks.md).
 fn build_and_load<N>(
     dir: &Path,
