@@ -21,6 +21,7 @@ mod amsgrad;
 mod backbone;
 mod checkpoint;
 mod config;
+mod conv;
 mod dtnet;
 mod error;
 mod heads;

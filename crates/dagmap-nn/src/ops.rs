@@ -13,7 +13,10 @@
 //!
 //! All run on the CPU only; callers fall back to the stock ops elsewhere.
 
-use candle_core::{CpuStorage, CustomOp1, CustomOp3, Layout, Result, Shape, Tensor, bail};
+use crate::conv::{Geometry, conv_backward_input, conv_backward_weight, conv_forward};
+use candle_core::{
+    CpuStorage, CustomOp1, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor, bail,
+};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -74,42 +77,6 @@ fn f32_slice<'a>(storage: &'a CpuStorage, layout: &Layout, what: &str) -> Result
     }
     let n = layout.shape().elem_count();
     Ok(&v[layout.start_offset()..layout.start_offset() + n])
-}
-
-/// Geometry of a square-kernel convolution over one `[C, H, W]` image.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Geometry {
-    c: usize,
-    h: usize,
-    w: usize,
-    k: usize,
-    stride: usize,
-    pad: usize,
-}
-
-impl Geometry {
-    fn out_hw(&self) -> (usize, usize) {
-        (
-            (self.h + 2 * self.pad - self.k) / self.stride + 1,
-            (self.w + 2 * self.pad - self.k) / self.stride + 1,
-        )
-    }
-
-    /// At stride 1, kernel column `kx` reads input column `ox + kx - pad` for the output
-    /// columns `lo..hi`: returns `(lo, hi, lo + kx - pad)`, or `None` when no column is inside.
-    #[inline]
-    fn stride1_span(&self, kx: usize, wo: usize) -> Option<(usize, usize, usize)> {
-        let lo = self.pad.saturating_sub(kx);
-        let hi = (self.w + self.pad).saturating_sub(kx).min(wo);
-        (lo < hi).then(|| (lo, hi, lo + kx - self.pad))
-    }
-
-    /// For output column `ox` and kernel column `kx`, the input column (or `None` in padding).
-    #[inline]
-    fn src(&self, o: usize, kk: usize, size: usize) -> Option<usize> {
-        let i = (o * self.stride + kk) as isize - self.pad as isize;
-        (i >= 0 && (i as usize) < size).then_some(i as usize)
-    }
 }
 
 /// `[C, H, W]` -> `[C * k * k, Ho * Wo]`; row `c * k * k + ky * k + kx`.
@@ -253,20 +220,130 @@ pub fn conv2d_im2col(
             x.dims()
         );
     }
-    let (ho, wo) = (
-        (h + 2 * pad - k) / stride + 1,
-        (w + 2 * pad - k) / stride + 1,
-    );
-    let cols = if k == 1 && stride == 1 && pad == 0 {
-        x.reshape((c, h * w))? // a 1x1 convolution is already a gemm
-    } else {
-        im2col(x, k, stride, pad)? // [C k k, Ho Wo]
+    if stride == 0 || h + 2 * pad < k || w + 2 * pad < k {
+        bail!("conv2d_im2col: kernel {k}, stride {stride}, padding {pad} on {h} x {w}");
+    }
+    let g = Geometry {
+        c,
+        h,
+        w,
+        k,
+        stride,
+        pad,
     };
-    let y = weight.reshape((o, c * k * k))?.matmul(&cols)?; // [O, Ho Wo]
-    let y = y.reshape((1, o, ho, wo))?;
+    let y = x
+        .contiguous()?
+        .apply_op2(&weight.contiguous()?, Conv2d { g, o })?; // [1, O, Ho, Wo]
     match bias {
         Some(b) => y.broadcast_add(&b.reshape((1, o, 1, 1))?),
         None => Ok(y),
+    }
+}
+
+/// A convolution of one image (`[1, C, H, W]` or `[C, H, W]`) with `[O, C, k, k]` weights,
+/// run band by band (`crate::conv`); its backward gives both gradients in one op.
+struct Conv2d {
+    g: Geometry,
+    o: usize,
+}
+
+impl Conv2d {
+    fn check(&self, x: &[f32], w: &[f32]) -> Result<()> {
+        let g = &self.g;
+        if x.len() != g.c * g.h * g.w || w.len() != self.o * g.c * g.k * g.k {
+            bail!(
+                "dagmap-conv2d: {} inputs and {} weights for {g:?}",
+                x.len(),
+                w.len()
+            );
+        }
+        Ok(())
+    }
+}
+
+impl CustomOp2 for Conv2d {
+    fn name(&self) -> &'static str {
+        "dagmap-conv2d"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sw: &CpuStorage,
+        lw: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let x = f32_slice(sx, lx, self.name())?;
+        let w = f32_slice(sw, lw, self.name())?;
+        self.check(x, w)?;
+        let (ho, wo) = self.g.out_hw();
+        let y = conv_forward(x, w, self.o, &self.g);
+        Ok((CpuStorage::F32(y), Shape::from((1, self.o, ho, wo))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let g = grad_res.contiguous()?;
+        // [C H W + O C k k]: dx, then dw.
+        let packed = x.apply_op3_no_bwd(
+            w,
+            &g,
+            &Conv2dBwd {
+                g: self.g,
+                o: self.o,
+            },
+        )?;
+        let n = self.g.c * self.g.h * self.g.w;
+        let dx = packed.narrow(0, 0, n)?.reshape(x.shape())?;
+        let dw = packed.narrow(0, n, w.elem_count())?.reshape(w.shape())?;
+        Ok((Some(dx), Some(dw)))
+    }
+}
+
+/// The backward of [`Conv2d`] over (x, w, dy): `[dx, dw]` packed into one vector.
+struct Conv2dBwd {
+    g: Geometry,
+    o: usize,
+}
+
+impl CustomOp3 for Conv2dBwd {
+    fn name(&self) -> &'static str {
+        "dagmap-conv2d-bwd"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sw: &CpuStorage,
+        lw: &Layout,
+        sg: &CpuStorage,
+        lg: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let x = f32_slice(sx, lx, self.name())?;
+        let w = f32_slice(sw, lw, self.name())?;
+        let gy = f32_slice(sg, lg, self.name())?;
+        let op = Conv2d {
+            g: self.g,
+            o: self.o,
+        };
+        op.check(x, w)?;
+        let (ho, wo) = self.g.out_hw();
+        if gy.len() != self.o * ho * wo {
+            bail!("{}: gradient of {} for {:?}", self.name(), gy.len(), self.g);
+        }
+        let (mut dx, dw) = rayon::join(
+            || conv_backward_input(gy, w, self.o, &self.g),
+            || conv_backward_weight(x, gy, self.o, &self.g),
+        );
+        dx.extend_from_slice(&dw);
+        let n = dx.len();
+        Ok((CpuStorage::F32(dx), Shape::from(n)))
     }
 }
 
