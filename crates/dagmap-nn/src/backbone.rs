@@ -3,12 +3,14 @@
 //! `../shared/bench/torch_backbone.py`.
 
 use crate::config::NetConfig;
-use crate::ops::Conv;
+use crate::fused::{add_relu, conv_in_relu};
+use crate::ops::{Conv, fast_ops_on};
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2dConfig, GroupNorm, VarBuilder};
 
-/// Convolution (no bias) followed by instance norm (`GroupNorm(C, C)`, affine). On the CPU both
-/// run as custom ops ([`crate::conv2d_im2col`], [`crate::instance_norm`]).
+/// Convolution (no bias) followed by instance norm (`GroupNorm(C, C)`, affine), and in
+/// [`ConvIn::forward_relu`] a ReLU. On the CPU all of it is one custom op
+/// ([`crate::conv_in_relu`]).
 pub struct ConvIn {
     conv: Conv,
     norm: GroupNorm,
@@ -44,14 +46,35 @@ pub fn conv_in(
     })
 }
 
+impl ConvIn {
+    /// `relu(self.forward(x))`, fused on the CPU.
+    pub fn forward_relu(&self, x: &Tensor) -> Result<Tensor> {
+        self.run(x, true)
+    }
+
+    fn run(&self, x: &Tensor, relu: bool) -> Result<Tensor> {
+        if fast_ops_on(x.device()) && x.rank() == 4 && x.dim(0)? == 1 {
+            let (stride, pad) = self.conv.stride_pad();
+            let w = self.conv.weight();
+            return conv_in_relu(
+                x,
+                w,
+                &self.norm_weight,
+                &self.norm_bias,
+                stride,
+                pad,
+                relu,
+                1e-5,
+            );
+        }
+        let y = self.norm.forward(&self.conv.forward(x)?)?;
+        if relu { y.relu() } else { Ok(y) }
+    }
+}
+
 impl Module for ConvIn {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let y = self.conv.forward(x)?;
-        if crate::ops::fast_ops_on(y.device()) && y.dim(0)? == 1 {
-            crate::ops::instance_norm(&y, &self.norm_weight, &self.norm_bias, 1e-5)
-        } else {
-            self.norm.forward(&y)
-        }
+        self.run(x, false)
     }
 }
 
@@ -77,12 +100,16 @@ pub fn res_block(cin: usize, cout: usize, stride: usize, vb: VarBuilder<'_>) -> 
 
 impl Module for ResBlock {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let y = self.b.forward(&self.a.forward(x)?.relu()?)?;
+        let y = self.b.forward(&self.a.forward_relu(x)?)?;
         let s = match &self.short {
             Some(s) => s.forward(x)?,
             None => x.clone(),
         };
-        (y + s)?.relu()
+        if fast_ops_on(y.device()) {
+            add_relu(&y, &s)
+        } else {
+            (y + s)?.relu()
+        }
     }
 }
 
@@ -161,7 +188,7 @@ pub const INPUT_MULTIPLE: usize = 32;
 impl Module for Backbone {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         // x: [1, 1, H, W]
-        let mut h = self.stem.forward(x)?.relu()?; // [1, w, H/2, W/2]
+        let mut h = self.stem.forward_relu(x)?; // [1, w, H/2, W/2]
         let mut skips = Vec::with_capacity(4);
         for st in &self.stages {
             for b in st {
@@ -175,9 +202,7 @@ impl Module for Backbone {
             let (_, _, sh, sw) = s.dims4()?;
             // Upsample a copy: candle's upsample_nearest2d backward assigns instead of adding.
             let up = y.affine(1.0, 0.0)?.upsample_nearest2d(sh, sw)?;
-            y = self.decoders[k]
-                .forward(&(up + self.laterals[k].forward(s)?)?)?
-                .relu()?; // [1, chans[lvl], H/2^(lvl+2), ...]
+            y = self.decoders[k].forward_relu(&(up + self.laterals[k].forward(s)?)?)?; // [1, chans[lvl], H/2^(lvl+2), ...]
         }
         self.head.forward(&y) // [1, C, H/4, W/4]
     }

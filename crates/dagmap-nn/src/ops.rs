@@ -50,6 +50,16 @@ impl Conv {
             pad: cfg.padding,
         }
     }
+
+    /// The `[O, C, k, k]` weights.
+    pub fn weight(&self) -> &Tensor {
+        self.inner.weight()
+    }
+
+    /// Stride and zero padding, the same on both axes.
+    pub fn stride_pad(&self) -> (usize, usize) {
+        (self.stride, self.pad)
+    }
 }
 
 impl candle_core::Module for Conv {
@@ -68,7 +78,11 @@ impl candle_core::Module for Conv {
     }
 }
 
-fn f32_slice<'a>(storage: &'a CpuStorage, layout: &Layout, what: &str) -> Result<&'a [f32]> {
+pub(crate) fn f32_slice<'a>(
+    storage: &'a CpuStorage,
+    layout: &Layout,
+    what: &str,
+) -> Result<&'a [f32]> {
     let CpuStorage::F32(v) = storage else {
         bail!("{what}: only f32 is supported");
     };
@@ -289,26 +303,30 @@ impl CustomOp2 for Conv2d {
         grad_res: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let g = grad_res.contiguous()?;
-        // [C H W + O C k k]: dx, then dw.
-        let packed = x.apply_op3_no_bwd(
-            w,
-            &g,
-            &Conv2dBwd {
-                g: self.g,
-                o: self.o,
-            },
-        )?;
-        let n = self.g.c * self.g.h * self.g.w;
-        let dx = packed.narrow(0, 0, n)?.reshape(x.shape())?;
+        let need_dx = x.track_op();
+        let bwd = Conv2dBwd {
+            g: self.g,
+            o: self.o,
+            need_dx,
+        };
+        // [C H W + O C k k]: dx (when x needs one), then dw.
+        let packed = x.apply_op3_no_bwd(w, &g, &bwd)?;
+        let n = if need_dx { x.elem_count() } else { 0 };
+        let dx = match need_dx {
+            true => Some(packed.narrow(0, 0, n)?.reshape(x.shape())?),
+            false => None,
+        };
         let dw = packed.narrow(0, n, w.elem_count())?.reshape(w.shape())?;
-        Ok((Some(dx), Some(dw)))
+        Ok((dx, Some(dw)))
     }
 }
 
-/// The backward of [`Conv2d`] over (x, w, dy): `[dx, dw]` packed into one vector.
+/// The backward of [`Conv2d`] over (x, w, dy): `[dx, dw]` packed into one vector (`dw` alone
+/// when x needs no gradient).
 struct Conv2dBwd {
     g: Geometry,
     o: usize,
+    need_dx: bool,
 }
 
 impl CustomOp3 for Conv2dBwd {
@@ -338,7 +356,10 @@ impl CustomOp3 for Conv2dBwd {
             bail!("{}: gradient of {} for {:?}", self.name(), gy.len(), self.g);
         }
         let (mut dx, dw) = rayon::join(
-            || conv_backward_input(gy, w, self.o, &self.g),
+            || match self.need_dx {
+                true => conv_backward_input(gy, w, self.o, &self.g),
+                false => Vec::new(),
+            },
             || conv_backward_weight(x, gy, self.o, &self.g),
         );
         dx.extend_from_slice(&dw);
@@ -347,16 +368,35 @@ impl CustomOp3 for Conv2dBwd {
     }
 }
 
-/// Mean and `1 / sqrt(var + eps)` of one channel (in `f64`, two passes).
-fn channel_stats(src: &[f32], eps: f64) -> (f32, f32) {
+/// `sum f(a[i], b[i])`: eight `f32` lanes over blocks of 1024 elements (which the compiler
+/// vectorises), the blocks' sums added in `f64`.
+#[inline]
+pub(crate) fn lane_sum(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Copy) -> f64 {
+    const LANES: usize = 8;
+    let mut total = 0f64;
+    for (ca, cb) in a.chunks(1024).zip(b.chunks(1024)) {
+        let mut acc = [0f32; LANES];
+        let mut ia = ca.chunks_exact(LANES);
+        let mut ib = cb.chunks_exact(LANES);
+        for (xa, xb) in (&mut ia).zip(&mut ib) {
+            for l in 0..LANES {
+                acc[l] += f(xa[l], xb[l]);
+            }
+        }
+        for (&xa, &xb) in ia.remainder().iter().zip(ib.remainder()) {
+            acc[0] += f(xa, xb);
+        }
+        total += acc.iter().map(|&v| f64::from(v)).sum::<f64>();
+    }
+    total
+}
+
+/// Mean and `1 / sqrt(var + eps)` of one channel (two passes, blocks summed in `f64`).
+pub(crate) fn channel_stats(src: &[f32], eps: f64) -> (f32, f32) {
     let n = src.len() as f64;
-    let mean = src.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-    let var = src
-        .iter()
-        .map(|&v| (f64::from(v) - mean).powi(2))
-        .sum::<f64>()
-        / n;
-    (mean as f32, (1.0 / (var + eps).sqrt()) as f32)
+    let mean = (lane_sum(src, src, |v, _| v) / n) as f32;
+    let var = lane_sum(src, src, |v, _| (v - mean) * (v - mean)) / n;
+    (mean, (1.0 / (var + eps).sqrt()) as f32)
 }
 
 /// Instance norm with its per-channel affine, fused: `y = (x - mean) * inv_std * w + b` for

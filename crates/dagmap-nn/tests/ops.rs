@@ -154,6 +154,177 @@ fn instance_norm_matches_group_norm_and_finite_differences() {
     );
 }
 
+/// (x, w, gamma, beta) for a fused convolution + instance norm of `c -> o` channels.
+fn conv_in_inputs(c: usize, o: usize, h: usize, w: usize, k: usize, seed: u32) -> [Var; 4] {
+    let t = |n: usize, shape: &[usize], s: u32| {
+        Var::from_tensor(&Tensor::from_vec(pseudo(n, seed + s), shape, &cpu()).unwrap()).unwrap()
+    };
+    [
+        t(c * h * w, &[1, c, h, w], 0),
+        t(o * c * k * k, &[o, c, k, k], 1),
+        t(o, &[o], 2),
+        t(o, &[o], 3),
+    ]
+}
+
+#[test]
+fn fused_conv_instance_norm_gradients_match_finite_differences() {
+    for &(k, s, p) in &[(3usize, 1usize, 1usize), (3, 2, 1), (1, 2, 0)] {
+        let (c, o, h, w) = (2, 3, 6, 7);
+        let [x, wt, g, b] = conv_in_inputs(c, o, h, w, k, 30);
+        let (_, _, ho, wo) = conv_in_relu(
+            x.as_tensor(),
+            wt.as_tensor(),
+            g.as_tensor(),
+            b.as_tensor(),
+            s,
+            p,
+            false,
+            1e-5,
+        )
+        .unwrap()
+        .dims4()
+        .unwrap();
+        let r = Tensor::from_vec(pseudo(o * ho * wo, 34), (1, o, ho, wo), &cpu()).unwrap();
+        grad_check(
+            &[x.clone(), wt.clone(), g.clone(), b.clone()],
+            || {
+                let (x, wt, g, b) = (x.as_tensor(), wt.as_tensor(), g.as_tensor(), b.as_tensor());
+                let y = conv_in_relu(x, wt, g, b, s, p, false, 1e-5).unwrap();
+                (y * &r).unwrap().sum_all().unwrap()
+            },
+            &format!("conv + instance norm, k {k} stride {s} pad {p}"),
+        );
+    }
+}
+
+#[test]
+fn fused_conv_instance_norm_relu_matches_the_composed_ops() {
+    // Big enough for several bands of the convolution; with and without the ReLU.
+    for (i, &(c, o, h, w, k, s)) in [
+        (16, 8, 40, 96, 3, 1),
+        (8, 16, 48, 100, 3, 2),
+        (16, 8, 30, 64, 1, 2),
+    ]
+    .iter()
+    .enumerate()
+    {
+        for relu in [false, true] {
+            let [x, wt, g, b] = conv_in_inputs(c, o, h, w, k, 40 + i as u32);
+            let vars = [x.clone(), wt.clone(), g.clone(), b.clone()];
+            let p = k / 2;
+            let gn =
+                candle_nn::GroupNorm::new(g.as_tensor().clone(), b.as_tensor().clone(), o, o, 1e-5)
+                    .unwrap();
+            let composed = {
+                let y = gn
+                    .forward(&x.as_tensor().conv2d(wt.as_tensor(), p, s, 1, 1).unwrap())
+                    .unwrap();
+                if relu { y.relu().unwrap() } else { y }
+            };
+            let fused = conv_in_relu(
+                x.as_tensor(),
+                wt.as_tensor(),
+                g.as_tensor(),
+                b.as_tensor(),
+                s,
+                p,
+                relu,
+                1e-5,
+            )
+            .unwrap();
+            assert!(
+                max_abs_diff(&fused, &composed) < 1e-4,
+                "case {i}, relu {relu}: values"
+            );
+            let r =
+                Tensor::from_vec(pseudo(fused.elem_count(), 50), fused.shape(), &cpu()).unwrap();
+            let gf = (&fused * &r)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let gc = (&composed * &r)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            for (j, v) in vars.iter().enumerate() {
+                let (a, e) = (
+                    gf.get(v.as_tensor()).unwrap(),
+                    gc.get(v.as_tensor()).unwrap(),
+                );
+                let d = max_abs_diff(a, e);
+                assert!(
+                    d <= 1e-3 * max_abs(e).max(1.0),
+                    "case {i}, relu {relu}, input {j}: off by {d}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn fused_conv_gives_no_gradient_to_a_constant_input() {
+    let [x, wt, g, b] = conv_in_inputs(1, 4, 8, 8, 3, 60);
+    let image = x.as_tensor().detach();
+    let y = conv_in_relu(
+        &image,
+        wt.as_tensor(),
+        g.as_tensor(),
+        b.as_tensor(),
+        2,
+        1,
+        true,
+        1e-5,
+    )
+    .unwrap();
+    let grads = y.sum_all().unwrap().backward().unwrap();
+    assert!(grads.get(&image).is_none());
+    assert!(grads.get(wt.as_tensor()).is_some());
+    let y = conv2d_im2col(&image, wt.as_tensor(), None, 2, 1).unwrap();
+    let grads = y.sqr().unwrap().sum_all().unwrap().backward().unwrap();
+    assert!(grads.get(&image).is_none());
+    assert!(grads.get(wt.as_tensor()).is_some());
+}
+
+#[test]
+fn add_relu_matches_the_composed_ops() {
+    let n = 3 * 50 * 70;
+    let a = Var::from_tensor(&Tensor::from_vec(pseudo(n, 70), (1, 3, 50, 70), &cpu()).unwrap())
+        .unwrap();
+    let b = Var::from_tensor(&Tensor::from_vec(pseudo(n, 71), (1, 3, 50, 70), &cpu()).unwrap())
+        .unwrap();
+    let r = Tensor::from_vec(pseudo(n, 72), (1, 3, 50, 70), &cpu()).unwrap();
+    let fused = add_relu(a.as_tensor(), b.as_tensor()).unwrap();
+    let composed = (a.as_tensor() + b.as_tensor()).unwrap().relu().unwrap();
+    assert_eq!(max_abs_diff(&fused, &composed), 0.0);
+    let gf = (&fused * &r)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    let gc = (&composed * &r)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    for v in [&a, &b] {
+        assert_eq!(
+            max_abs_diff(
+                gf.get(v.as_tensor()).unwrap(),
+                gc.get(v.as_tensor()).unwrap()
+            ),
+            0.0
+        );
+    }
+    assert!(add_relu(a.as_tensor(), &r.narrow(3, 0, 69).unwrap()).is_err());
+}
+
 #[test]
 fn backbone_with_custom_ops_matches_the_stock_ops_in_value_and_gradient() {
     let cfg = NetConfig {
