@@ -104,45 +104,120 @@ impl View<'_> {
     }
 }
 
-/// `dst [m, n] (+)= lhs [m, k] x rhs [k, n]`, single-threaded, with `dst`'s rows `dst_rs`
-/// apart and its columns contiguous; adds into `dst` when `accumulate`, else overwrites it.
-#[allow(unsafe_code)]
-fn sgemm(dst: &mut [f32], dst_rs: usize, lhs: View<'_>, rhs: View<'_>, accumulate: bool) {
-    let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
+/// Checks a product's shapes and operands; `false` when it is empty (nothing to do).
+fn check_product(lhs: &View<'_>, rhs: &View<'_>) -> bool {
     assert!(
-        rhs.rows == k,
-        "sgemm: inner dimensions {k} and {}",
+        rhs.rows == lhs.cols,
+        "sgemm: inner dimensions {} and {}",
+        lhs.cols,
         rhs.rows
     );
     assert!(
         lhs.in_bounds() && rhs.in_bounds(),
         "sgemm: operand out of bounds"
     );
-    if m == 0 || n == 0 {
+    lhs.rows > 0 && rhs.cols > 0
+}
+
+/// `dst [m, n] (+)= lhs [m, k] x rhs [k, n]`, single-threaded, with `dst`'s rows `dst_rs`
+/// apart and its columns contiguous; adds into `dst` when `accumulate`, else overwrites it.
+fn sgemm(dst: &mut [f32], dst_rs: usize, lhs: View<'_>, rhs: View<'_>, accumulate: bool) {
+    if !check_product(&lhs, &rhs) {
         return;
     }
+    let (m, n) = (lhs.rows, rhs.cols);
     assert!(
         dst_rs >= n && (m - 1) * dst_rs + n <= dst.len(),
         "sgemm: destination out of bounds"
     );
+    // SAFETY: `dst` is a unique borrow holding every element written (the assert above), so
+    // no other reference sees them while gemm runs.
+    #[allow(unsafe_code)]
+    unsafe {
+        gemm_unchecked(dst.as_mut_ptr(), dst_rs, lhs, rhs, accumulate)
+    };
+}
+
+/// An `[m, len / m]` row-major output that parallel tasks fill column band by column band:
+/// each task writes only its own columns of every row ([`BandedOutput::product`]).
+struct BandedOutput<'a> {
+    ptr: *mut f32,
+    rows: usize,
+    cols: usize,
+    _out: std::marker::PhantomData<&'a mut [f32]>,
+}
+
+// SAFETY: tasks write disjoint columns (see `product`), and the borrow of the output lives
+// as long as the struct, so sharing it across rayon's threads is sound.
+#[allow(unsafe_code)]
+unsafe impl Sync for BandedOutput<'_> {}
+
+impl<'a> BandedOutput<'a> {
+    fn new(out: &'a mut [f32], rows: usize) -> Self {
+        assert!(
+            rows > 0 && out.len().is_multiple_of(rows),
+            "banded output of {rows} rows"
+        );
+        Self {
+            ptr: out.as_mut_ptr(),
+            rows,
+            cols: out.len() / rows,
+            _out: std::marker::PhantomData,
+        }
+    }
+
+    /// `out[:, col0 .. col0 + n] = lhs [rows, k] x rhs [k, n]`. The caller's tasks must pass
+    /// disjoint column ranges: each band of output rows of a convolution is one range.
+    fn product(&self, col0: usize, lhs: View<'_>, rhs: View<'_>) {
+        if !check_product(&lhs, &rhs) {
+            return;
+        }
+        assert!(
+            lhs.rows == self.rows && col0 + rhs.cols <= self.cols,
+            "banded product out of bounds"
+        );
+        // SAFETY: the assert keeps the writes inside the output, in the columns
+        // `col0 .. col0 + n` of each row; other tasks write other columns, and nothing reads
+        // the output while the tasks run (it is borrowed mutably by `self`).
+        #[allow(unsafe_code)]
+        unsafe {
+            gemm_unchecked(self.ptr.add(col0), self.cols, lhs, rhs, false)
+        };
+    }
+}
+
+/// gemm's single-threaded `dst = (dst +) lhs x rhs` with `dst`'s rows `dst_rs` apart.
+///
+/// # Safety
+/// The operands passed `check_product`, `dst_rs >= n`, and `dst` is valid for writes of the
+/// `[m, n]` block with nothing else reading or writing it meanwhile.
+#[allow(unsafe_code)]
+unsafe fn gemm_unchecked(
+    dst: *mut f32,
+    dst_rs: usize,
+    lhs: View<'_>,
+    rhs: View<'_>,
+    accumulate: bool,
+) {
+    let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
     if k == 0 {
         if !accumulate {
             for r in 0..m {
-                dst[r * dst_rs..r * dst_rs + n].fill(0.0);
+                // SAFETY: inside the `[m, n]` block (the caller's contract).
+                unsafe { std::slice::from_raw_parts_mut(dst.add(r * dst_rs), n).fill(0.0) };
             }
         }
         return;
     }
-    // SAFETY: the asserts above keep every element gemm reads inside `lhs.data` and
-    // `rhs.data` and every element it writes inside `dst`; `dst_rs >= n` keeps the
-    // destination's elements distinct, and `dst` is a unique borrow, so it aliases neither
-    // operand. `Parallelism::None` runs on this thread only.
+    // SAFETY: every element gemm reads lies inside `lhs.data` and `rhs.data`
+    // (`check_product`), every element it writes inside the caller's block, and
+    // `Parallelism::None` runs on this thread only.
     unsafe {
         gemm::gemm(
             m,
             n,
             k,
-            dst.as_mut_ptr(),
+            dst,
             1,
             dst_rs as isize,
             accumulate,
@@ -272,30 +347,12 @@ pub(crate) fn conv_forward(x: &[f32], w: &[f32], o: usize, g: &Geometry) -> Vec<
         rs: ckk,
         cs: 1,
     };
-    let bands = g.bands();
-    let pieces: Vec<Vec<f32>> = bands
-        .par_iter()
-        .map_init(Vec::new, |scratch, &(r0, r1)| {
-            let n = (r1 - r0) * wo;
-            let mut out = vec![0f32; o * n];
-            sgemm(
-                &mut out,
-                n,
-                lhs,
-                band_columns(x, g, (r0, r1), scratch),
-                false,
-            );
-            out
-        })
-        .collect();
     let mut y = vec![0f32; o * ho * wo];
-    y.par_chunks_mut(ho * wo)
-        .enumerate()
-        .for_each(|(oc, y_plane)| {
-            for (&(r0, r1), piece) in bands.iter().zip(&pieces) {
-                let n = (r1 - r0) * wo;
-                y_plane[r0 * wo..r1 * wo].copy_from_slice(&piece[oc * n..(oc + 1) * n]);
-            }
+    let out = BandedOutput::new(&mut y, o);
+    g.bands()
+        .par_iter()
+        .for_each_init(Vec::new, |scratch, &(r0, r1)| {
+            out.product(r0 * wo, lhs, band_columns(x, g, (r0, r1), scratch));
         });
     y
 }
@@ -342,10 +399,38 @@ pub(crate) fn conv_backward_weight(x: &[f32], gy: &[f32], o: usize, g: &Geometry
         )
 }
 
-/// The input gradient `dX = col2im(W^T x dY)` (`[C, H, W]`) for the output gradient `gy`.
+/// The input gradient `dX = col2im(W^T x dY)` (`[C, H, W]`) for the output gradient `gy`;
+/// at stride 1, the flipped kernels' convolution of `gy`, which is the same sum.
 pub(crate) fn conv_backward_input(gy: &[f32], w: &[f32], o: usize, g: &Geometry) -> Vec<f32> {
     let (ho, wo) = g.out_hw();
     let ckk = g.ckk();
+    if g.stride == 1 && !g.pointwise() && g.pad < g.k {
+        // At stride 1 the adjoint is itself a convolution: of dY, padded by k - 1 - pad,
+        // with the kernels flipped and the channel axes swapped. So it runs as the forward
+        // does, without a scatter.
+        let k = g.k;
+        let mut w_flip = vec![0f32; w.len()]; // [C, O, k, k]
+        for oc in 0..o {
+            for c in 0..g.c {
+                for ky in 0..k {
+                    for kx in 0..k {
+                        w_flip[((c * o + oc) * k + (k - 1 - ky)) * k + (k - 1 - kx)] =
+                            w[((oc * g.c + c) * k + ky) * k + kx];
+                    }
+                }
+            }
+        }
+        let adjoint = Geometry {
+            c: o,
+            h: ho,
+            w: wo,
+            k,
+            stride: 1,
+            pad: k - 1 - g.pad,
+        };
+        debug_assert_eq!(adjoint.out_hw(), (g.h, g.w));
+        return conv_forward(gy, &w_flip, g.c, &adjoint);
+    }
     let w_t = View {
         data: w,
         rows: ckk,
