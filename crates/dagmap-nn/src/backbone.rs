@@ -3,7 +3,7 @@
 //! `../shared/bench/torch_backbone.py`.
 
 use crate::config::NetConfig;
-use crate::fused::{add_relu, conv_in_relu};
+use crate::fused::{add_relu, conv_in_relu, upsample2};
 use crate::ops::{Conv, fast_ops_on};
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2dConfig, GroupNorm, VarBuilder};
@@ -200,8 +200,12 @@ impl Module for Backbone {
         for (k, lvl) in [2usize, 1, 0].into_iter().enumerate() {
             let s = &skips[lvl];
             let (_, _, sh, sw) = s.dims4()?;
-            // Upsample a copy: candle's upsample_nearest2d backward assigns instead of adding.
-            let up = y.affine(1.0, 0.0)?.upsample_nearest2d(sh, sw)?;
+            let up = if fast_ops_on(y.device()) && (sh, sw) == (2 * y.dim(2)?, 2 * y.dim(3)?) {
+                upsample2(&y)?
+            } else {
+                // Upsample a copy: candle's upsample_nearest2d backward assigns instead of adding.
+                y.affine(1.0, 0.0)?.upsample_nearest2d(sh, sw)?
+            };
             y = self.decoders[k].forward_relu(&(up + self.laterals[k].forward(s)?)?)?; // [1, chans[lvl], H/2^(lvl+2), ...]
         }
         self.head.forward(&y) // [1, C, H/4, W/4]

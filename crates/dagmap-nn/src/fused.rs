@@ -366,3 +366,78 @@ pub fn add_relu(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     }
     a.contiguous()?.apply_op2(&b.contiguous()?, AddRelu)
 }
+
+/// Nearest-neighbour x2 upsampling of `[1, C, H, W]` to `[1, C, 2H, 2W]`; its backward sums
+/// each 2 x 2 block ([`SumPool2`]). candle's `upsample_nearest2d` backward is a grouped
+/// convolution with a kernel of ones and, in candle 0.11, assigns where it should add.
+struct Upsample2;
+
+impl candle_core::CustomOp1 for Upsample2 {
+    fn name(&self) -> &'static str {
+        "dagmap-upsample2"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let x = f32_slice(storage, layout, self.name())?;
+        let (_, c, h, w) = layout.shape().dims4()?;
+        let mut y = vec![0f32; 4 * x.len()];
+        y.par_chunks_mut(4 * h * w)
+            .zip(x.par_chunks(h * w))
+            .for_each(|(dst, src)| {
+                for (pair, row) in dst.chunks_exact_mut(4 * w).zip(src.chunks_exact(w)) {
+                    let (top, bottom) = pair.split_at_mut(2 * w);
+                    for (d, &v) in top.chunks_exact_mut(2).zip(row) {
+                        d.fill(v);
+                    }
+                    bottom.copy_from_slice(top);
+                }
+            });
+        Ok((CpuStorage::F32(y), Shape::from((1, c, 2 * h, 2 * w))))
+    }
+
+    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some(grad_res.contiguous()?.apply_op1_no_bwd(&SumPool2)?))
+    }
+}
+
+/// The adjoint of [`Upsample2`]: `[1, C, 2H, 2W]` -> `[1, C, H, W]`, each output the sum of
+/// its 2 x 2 block.
+struct SumPool2;
+
+impl candle_core::CustomOp1 for SumPool2 {
+    fn name(&self) -> &'static str {
+        "dagmap-sum-pool2"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let g = f32_slice(storage, layout, self.name())?;
+        let (_, c, h2, w2) = layout.shape().dims4()?;
+        let (h, w) = (h2 / 2, w2 / 2);
+        let mut x = vec![0f32; c * h * w];
+        x.par_chunks_mut(h * w)
+            .zip(g.par_chunks(h2 * w2))
+            .for_each(|(dst, src)| {
+                for (row, pair) in dst.chunks_exact_mut(w).zip(src.chunks_exact(4 * w)) {
+                    let (top, bottom) = pair.split_at(2 * w);
+                    for ((d, t), b) in row
+                        .iter_mut()
+                        .zip(top.chunks_exact(2))
+                        .zip(bottom.chunks_exact(2))
+                    {
+                        *d = t[0] + t[1] + b[0] + b[1];
+                    }
+                }
+            });
+        Ok((CpuStorage::F32(x), Shape::from((1, c, h, w))))
+    }
+}
+
+/// Nearest-neighbour x2 upsampling of a `[1, C, H, W]` f32 tensor, one op each way on the
+/// CPU (the feature network's decoder).
+pub fn upsample2(x: &Tensor) -> Result<Tensor> {
+    let (b, _, _, _) = x.dims4()?;
+    if b != 1 {
+        bail!("upsample2: batch {b}: only batch 1 is supported");
+    }
+    x.contiguous()?.apply_op1(Upsample2)
+}

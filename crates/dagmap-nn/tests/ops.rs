@@ -415,3 +415,30 @@ fn fused_bilinear_sampler_gradients_match_finite_differences() {
         "fused bilinear sampler",
     );
 }
+
+#[test]
+fn upsample2_matches_nearest_upsampling_and_adds_its_gradient() {
+    let (c, h, w) = (3, 5, 7);
+    let x =
+        Var::from_tensor(&Tensor::from_vec(pseudo(c * h * w, 80), (1, c, h, w), &cpu()).unwrap())
+            .unwrap();
+    let ours = upsample2(x.as_tensor()).unwrap();
+    let theirs = x.as_tensor().upsample_nearest2d(2 * h, 2 * w).unwrap();
+    assert_eq!(ours.dims(), [1, c, 2 * h, 2 * w]);
+    assert_eq!(max_abs_diff(&ours, &theirs), 0.0);
+    // x is used twice, so its gradient must be the sum of both uses (candle's own op assigns).
+    let r = Tensor::from_vec(pseudo(4 * c * h * w, 81), (1, c, 2 * h, 2 * w), &cpu()).unwrap();
+    let loss =
+        ((&ours * &r).unwrap().sum_all().unwrap() + x.as_tensor().sum_all().unwrap()).unwrap();
+    let got = loss.backward().unwrap().get(x.as_tensor()).unwrap().clone();
+    let r4: Vec<f32> = r.flatten_all().unwrap().to_vec1().unwrap();
+    let want: Vec<f32> = (0..c * h * w)
+        .map(|i| {
+            let (ch, y, xx) = (i / (h * w), (i / w) % h, i % w);
+            let at = |dy: usize, dx: usize| r4[(ch * 2 * h + 2 * y + dy) * 2 * w + 2 * xx + dx];
+            1.0 + at(0, 0) + at(0, 1) + at(1, 0) + at(1, 1)
+        })
+        .collect();
+    let want = Tensor::from_vec(want, (1, c, h, w), &cpu()).unwrap();
+    assert!(max_abs_diff(&got, &want) < 1e-5);
+}
