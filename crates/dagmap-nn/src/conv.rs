@@ -339,6 +339,14 @@ fn band_columns<'a>(
 /// `y = conv(x, w)`: `x` `[C, H, W]`, `w` `[O, C, k, k]`, `y` `[O, Ho, Wo]`.
 pub(crate) fn conv_forward(x: &[f32], w: &[f32], o: usize, g: &Geometry) -> Vec<f32> {
     let (ho, wo) = g.out_hw();
+    let mut y = vec![0f32; o * ho * wo];
+    conv_forward_into(x, w, o, g, &mut y);
+    y
+}
+
+/// [`conv_forward`] into `y` (`[O, Ho, Wo]`), every element of which it writes.
+pub(crate) fn conv_forward_into(x: &[f32], w: &[f32], o: usize, g: &Geometry, y: &mut [f32]) {
+    let (_, wo) = g.out_hw();
     let ckk = g.ckk();
     let lhs = View {
         data: w,
@@ -347,14 +355,12 @@ pub(crate) fn conv_forward(x: &[f32], w: &[f32], o: usize, g: &Geometry) -> Vec<
         rs: ckk,
         cs: 1,
     };
-    let mut y = vec![0f32; o * ho * wo];
-    let out = BandedOutput::new(&mut y, o);
+    let out = BandedOutput::new(y, o);
     g.bands()
         .par_iter()
         .for_each_init(Vec::new, |scratch, &(r0, r1)| {
             out.product(r0 * wo, lhs, band_columns(x, g, (r0, r1), scratch));
         });
-    y
 }
 
 /// The weight gradient `dW = dY x cols^T` (`[O, C k k]`) for the output gradient `gy`
@@ -401,7 +407,21 @@ pub(crate) fn conv_backward_weight(x: &[f32], gy: &[f32], o: usize, g: &Geometry
 
 /// The input gradient `dX = col2im(W^T x dY)` (`[C, H, W]`) for the output gradient `gy`;
 /// at stride 1, the flipped kernels' convolution of `gy`, which is the same sum.
-pub(crate) fn conv_backward_input(gy: &[f32], w: &[f32], o: usize, g: &Geometry) -> Vec<f32> {
+#[cfg(test)]
+fn conv_backward_input(gy: &[f32], w: &[f32], o: usize, g: &Geometry) -> Vec<f32> {
+    let mut dx = vec![0f32; g.c * g.h * g.w];
+    conv_backward_input_into(gy, w, o, g, &mut dx);
+    dx
+}
+
+/// [`conv_backward_input`] into `dx` (`[C, H, W]`), every element of which it writes.
+pub(crate) fn conv_backward_input_into(
+    gy: &[f32],
+    w: &[f32],
+    o: usize,
+    g: &Geometry,
+    dx: &mut [f32],
+) {
     let (ho, wo) = g.out_hw();
     let ckk = g.ckk();
     if g.stride == 1 && !g.pointwise() && g.pad < g.k {
@@ -429,7 +449,7 @@ pub(crate) fn conv_backward_input(gy: &[f32], w: &[f32], o: usize, g: &Geometry)
             pad: k - 1 - g.pad,
         };
         debug_assert_eq!(adjoint.out_hw(), (g.h, g.w));
-        return conv_forward(gy, &w_flip, g.c, &adjoint);
+        return conv_forward_into(gy, &w_flip, g.c, &adjoint, dx);
     }
     let w_t = View {
         data: w,
@@ -439,32 +459,35 @@ pub(crate) fn conv_backward_input(gy: &[f32], w: &[f32], o: usize, g: &Geometry)
         cs: ckk,
     };
     let bands = g.bands();
+    let dy_band = |(r0, r1): (usize, usize)| View {
+        data: &gy[r0 * wo..],
+        rows: o,
+        cols: (r1 - r0) * wo,
+        rs: ho * wo,
+        cs: 1,
+    };
+    if g.pointwise() {
+        // dX = W^T dY, band by band in place.
+        let out = BandedOutput::new(dx, g.c);
+        bands
+            .par_iter()
+            .for_each(|&(r0, r1)| out.product(r0 * wo, w_t, dy_band((r0, r1))));
+        return;
+    }
     // Per band: the input rows it touches and their gradient, `[C, hi - lo, W]`.
     let strips: Vec<(usize, usize, Vec<f32>)> = bands
         .par_iter()
         .map_init(Vec::new, |scratch: &mut Vec<f32>, &(r0, r1)| {
             let n = (r1 - r0) * wo;
-            let dy = View {
-                data: &gy[r0 * wo..],
-                rows: o,
-                cols: n,
-                rs: ho * wo,
-                cs: 1,
-            };
-            if g.pointwise() {
-                let mut strip = vec![0f32; g.c * n];
-                sgemm(&mut strip, n, w_t, dy, false);
-                return (r0, r1, strip);
-            }
             scratch.resize(ckk * n, 0.0);
-            sgemm(scratch, n, w_t, dy, false);
+            sgemm(scratch, n, w_t, dy_band((r0, r1)), false);
             let (lo, hi) = g.input_rows(r0, r1);
             let mut strip = vec![0f32; g.c * (hi - lo) * g.w];
             col2im_band(scratch, g, r0, r1, lo, &mut strip);
             (lo, hi, strip)
         })
         .collect();
-    let mut dx = vec![0f32; g.c * g.h * g.w];
+    dx.fill(0.0);
     dx.par_chunks_mut(g.h * g.w)
         .enumerate()
         .for_each(|(c, plane)| {
@@ -476,7 +499,33 @@ pub(crate) fn conv_backward_input(gy: &[f32], w: &[f32], o: usize, g: &Geometry)
                 }
             }
         });
-    dx
+}
+
+/// Both gradients of `y = conv(x, w)` for the output gradient `gy`, packed as
+/// `[dx, dw, tail]`: `dx` (`[C, H, W]`) only when `need_dx`, `dw` (`[O, C k k]`), then
+/// `tail` zeros for the caller to fill. The two run side by side.
+pub(crate) fn conv_backward_packed(
+    x: &[f32],
+    gy: &[f32],
+    w: &[f32],
+    o: usize,
+    g: &Geometry,
+    need_dx: bool,
+    tail: usize,
+) -> Vec<f32> {
+    let n_dx = if need_dx { g.c * g.h * g.w } else { 0 };
+    let mut out = vec![0f32; n_dx + o * g.ckk() + tail];
+    let (dx, rest) = out.split_at_mut(n_dx);
+    let ((), dw) = rayon::join(
+        || {
+            if need_dx {
+                conv_backward_input_into(gy, w, o, g, dx);
+            }
+        },
+        || conv_backward_weight(x, gy, o, g),
+    );
+    rest[..dw.len()].copy_from_slice(&dw);
+    out
 }
 
 #[cfg(test)]

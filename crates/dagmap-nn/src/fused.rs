@@ -9,7 +9,7 @@
 //! (`backprop.rs`): ReLU's backward alone is six full-size ops. Here a layer's backward is one
 //! op that reads the saved convolution output once per pass.
 
-use crate::conv::{Geometry, conv_backward_input, conv_backward_weight, conv_forward};
+use crate::conv::{Geometry, conv_backward_packed, conv_forward};
 use crate::ops::{channel_stats, f32_slice, lane_sum};
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor, bail};
 use rayon::prelude::*;
@@ -202,17 +202,12 @@ impl CustomOp3 for ConvInBwd {
                 (sgx as f32, sg as f32)
             })
             .collect();
-        let (mut out, dw) = rayon::join(
-            || match self.need_dx {
-                true => conv_backward_input(&dz, w, o, &self.g),
-                false => Vec::new(),
-            },
-            || conv_backward_weight(x, &dz, o, &self.g),
-        );
-        out.extend_from_slice(&dw);
-        out.extend(sums.iter().map(|s| s.0));
-        out.extend(sums.iter().map(|s| s.1));
+        let mut out = conv_backward_packed(x, &dz, w, o, &self.g, self.need_dx, 2 * o);
         let n = out.len();
+        for (c, &(dgamma, dbeta)) in sums.iter().enumerate() {
+            out[n - 2 * o + c] = dgamma;
+            out[n - o + c] = dbeta;
+        }
         Ok((CpuStorage::F32(out), Shape::from(n)))
     }
 }

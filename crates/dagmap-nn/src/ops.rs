@@ -13,7 +13,7 @@
 //!
 //! All run on the CPU only; callers fall back to the stock ops elsewhere.
 
-use crate::conv::{Geometry, conv_backward_input, conv_backward_weight, conv_forward};
+use crate::conv::{Geometry, conv_backward_packed, conv_forward};
 use candle_core::{
     CpuStorage, CustomOp1, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor, bail,
 };
@@ -355,16 +355,9 @@ impl CustomOp3 for Conv2dBwd {
         if gy.len() != self.o * ho * wo {
             bail!("{}: gradient of {} for {:?}", self.name(), gy.len(), self.g);
         }
-        let (mut dx, dw) = rayon::join(
-            || match self.need_dx {
-                true => conv_backward_input(gy, w, self.o, &self.g),
-                false => Vec::new(),
-            },
-            || conv_backward_weight(x, gy, self.o, &self.g),
-        );
-        dx.extend_from_slice(&dw);
-        let n = dx.len();
-        Ok((CpuStorage::F32(dx), Shape::from(n)))
+        let packed = conv_backward_packed(x, gy, w, self.o, &self.g, self.need_dx, 0);
+        let n = packed.len();
+        Ok((CpuStorage::F32(packed), Shape::from(n)))
     }
 }
 
