@@ -364,45 +364,52 @@ pub(crate) fn conv_forward_into(x: &[f32], w: &[f32], o: usize, g: &Geometry, y:
 }
 
 /// The weight gradient `dW = dY x cols^T` (`[O, C k k]`) for the output gradient `gy`
-/// (`[O, Ho, Wo]`).
+/// (`[O, Ho, Wo]`), accumulated per thread as its transpose `cols x dY^T` (`[C k k, O]`):
+/// gemm runs that orientation about a third faster on our shapes (a long `C k k` side, a
+/// short `O` one).
 pub(crate) fn conv_backward_weight(x: &[f32], gy: &[f32], o: usize, g: &Geometry) -> Vec<f32> {
     let (ho, wo) = g.out_hw();
     let ckk = g.ckk();
-    g.bands()
+    let dw_t = g
+        .bands()
         .par_iter()
         .fold(
-            || (vec![0f32; o * ckk], Vec::new()),
+            || (vec![0f32; ckk * o], Vec::new()),
             |(mut acc, mut scratch), &(r0, r1)| {
-                let n = (r1 - r0) * wo;
-                let dy = View {
+                let dy_t = View {
                     data: &gy[r0 * wo..],
-                    rows: o,
-                    cols: n,
-                    rs: ho * wo,
-                    cs: 1,
+                    rows: (r1 - r0) * wo,
+                    cols: o,
+                    rs: 1,
+                    cs: ho * wo,
                 };
-                let cols = band_columns(x, g, (r0, r1), &mut scratch);
-                let cols_t = View {
-                    data: cols.data,
-                    rows: n,
-                    cols: cols.rows,
-                    rs: cols.cs,
-                    cs: cols.rs,
-                };
-                sgemm(&mut acc, ckk, dy, cols_t, true);
+                sgemm(
+                    &mut acc,
+                    o,
+                    band_columns(x, g, (r0, r1), &mut scratch),
+                    dy_t,
+                    true,
+                );
                 (acc, scratch)
             },
         )
         .map(|(acc, _)| acc)
         .reduce(
-            || vec![0f32; o * ckk],
+            || vec![0f32; ckk * o],
             |mut a, b| {
                 for (x, y) in a.iter_mut().zip(&b) {
                     *x += y;
                 }
                 a
             },
-        )
+        );
+    let mut dw = vec![0f32; o * ckk];
+    for (i, row) in dw_t.chunks_exact(o).enumerate() {
+        for (j, &v) in row.iter().enumerate() {
+            dw[j * ckk + i] = v;
+        }
+    }
+    dw
 }
 
 /// The input gradient `dX = col2im(W^T x dY)` (`[C, H, W]`) for the output gradient `gy`;
