@@ -3,7 +3,7 @@
 //! `../shared/bench/torch_backbone.py`.
 
 use crate::config::NetConfig;
-use crate::fused::{add_relu, conv_in_relu, upsample2};
+use crate::fused::{conv_in_relu, res_block_fused, upsample2};
 use crate::ops::{Conv, fast_ops_on};
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2dConfig, GroupNorm, VarBuilder};
@@ -50,6 +50,11 @@ impl ConvIn {
     /// `relu(self.forward(x))`, fused on the CPU.
     pub fn forward_relu(&self, x: &Tensor) -> Result<Tensor> {
         self.run(x, true)
+    }
+
+    /// The convolution's weights and the norm's weight and bias.
+    fn parts(&self) -> [&Tensor; 3] {
+        [self.conv.weight(), &self.norm_weight, &self.norm_bias]
     }
 
     fn run(&self, x: &Tensor, relu: bool) -> Result<Tensor> {
@@ -100,16 +105,23 @@ pub fn res_block(cin: usize, cout: usize, stride: usize, vb: VarBuilder<'_>) -> 
 
 impl Module for ResBlock {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        if fast_ops_on(x.device()) && x.rank() == 4 && x.dim(0)? == 1 {
+            let (stride, _) = self.a.conv.stride_pad();
+            return res_block_fused(
+                x,
+                self.a.parts(),
+                self.b.parts(),
+                self.short.as_ref().map(ConvIn::parts),
+                stride,
+                1e-5,
+            );
+        }
         let y = self.b.forward(&self.a.forward_relu(x)?)?;
         let s = match &self.short {
             Some(s) => s.forward(x)?,
             None => x.clone(),
         };
-        if fast_ops_on(y.device()) {
-            add_relu(&y, &s)
-        } else {
-            (y + s)?.relu()
-        }
+        (y + s)?.relu()
     }
 }
 

@@ -79,6 +79,9 @@ impl ConvRnn {
     pub fn step(&self, x: &Tensor, h: Option<&Tensor>) -> Result<Tensor> {
         let a = self.wx.forward(x)?; // [1, hidden, h, w]
         match (h, &self.wh) {
+            (Some(h), Some(wh)) if crate::ops::fast_ops_on(a.device()) => {
+                crate::fused::add_relu(&a, &wh.forward(h)?)
+            }
             (Some(h), Some(wh)) => (a + wh.forward(h)?)?.relu(),
             _ => a.relu(),
         }

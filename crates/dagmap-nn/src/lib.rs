@@ -42,7 +42,7 @@ pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,
 };
 pub use error::{NnError, Result};
-pub use fused::{add_relu, conv_in_relu, upsample2};
+pub use fused::{add_relu, conv_in_relu, res_block_fused, upsample2};
 pub use heads::{
     ConvRnn, DirectionHeader, DtHeader, PositionHeader, StateHeader, conv_rnn, direction_header,
     dt_header, position_header, roi_input, state_header,

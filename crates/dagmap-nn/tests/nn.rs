@@ -520,8 +520,11 @@ fn dt_baseline_network_predicts_and_learns_the_full_resolution_dt() {
     assert!(net.dt_on_grid(&[0.0; 10], &grid, &cpu()).is_err());
 }
 
-/// Overfit one tiny window (two straight painted lines, 64 x 128 px): the total loss must fall
-/// to under 40 % of its first value within 80 steps.
+/// Overfit one tiny window (two straight painted lines, 64 x 256 px): the total loss must fall
+/// to under 40 % of its first value within 80 steps; after 120, mapping the image must find
+/// both lines. (At 80 steps D's bands of the two lines, 8 px apart, can still touch at the
+/// image's left edge, leaving one skeleton path with no free end there: whether they do
+/// turned on the rounding of the convolutions' sums.)
 #[test]
 fn overfits_one_tiny_crop() {
     let t0 = std::time::Instant::now();
@@ -575,15 +578,15 @@ fn overfits_one_tiny_crop() {
     };
     let mut first = None;
     let mut last = Vec::new();
-    for step in 0..80 {
+    for step in 0..120 {
         let l = train_step(&net, &mut opt, &sample, &cfg.train, step, &mut n).unwrap();
         first.get_or_insert(l.total);
         last.push(l.total);
     }
     let first = first.unwrap();
-    let tail: f64 = last[last.len() - 10..].iter().sum::<f64>() / 10.0;
+    let tail: f64 = last[70..80].iter().sum::<f64>() / 10.0;
     eprintln!(
-        "overfit: first {first:.3}, mean of the last 10 {tail:.3}, {:.1} s",
+        "overfit: first {first:.3}, mean of steps 70-79 {tail:.3}, {:.1} s",
         t0.elapsed().as_secs_f64()
     );
     assert!(tail < 0.4 * first, "first {first:.3}, last {tail:.3}");

@@ -4,6 +4,11 @@ use candle_core::{DType, Device, Module, Tensor, Var};
 use candle_nn::{VarBuilder, VarMap};
 use dagmap_nn::*;
 
+/// Held by the tests that switch the process-wide [`set_fast_ops`], so that no two of them
+/// interleave (a stock run inside another test's "fast" run would make it compare stock with
+/// stock).
+static FAST_OPS_FLAG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn cpu() -> Device {
     Device::Cpu
 }
@@ -327,6 +332,7 @@ fn add_relu_matches_the_composed_ops() {
 
 #[test]
 fn backbone_with_custom_ops_matches_the_stock_ops_in_value_and_gradient() {
+    let _flag = FAST_OPS_FLAG.lock().unwrap_or_else(|e| e.into_inner());
     let cfg = NetConfig {
         width: 4,
         feature_channels: 4,
@@ -441,4 +447,57 @@ fn upsample2_matches_nearest_upsampling_and_adds_its_gradient() {
         .collect();
     let want = Tensor::from_vec(want, (1, c, h, w), &cpu()).unwrap();
     assert!(max_abs_diff(&got, &want) < 1e-5);
+}
+
+#[test]
+fn fused_residual_block_matches_the_composed_layers() {
+    let _flag = FAST_OPS_FLAG.lock().unwrap_or_else(|e| e.into_inner());
+    // (C in, C out, H, W, stride): an identity shortcut, and a strided 1x1 ConvIn shortcut;
+    // big enough for several bands of each convolution.
+    for (i, &(cin, cout, h, w, stride)) in [(16, 16, 40, 96, 1), (8, 16, 48, 100, 2)]
+        .iter()
+        .enumerate()
+    {
+        let vm = VarMap::new();
+        let block = res_block(
+            cin,
+            cout,
+            stride,
+            VarBuilder::from_varmap(&vm, DType::F32, &cpu()),
+        )
+        .unwrap();
+        // Non-trivial affine parameters, so a swapped gamma / beta gradient would show.
+        for (k, v) in sorted_vars(&vm).iter().enumerate() {
+            let n = v.as_tensor().elem_count();
+            let t =
+                Tensor::from_vec(pseudo(n, 90 + k as u32), v.as_tensor().shape(), &cpu()).unwrap();
+            v.set(&(t * 0.5).unwrap()).unwrap();
+        }
+        let x = Var::from_tensor(
+            &Tensor::from_vec(pseudo(cin * h * w, 99), (1, cin, h, w), &cpu()).unwrap(),
+        )
+        .unwrap();
+        let run = |fast: bool| {
+            set_fast_ops(fast);
+            let y = block.forward(x.as_tensor()).unwrap();
+            let r = Tensor::from_vec(pseudo(y.elem_count(), 98), y.shape(), &cpu()).unwrap();
+            let grads = (&y * &r).unwrap().sum_all().unwrap().backward().unwrap();
+            let mut gs = vec![grads.get(x.as_tensor()).unwrap().clone()];
+            for v in sorted_vars(&vm) {
+                gs.push(grads.get(v.as_tensor()).unwrap().clone());
+            }
+            (y, gs)
+        };
+        let (y_fast, g_fast) = run(true);
+        let (y_stock, g_stock) = run(false);
+        set_fast_ops(true);
+        assert!(max_abs_diff(&y_fast, &y_stock) < 1e-4, "case {i}: values");
+        for (k, (a, b)) in g_fast.iter().zip(&g_stock).enumerate() {
+            let d = max_abs_diff(a, b);
+            assert!(
+                d <= 1e-3 * max_abs(b).max(1.0),
+                "case {i}, gradient {k} (0 is the input): off by {d}"
+            );
+        }
+    }
 }
