@@ -10,6 +10,10 @@
 //!   concat(F, D) ([`bilinear_sample`], differentiable in the features and the points);
 //! - [`DtNet`]: the paper's DT baseline, the backbone with upsampling and residual layers
 //!   predicting the DT at full resolution ([`train_dt_step`]);
+//! - fast CPU ops as candle custom ops with one-op backwards: the banded im2col convolution
+//!   ([`conv2d_im2col`]), conv + instance norm + ReLU ([`conv_in_relu`]), whole residual
+//!   blocks ([`res_block_fused`]), [`upsample2`], [`add_relu`], [`instance_norm`],
+//!   [`bilinear_sample_fused`]; [`set_fast_ops`] switches them off for comparison;
 //! - [`in_rayon_pool`]: run the CPU work on a rayon worker (call the network from there);
 //! - losses ([`chamfer`], [`cosine`], [`focal`], [`l2`]), [`AmsGrad`], [`train_step`], and
 //!   atomic checkpoints ([`save_checkpoint`], [`load_checkpoint`]).

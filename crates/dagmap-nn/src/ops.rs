@@ -2,8 +2,8 @@
 //! (`../shared/notes/candle-cpu.md`: stock candle's conv2d input gradient runs through a naive
 //! `conv_transpose2d`, and instance norm as `GroupNorm(C, C)` reduces over a strided path):
 //!
-//! - [`conv2d_im2col`]: convolution as `im2col` (a custom op whose backward is `col2im`) and a
-//!   gemm (candle's matmul), so both gradients are gemms plus a scatter;
+//! - [`conv2d_im2col`]: convolution as im2col and gemm, run in bands of output rows that stay
+//!   in cache (`crate::conv`), one op each way (its backward gives dx and dw);
 //! - [`instance_norm`]: per-channel normalisation and its affine in one op, with a fused
 //!   one-pass backward giving dx, dw and db
 //!   (`dx = inv_std * w * (g - mean(g) - xhat * mean(g * xhat))`);
@@ -11,7 +11,8 @@
 //!   backward gives the features' and the points' gradients in one pass (the stock version is
 //!   four `index_select`s, each with a full-map scatter in its backward, and a dozen small ops).
 //!
-//! All run on the CPU only; callers fall back to the stock ops elsewhere.
+//! Whole layers and residual blocks built on these kernels are in `crate::fused`. All run on
+//! the CPU only; callers fall back to the stock ops elsewhere.
 
 use crate::conv::{Geometry, conv_backward_packed, conv_forward};
 use candle_core::{
