@@ -72,9 +72,15 @@ fn im2col_convolution_matches_candle() {
 /// Central finite differences of `loss(params)` against its backward, for every element of
 /// every parameter.
 fn grad_check(params: &[Var], loss: impl Fn() -> Tensor, what: &str) {
+    grad_check_with(params, loss, 1e-2, false, what)
+}
+
+/// [`grad_check`] with differences of step `eps`. With `kinks` (a loss through ReLUs) an
+/// element also passes when the backward equals one of the one-sided differences: a ReLU's
+/// kink inside `[-eps, eps]` bends the central difference, not the slope on its other side.
+fn grad_check_with(params: &[Var], loss: impl Fn() -> Tensor, eps: f32, kinks: bool, what: &str) {
     let l = loss();
     let grads = l.backward().unwrap();
-    let eps = 1e-2f32;
     for (pi, v) in params.iter().enumerate() {
         let g: Vec<f32> = grads
             .get(v.as_tensor())
@@ -93,13 +99,22 @@ fn grad_check(params: &[Var], loss: impl Fn() -> Tensor, what: &str) {
                     .unwrap();
                 f64::from(loss().to_scalar::<f32>().unwrap())
             };
-            let fd = (at(eps) - at(-eps)) / (2.0 * f64::from(eps));
+            let (up, down) = (at(eps), at(-eps));
+            let fd = (up - down) / (2.0 * f64::from(eps));
+            let one_sided = if kinks {
+                let mid = at(0.0);
+                [(up - mid) / f64::from(eps), (mid - down) / f64::from(eps)]
+            } else {
+                [fd, fd]
+            };
             v.set(&Tensor::from_vec(base.clone(), shape.clone(), &cpu()).unwrap())
                 .unwrap();
             let an = f64::from(g[k]);
+            let close = |d: f64| (d - an).abs() <= 2e-2 * d.abs().max(an.abs()).max(1.0);
             assert!(
-                (fd - an).abs() <= 2e-2 * fd.abs().max(an.abs()).max(1.0),
-                "{what}: parameter {pi}, element {k}: finite difference {fd}, backward {an}"
+                close(fd) || one_sided.into_iter().any(close),
+                "{what}: parameter {pi}, element {k}: finite difference {fd} (one-sided \
+                 {one_sided:?}), backward {an}"
             );
         }
     }
@@ -499,5 +514,55 @@ fn fused_residual_block_matches_the_composed_layers() {
                 "case {i}, gradient {k} (0 is the input): off by {d}"
             );
         }
+    }
+}
+
+#[test]
+fn fused_residual_block_gradients_match_finite_differences() {
+    // (C in, C out, stride): an identity shortcut and a strided 1x1 ConvIn shortcut. Steps of
+    // 1e-3, and one-sided differences allowed: on maps this small some perturbation always
+    // crosses one of the ~300 ReLUs' kinks (measured: one-sided slopes -0.744 and -0.507 at
+    // one input, the backward -0.507, candle's stock layers the same).
+    for &(cin, cout, stride) in &[(3usize, 3usize, 1usize), (2, 3, 2)] {
+        let (h, w) = (6, 8);
+        let [x, wa, ga, ba] = conv_in_inputs(cin, cout, h, w, 3, 210);
+        let [_, wb, gb, bb] = conv_in_inputs(cout, cout, h, w, 3, 220);
+        let [_, ws, gs, bs] = conv_in_inputs(cin, cout, h, w, 1, 230);
+        let short = stride != 1 || cin != cout;
+        let (ho, wo) = (h.div_ceil(stride), w.div_ceil(stride));
+        let r = Tensor::from_vec(pseudo(cout * ho * wo, 240), (1, cout, ho, wo), &cpu()).unwrap();
+        let mut params = vec![
+            x.clone(),
+            wa.clone(),
+            ga.clone(),
+            ba.clone(),
+            wb.clone(),
+            gb.clone(),
+            bb.clone(),
+        ];
+        if short {
+            params.extend([ws.clone(), gs.clone(), bs.clone()]);
+        }
+        grad_check_with(
+            &params,
+            || {
+                let t = |v: &Var| v.as_tensor().clone();
+                let (wa, ga, ba, wb, gb, bb) = (t(&wa), t(&ga), t(&ba), t(&wb), t(&gb), t(&bb));
+                let (ws, gs, bs) = (t(&ws), t(&gs), t(&bs));
+                let y = res_block_fused(
+                    x.as_tensor(),
+                    [&wa, &ga, &ba],
+                    [&wb, &gb, &bb],
+                    short.then_some([&ws, &gs, &bs]),
+                    stride,
+                    1e-5,
+                )
+                .unwrap();
+                (y * &r).unwrap().sum_all().unwrap()
+            },
+            1e-3,
+            true,
+            &format!("residual block {cin} -> {cout}, stride {stride}"),
+        );
     }
 }
