@@ -10,7 +10,7 @@
 //! op that reads the saved convolution output once per pass.
 
 use crate::conv::{Geometry, conv_backward_packed, conv_forward};
-use crate::ops::{channel_stats, f32_slice, lane_sum};
+use crate::ops::{channel_stats, conv_geometry, f32_slice, lane_sum};
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor, bail};
 use rayon::prelude::*;
 use std::sync::{Arc, OnceLock};
@@ -533,33 +533,13 @@ pub fn res_block_fused(
     stride: usize,
     eps: f64,
 ) -> Result<Tensor> {
-    let (n, c, h, w) = x.dims4()?;
-    if n != 1 {
-        bail!("res_block_fused: batch {n}: only batch 1 is supported");
-    }
-    let geometry = |wt: &Tensor, c: usize, h: usize, w: usize, stride: usize| -> Result<Geometry> {
-        let (_, ci, k, k2) = wt.dims4()?;
-        if ci != c || k != k2 || stride == 0 || h + 2 * (k / 2) < k || w + 2 * (k / 2) < k {
-            bail!(
-                "res_block_fused: weight {:?} for {c} x {h} x {w}",
-                wt.dims()
-            );
-        }
-        Ok(Geometry {
-            c,
-            h,
-            w,
-            k,
-            stride,
-            pad: k / 2,
-        })
-    };
-    let o = a[0].dim(0)?;
-    let ga = geometry(a[0], c, h, w, stride)?;
+    let what = "res_block_fused";
+    let pad = |wt: &Tensor| -> Result<usize> { Ok(wt.dim(2)? / 2) };
+    let (ga, o) = conv_geometry(x.dims(), a[0], stride, pad(a[0])?, what)?;
     let (ho, wo) = ga.out_hw();
-    let gb = geometry(b[0], o, ho, wo, 1)?;
+    let (gb, _) = conv_geometry(&[1, o, ho, wo], b[0], 1, pad(b[0])?, what)?;
     let gs = match &short {
-        Some(s) => Some(geometry(s[0], c, h, w, stride)?),
+        Some(s) => Some(conv_geometry(x.dims(), s[0], stride, pad(s[0])?, what)?.0),
         None => None,
     };
     let mut parts = Vec::with_capacity(9);
@@ -603,28 +583,14 @@ pub fn conv_in_relu(
     relu: bool,
     eps: f64,
 ) -> Result<Tensor> {
-    let (o, c, k, k2) = weight.dims4()?;
-    let (b, cx, h, w) = x.dims4()?;
-    if b != 1 || k != k2 || c != cx || gamma.dims() != [o] || beta.dims() != [o] {
+    let (g, o) = conv_geometry(x.dims(), weight, stride, pad, "conv_in_relu")?;
+    if gamma.dims() != [o] || beta.dims() != [o] {
         bail!(
-            "conv_in_relu: weight {:?}, gamma {:?}, beta {:?} for input {:?}",
-            weight.dims(),
+            "conv_in_relu: gamma {:?} and beta {:?} for {o} channels",
             gamma.dims(),
-            beta.dims(),
-            x.dims()
+            beta.dims()
         );
     }
-    if stride == 0 || h + 2 * pad < k || w + 2 * pad < k {
-        bail!("conv_in_relu: kernel {k}, stride {stride}, padding {pad} on {h} x {w}");
-    }
-    let g = Geometry {
-        c,
-        h,
-        w,
-        k,
-        stride,
-        pad,
-    };
     let gb = Tensor::stack(&[gamma, beta], 0)?; // [2, O]
     x.contiguous()?.apply_op3(
         &weight.contiguous()?,

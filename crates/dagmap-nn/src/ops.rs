@@ -226,17 +226,34 @@ pub fn conv2d_im2col(
     stride: usize,
     pad: usize,
 ) -> Result<Tensor> {
+    let (g, o) = conv_geometry(x.dims(), weight, stride, pad, "conv2d_im2col")?;
+    let y = x
+        .contiguous()?
+        .apply_op2(&weight.contiguous()?, Conv2d { g, o })?; // [1, O, Ho, Wo]
+    match bias {
+        Some(b) => y.broadcast_add(&b.reshape((1, o, 1, 1))?),
+        None => Ok(y),
+    }
+}
+
+/// The geometry of convolving an input of dims `x` (`[1, C, H, W]`) with `weight`
+/// (`[O, C, k, k]`, square) at `stride` with zero padding `pad`, and `O`; errors name `what`.
+pub(crate) fn conv_geometry(
+    x: &[usize],
+    weight: &Tensor,
+    stride: usize,
+    pad: usize,
+    what: &str,
+) -> Result<(Geometry, usize)> {
     let (o, c, k, k2) = weight.dims4()?;
-    let (_, cx, h, w) = x.dims4()?;
-    if k != k2 || c != cx {
-        bail!(
-            "conv2d_im2col: weight {:?} for input {:?}",
-            weight.dims(),
-            x.dims()
-        );
+    let &[b, cx, h, w] = x else {
+        bail!("{what}: input {x:?}, expected [1, C, H, W]");
+    };
+    if b != 1 || k != k2 || c != cx {
+        bail!("{what}: weight {:?} for input {x:?}", weight.dims());
     }
     if stride == 0 || h + 2 * pad < k || w + 2 * pad < k {
-        bail!("conv2d_im2col: kernel {k}, stride {stride}, padding {pad} on {h} x {w}");
+        bail!("{what}: kernel {k}, stride {stride}, padding {pad} on {h} x {w}");
     }
     let g = Geometry {
         c,
@@ -246,13 +263,7 @@ pub fn conv2d_im2col(
         stride,
         pad,
     };
-    let y = x
-        .contiguous()?
-        .apply_op2(&weight.contiguous()?, Conv2d { g, o })?; // [1, O, Ho, Wo]
-    match bias {
-        Some(b) => y.broadcast_add(&b.reshape((1, o, 1, 1))?),
-        None => Ok(y),
-    }
+    Ok((g, o))
 }
 
 /// A convolution of one image (`[1, C, H, W]` or `[C, H, W]`) with `[O, C, k, k]` weights,

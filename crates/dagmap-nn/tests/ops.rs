@@ -36,6 +36,11 @@ fn max_abs(t: &Tensor) -> f32 {
         .unwrap()
 }
 
+/// The gradients of `sum(y * r)`.
+fn weighted_grads(y: &Tensor, r: &Tensor) -> candle_core::backprop::GradStore {
+    (y * r).unwrap().sum_all().unwrap().backward().unwrap()
+}
+
 fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
     max_abs(&(a - b).unwrap())
 }
@@ -259,18 +264,8 @@ fn fused_conv_instance_norm_relu_matches_the_composed_ops() {
             );
             let r =
                 Tensor::from_vec(pseudo(fused.elem_count(), 50), fused.shape(), &cpu()).unwrap();
-            let gf = (&fused * &r)
-                .unwrap()
-                .sum_all()
-                .unwrap()
-                .backward()
-                .unwrap();
-            let gc = (&composed * &r)
-                .unwrap()
-                .sum_all()
-                .unwrap()
-                .backward()
-                .unwrap();
+            let gf = weighted_grads(&fused, &r);
+            let gc = weighted_grads(&composed, &r);
             for (j, v) in vars.iter().enumerate() {
                 let (a, e) = (
                     gf.get(v.as_tensor()).unwrap(),
@@ -321,18 +316,8 @@ fn add_relu_matches_the_composed_ops() {
     let fused = add_relu(a.as_tensor(), b.as_tensor()).unwrap();
     let composed = (a.as_tensor() + b.as_tensor()).unwrap().relu().unwrap();
     assert_eq!(max_abs_diff(&fused, &composed), 0.0);
-    let gf = (&fused * &r)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
-    let gc = (&composed * &r)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
+    let gf = weighted_grads(&fused, &r);
+    let gc = weighted_grads(&composed, &r);
     for v in [&a, &b] {
         assert_eq!(
             max_abs_diff(
@@ -400,7 +385,7 @@ fn fused_bilinear_sampler_matches_the_composed_one_in_value_and_gradient() {
     type Sampler = fn(&Tensor, &Tensor, &Tensor) -> candle_core::Result<Tensor>;
     let run = |sample: Sampler| {
         let y = sample(f.as_tensor(), gx.as_tensor(), gy.as_tensor()).unwrap();
-        let grads = (&y * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        let grads = weighted_grads(&y, &r);
         let g = |v: &Var| grads.get(v.as_tensor()).unwrap().clone();
         (y, [g(&f), g(&gx), g(&gy)])
     };
@@ -496,7 +481,7 @@ fn fused_residual_block_matches_the_composed_layers() {
             set_fast_ops(fast);
             let y = block.forward(x.as_tensor()).unwrap();
             let r = Tensor::from_vec(pseudo(y.elem_count(), 98), y.shape(), &cpu()).unwrap();
-            let grads = (&y * &r).unwrap().sum_all().unwrap().backward().unwrap();
+            let grads = weighted_grads(&y, &r);
             let mut gs = vec![grads.get(x.as_tensor()).unwrap().clone()];
             for v in sorted_vars(&vm) {
                 gs.push(grads.get(v.as_tensor()).unwrap().clone());
