@@ -973,6 +973,57 @@ fn train_checkpoints_and_resumes_exactly() {
     );
 }
 
+/// `--device`: a CPU build refuses `cuda` with a one-line error saying how to get it, and an
+/// unknown name with the accepted ones; neither starts a run.
+#[test]
+fn train_and_map_refuse_devices_they_cannot_open() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let data = small_dataset(dir.path(), 2);
+    let net = dir.path().join("tiny.toml");
+    std::fs::write(&net, TINY_NET).expect("write");
+    let out = dir.path().join("run");
+    let cuda_built = cfg!(feature = "cuda");
+    for (device, expect) in [
+        ("tpu", "expected cpu, cuda or cuda:N"),
+        ("cuda:0", "without CUDA"),
+    ] {
+        if cuda_built && device.starts_with("cuda") {
+            continue;
+        }
+        let o = dagmap(&[
+            "train",
+            "--config",
+            net.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--device",
+            device,
+        ]);
+        assert!(!o.status.success());
+        let e = text(&o.stderr);
+        assert!(
+            e.contains(expect) && e.lines().count() == 1,
+            "{device}: {e}"
+        );
+        assert!(!out.exists(), "{device}: a run directory was made");
+        let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-s0");
+        let o = dagmap(&[
+            "map",
+            "--model",
+            models.to_str().unwrap(),
+            "missing.png",
+            "-o",
+            dir.path().join("m.geojson").to_str().unwrap(),
+            "--device",
+            device,
+        ]);
+        assert!(!o.status.success());
+        assert!(text(&o.stderr).contains(expect), "{}", text(&o.stderr));
+    }
+}
+
 /// A tiny synthetic dataset and a tiny model trained on it for 3 steps: enough to run every
 /// path of `map` and `eval` (the predictions of such a model are not meant to be good).
 fn tiny_model(dir: &Path) -> (PathBuf, PathBuf) {

@@ -21,6 +21,7 @@ pub mod ablation;
 pub mod along;
 pub mod calibrate;
 pub mod demo;
+pub mod device;
 pub mod eval;
 pub mod map;
 pub mod maps;

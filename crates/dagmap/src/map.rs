@@ -72,6 +72,10 @@ pub struct Args {
     /// With `--along`: crop width across the drive, metres (the paper's at most 60).
     #[arg(long, default_value_t = 60.0)]
     pub crop_width: f64,
+    /// Where the network runs: `cpu`, `cuda` or `cuda:N` (CUDA needs a binary built with
+    /// `--features cuda`).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
 }
 
 /// A loaded model.
@@ -379,7 +383,7 @@ pub fn load_gt(path: &Path, grid: &BevGrid) -> Result<LaneGraph> {
 
 /// Run `dagmap map`.
 pub fn run(args: &Args) -> Result<()> {
-    let dev = Device::Cpu;
+    let dev = crate::device::open(&args.device)?;
     let model = load_model(&args.model, &dev)?;
     let mut cfg = model_map_config(args.config.as_deref(), &args.model)?;
     if args.no_recovery {

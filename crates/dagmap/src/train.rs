@@ -40,6 +40,10 @@ pub struct Args {
     /// (`dagmap calibrate --write`, otherwise run at the end; about 6 s per crop).
     #[arg(long)]
     pub no_calibrate: bool,
+    /// Where the network runs: `cpu`, `cuda` or `cuda:N` (CUDA needs a binary built with
+    /// `--features cuda`).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
 }
 
 /// A training crop in memory, at the configured resolution.
@@ -135,7 +139,7 @@ pub fn run(args: &Args) -> Result<()> {
         args.split,
         cfg.train.metres_per_pixel,
     )?;
-    let dev = Device::Cpu;
+    let dev = crate::device::open(&args.device)?;
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
     let net = match cfg.net.kind {
