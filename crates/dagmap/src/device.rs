@@ -20,7 +20,11 @@ pub fn open(spec: &str) -> Result<Device> {
              --release --features cuda`, which needs a CUDA toolkit)"
         );
     }
-    Device::new_cuda(ordinal).map_err(|e| anyhow::anyhow!("--device {spec}: {e}"))
+    // candle appends a backtrace to the message when RUST_BACKTRACE is set: keep the first line.
+    Device::new_cuda(ordinal).map_err(|e| {
+        let e = e.to_string();
+        anyhow::anyhow!("--device {spec}: {}", e.lines().next().unwrap_or_default())
+    })
 }
 
 #[cfg(test)]
