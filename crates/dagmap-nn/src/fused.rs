@@ -302,12 +302,18 @@ impl CustomOp3 for ConvInBwd {
 /// packed as `[a, b, shortcut]`, each `[w, gamma, beta]`. One op each way, so none of the
 /// block's inner activations or their gradients becomes a candle tensor or graph edge.
 struct ResBlockOp {
+    shape: BlockShape,
+    eps: f64,
+    saved: OnceLock<Arc<BlockSaved>>,
+}
+
+/// A residual block's layer geometries and its output channels.
+#[derive(Clone, Copy)]
+struct BlockShape {
     a: Geometry,
     b: Geometry,
     short: Option<Geometry>,
     o: usize,
-    eps: f64,
-    saved: OnceLock<Arc<BlockSaved>>,
 }
 
 /// What [`ResBlockOp`]'s forward keeps: each layer's [`Saved`] and `relu(a(x))`.
@@ -318,7 +324,7 @@ struct BlockSaved {
     short: Option<Saved>,
 }
 
-impl ResBlockOp {
+impl BlockShape {
     /// The three layers over the packed parameters.
     fn layers<'p>(&self, params: &'p [f32]) -> Result<(Layer<'p>, Layer<'p>, Option<Layer<'p>>)> {
         let na = Layer::n_params(&self.a, self.o);
@@ -353,16 +359,17 @@ impl CustomOp2 for ResBlockOp {
     ) -> Result<(CpuStorage, Shape)> {
         let x = f32_slice(sx, lx, self.name())?;
         let params = f32_slice(sp, lp, self.name())?;
-        let (a, b, short) = self.layers(params)?;
+        let shape = &self.shape;
+        let (a, b, short) = shape.layers(params)?;
         a.check(x, self.name())?;
         if let Some(sh) = &short {
             sh.check(x, self.name())?;
-        } else if self.a.stride != 1 || self.a.c != self.o {
+        } else if shape.a.stride != 1 || shape.a.c != shape.o {
             bail!(
                 "{}: an identity shortcut for {:?} to {}",
                 self.name(),
-                self.a,
-                self.o
+                shape.a,
+                shape.o
             );
         }
         let eps = self.eps;
@@ -382,8 +389,8 @@ impl CustomOp2 for ResBlockOp {
         if self.saved.set(Arc::new(saved)).is_err() {
             bail!("{}: the op ran twice", self.name());
         }
-        let (ho, wo) = self.b.out_hw();
-        Ok((CpuStorage::F32(y), Shape::from((1, self.o, ho, wo))))
+        let (ho, wo) = shape.b.out_hw();
+        Ok((CpuStorage::F32(y), Shape::from((1, shape.o, ho, wo))))
     }
 
     fn bwd(
@@ -397,14 +404,7 @@ impl CustomOp2 for ResBlockOp {
             bail!("{}: backward before forward", self.name());
         };
         let bwd = ResBlockBwd {
-            op: ResBlockOp {
-                a: self.a,
-                b: self.b,
-                short: self.short,
-                o: self.o,
-                eps: self.eps,
-                saved: OnceLock::new(),
-            },
+            shape: self.shape,
             saved: Arc::clone(saved),
             params: params.to_vec1()?,
             need_dx: x.track_op(),
@@ -424,7 +424,7 @@ impl CustomOp2 for ResBlockOp {
 /// `y > 0`: `b`'s backward from `g` gives `d relu(a(x))`, masked by `a`'s ReLU, then `a`'s
 /// backward; the shortcut's runs from `g` alongside (or `g` is added to dx as it is).
 struct ResBlockBwd {
-    op: ResBlockOp,
+    shape: BlockShape,
     saved: Arc<BlockSaved>,
     params: Vec<f32>,
     need_dx: bool,
@@ -447,7 +447,7 @@ impl CustomOp3 for ResBlockBwd {
         let x = f32_slice(sx, lx, self.name())?;
         let y = f32_slice(sy, ly, self.name())?;
         let gy = f32_slice(sg, lg, self.name())?;
-        let (a, b, short) = self.op.layers(&self.params)?;
+        let (a, b, short) = self.shape.layers(&self.params)?;
         let sv = &*self.saved;
         if y.len() != gy.len() || y.len() != sv.b.z.len() || x.len() != a.g.c * a.g.h * a.g.w {
             bail!(
@@ -558,10 +558,12 @@ pub fn res_block_fused(
     x.contiguous()?.apply_op2(
         &params,
         ResBlockOp {
-            a: ga,
-            b: gb,
-            short: gs,
-            o,
+            shape: BlockShape {
+                a: ga,
+                b: gb,
+                short: gs,
+                o,
+            },
             eps,
             saved: OnceLock::new(),
         },
