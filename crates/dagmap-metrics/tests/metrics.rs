@@ -314,6 +314,9 @@ proptest! {
     #[test]
     fn splitting_a_boundary_breaks_its_topology(gt in random_walk(), cut in 0.2..0.8f64, gap_m in 0.0..0.5f64) {
         let len = gt.length();
+        // A gap of at most half what follows the cut, so a second piece is always left (a 1 m
+        // walk cut at 0.8 with a 0.5 m gap had none: the test failed on such draws).
+        let gap_m = gap_m.min(0.5 * (1.0 - cut) * len);
         let first = gt.slice(0.0, cut * len).expect("first");
         let second = gt.slice(cut * len + gap_m, len).expect("second");
         let c = score_pair(&graph(&[first, second]), &graph(std::slice::from_ref(&gt)), &MetricsConfig::default()).expect("score");
