@@ -72,6 +72,31 @@ pub struct DecoderConfig {
     pub fork_grace_steps: usize,
     /// A Terminate vertex within this distance (metres) of another boundary merges into it.
     pub merge_tolerance_m: f64,
+    /// One branch per fork event (for a state header taught the paper's RoI labels, which
+    /// says Fork at every step whose RoI holds the fork point, so a few steps in a row): of a
+    /// run of Fork vertices, with gaps of at most [`FORK_RUN_GAP`] Normal vertices, only the
+    /// last stays Fork, the one nearest the split; the others become Normal. Off, every Fork
+    /// vertex spawns a branch (Algorithm 1 as written).
+    pub one_branch_per_run: bool,
+}
+
+/// Normal vertices a run of Fork vertices may skip and stay one run
+/// ([`DecoderConfig::one_branch_per_run`]).
+pub const FORK_RUN_GAP: usize = 1;
+
+/// Keep the last Fork of each run of Fork vertices (gaps of at most [`FORK_RUN_GAP`] Normal
+/// vertices) and make the others Normal: one branch per fork event.
+pub fn last_fork_of_runs(states: &mut [VertexState]) {
+    let forks: Vec<usize> = (0..states.len())
+        .filter(|&i| states[i] == VertexState::Fork)
+        .collect();
+    for w in forks.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let gap_is_normal = states[a + 1..b].iter().all(|&s| s == VertexState::Normal);
+        if b - a - 1 <= FORK_RUN_GAP && gap_is_normal {
+            states[a] = VertexState::Normal;
+        }
+    }
 }
 
 impl Default for DecoderConfig {
@@ -83,6 +108,7 @@ impl Default for DecoderConfig {
             loop_patience_m: 10.0,
             fork_grace_steps: 100,
             merge_tolerance_m: 0.5,
+            one_branch_per_run: false,
         }
     }
 }
@@ -333,6 +359,13 @@ pub fn decode<P: VertexPredictor>(
                 break;
             }
         }
+        if config.one_branch_per_run {
+            let mut states: Vec<VertexState> = own.iter().map(|v| v.state).collect();
+            last_fork_of_runs(&mut states);
+            for (v, s) in own.iter_mut().zip(states) {
+                v.state = s;
+            }
+        }
         // A Fork as the last vertex has no continuation.
         if let Some(last) = own.last_mut()
             && last.state == VertexState::Fork
@@ -422,4 +455,31 @@ pub fn decode<P: VertexPredictor>(
     }
     let graph = builder.build()?;
     Ok(Decoded { graph, stats })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use VertexState::{Fork as F, Normal as N, Terminate as T};
+
+    fn check(input: &[VertexState], expect: &[VertexState]) {
+        let mut s = input.to_vec();
+        last_fork_of_runs(&mut s);
+        assert_eq!(s, expect, "from {input:?}");
+    }
+
+    #[test]
+    fn one_branch_per_run_of_forks() {
+        // A run keeps its last Fork.
+        check(&[N, F, F, F, N, N], &[N, N, N, F, N, N]);
+        // One Normal inside a run does not split it; two do.
+        check(&[F, N, F, N, N], &[N, N, F, N, N]);
+        check(&[F, N, N, F, N], &[F, N, N, F, N]);
+        // A Terminate between two Forks separates them.
+        check(&[F, T, F], &[F, T, F]);
+        // Lone forks and no forks stay as they are.
+        check(&[N, F, N], &[N, F, N]);
+        check(&[N, N, T], &[N, N, T]);
+        check(&[], &[]);
+    }
 }

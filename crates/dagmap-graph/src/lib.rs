@@ -33,8 +33,8 @@ mod stitch;
 pub use boundary::{AttachOptions, LaneBoundary, VisibilityOptions, infer_topology};
 pub use clip::{MIN_CLIPPED_LENGTH_PX, clip_boundaries_to_grid, clip_boundaries_to_observed};
 pub use decoder::{
-    DecodeStats, Decoded, DecoderConfig, Prediction, Step, TraceEnd, TraceStart, VertexPredictor,
-    decode,
+    DecodeStats, Decoded, DecoderConfig, FORK_RUN_GAP, Prediction, Step, TraceEnd, TraceStart,
+    VertexPredictor, decode, last_fork_of_runs,
 };
 pub use dedupe::DuplicateConfig;
 pub use error::{GraphError, Result};

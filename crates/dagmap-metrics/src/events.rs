@@ -29,7 +29,55 @@ impl EventCounts {
     pub fn recall(&self) -> Option<f64> {
         (self.ground_truth > 0).then(|| self.matched as f64 / self.ground_truth as f64)
     }
+
+    /// UrbanLaneGraph's split-detection figure, `TP / (TP + FP + FN)`: matched over predicted
+    /// plus ground truth minus matched; `None` with neither predictions nor ground truth.
+    pub fn split_detection(&self) -> Option<f64> {
+        let denom = self.predicted + self.ground_truth - self.matched;
+        (denom > 0).then(|| self.matched as f64 / denom as f64)
+    }
 }
+
+/// Fork and merge counts at one matching radius (one-to-one, [`match_events`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RadiusEvents {
+    /// The matching radius in metres.
+    pub radius_m: f64,
+    /// Forks.
+    pub forks: EventCounts,
+    /// Merges.
+    pub merges: EventCounts,
+}
+
+/// Match forks and merges of `pred` against `gt` at each radius (metres).
+pub fn events_at_radii(
+    pred: &dagmap_graph::LaneGraph,
+    gt: &dagmap_graph::LaneGraph,
+    radii_m: &[f64],
+) -> Vec<RadiusEvents> {
+    let pos = |g: &dagmap_graph::LaneGraph, ids: Vec<usize>| -> Vec<Point2> {
+        ids.into_iter().map(|v| g.vertex(v).position).collect()
+    };
+    let (pf, gf) = (
+        pos(pred, pred.forks().collect()),
+        pos(gt, gt.forks().collect()),
+    );
+    let (pm, gm) = (
+        pos(pred, pred.merges().collect()),
+        pos(gt, gt.merges().collect()),
+    );
+    radii_m
+        .iter()
+        .map(|&r| RadiusEvents {
+            radius_m: r,
+            forks: match_events(&pf, &gf, r),
+            merges: match_events(&pm, &gm, r),
+        })
+        .collect()
+}
+
+/// Bins over `[0, 1]` of the event-probability histograms behind [`StateSignal::auroc`].
+pub const SIGNAL_BINS: usize = 200;
 
 /// Match predicted to ground-truth event positions one to one, closest pairs first, within
 /// `radius` (metres).
@@ -65,7 +113,14 @@ pub fn match_events(pred: &[Point2], gt: &[Point2], radius: f64) -> EventCounts 
 /// the confidence at a Fork or Terminate one; [`Vertex::confidence`](dagmap_graph::Vertex) is
 /// the chosen state's probability), near a ground-truth fork or merge and far from every one.
 /// A state header that has learned the paper's S (its "State Header") scores higher near.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+///
+/// It also ranks: every predicted vertex is a step whose RoI (the box [`Self::ROI_AHEAD_M`]
+/// ahead of its parent along the vertex's direction, [`Self::ROI_ACROSS_M`] wide, the CPU
+/// configuration's 16 x 12 feature pixels at 40 cm) holds a ground-truth fork or merge point or
+/// not, and [`Self::auroc`] is the area under the ROC curve of the event probability for that
+/// label: 0.5 is no signal, 1 a perfect ranking.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct StateSignal {
     /// Sum of the event probability over the vertices near an event, and their number.
     pub near_sum: f64,
@@ -75,6 +130,34 @@ pub struct StateSignal {
     pub far_sum: f64,
     /// See `far_sum`.
     pub far_vertices: usize,
+    /// Histogram ([`SIGNAL_BINS`] bins over `[0, 1]`) of the event probability of steps whose
+    /// RoI holds a ground-truth event.
+    pub roi_event: Vec<u64>,
+    /// The same for the other steps.
+    pub roi_no_event: Vec<u64>,
+}
+
+fn bin(p: f64) -> usize {
+    ((p.clamp(0.0, 1.0) * SIGNAL_BINS as f64) as usize).min(SIGNAL_BINS - 1)
+}
+
+fn add_hist(a: &mut Vec<u64>, b: &[u64]) {
+    if a.len() < b.len() {
+        a.resize(b.len(), 0);
+    }
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
+}
+
+/// Whether `point` lies in the box `ahead` long and `across` wide anchored at `parent` along
+/// the heading `theta` (radians, world).
+fn in_roi(parent: Point2, theta: f64, point: Point2, ahead: f64, across: f64) -> bool {
+    let v = point - parent;
+    let (c, s) = (theta.cos(), theta.sin());
+    let along = v.x * c + v.y * s;
+    let side = -v.x * s + v.y * c;
+    (0.0..ahead).contains(&along) && side.abs() <= across / 2.0
 }
 
 impl StateSignal {
@@ -82,6 +165,10 @@ impl StateSignal {
     pub const NEAR_M: f64 = 10.0;
     /// Beyond this distance (metres) from every one it is "far".
     pub const FAR_M: f64 = 50.0;
+    /// Length (metres) of the RoI ahead of a parent for [`Self::auroc`].
+    pub const ROI_AHEAD_M: f64 = 6.4;
+    /// Width (metres) of that RoI.
+    pub const ROI_ACROSS_M: f64 = 4.8;
 
     /// Add one image: `pred`'s vertices against `gt`'s Fork and Terminate vertices.
     pub fn add(&mut self, pred: &dagmap_graph::LaneGraph, gt: &dagmap_graph::LaneGraph) {
@@ -107,7 +194,46 @@ impl StateSignal {
                 self.far_sum += p_event;
                 self.far_vertices += 1;
             }
+            if let Some(parent) = pred.parent(v) {
+                let from = pred.vertex(parent).position;
+                let holds = events
+                    .iter()
+                    .any(|&e| in_roi(from, x.direction, e, Self::ROI_AHEAD_M, Self::ROI_ACROSS_M));
+                let hist = if holds {
+                    &mut self.roi_event
+                } else {
+                    &mut self.roi_no_event
+                };
+                if hist.len() < SIGNAL_BINS {
+                    hist.resize(SIGNAL_BINS, 0);
+                }
+                hist[bin(p_event)] += 1;
+            }
         }
+    }
+
+    /// The area under the ROC curve of the event probability for "this step's RoI holds a
+    /// ground-truth event" (ties within a histogram bin count half); `None` without steps of
+    /// either kind.
+    pub fn auroc(&self) -> Option<f64> {
+        let pos: u64 = self.roi_event.iter().sum();
+        let neg: u64 = self.roi_no_event.iter().sum();
+        if pos == 0 || neg == 0 {
+            return None;
+        }
+        let (mut below, mut area) = (0u64, 0f64);
+        for b in 0..SIGNAL_BINS {
+            let p = self.roi_event.get(b).copied().unwrap_or(0);
+            let n = self.roi_no_event.get(b).copied().unwrap_or(0);
+            area += p as f64 * (below as f64 + 0.5 * n as f64);
+            below += n;
+        }
+        Some(area / (pos as f64 * neg as f64))
+    }
+
+    /// Steps whose RoI holds a ground-truth event, and the others.
+    pub fn roi_steps(&self) -> (u64, u64) {
+        (self.roi_event.iter().sum(), self.roi_no_event.iter().sum())
     }
 
     /// Pool another set's sums.
@@ -116,6 +242,8 @@ impl StateSignal {
         self.near_vertices += o.near_vertices;
         self.far_sum += o.far_sum;
         self.far_vertices += o.far_vertices;
+        add_hist(&mut self.roi_event, &o.roi_event);
+        add_hist(&mut self.roi_no_event, &o.roi_no_event);
     }
 
     /// The mean event probability near an event, `None` without such vertices.

@@ -25,8 +25,11 @@ mod report;
 mod score;
 
 pub use error::{MetricsError, Result};
-pub use events::{EventCounts, StateSignal, match_events};
+pub use events::{
+    EventCounts, RadiusEvents, SIGNAL_BINS, StateSignal, events_at_radii, match_events,
+};
 pub use report::{
-    EventScores, Rates, Report, ThresholdScores, TopologyScores, scores_markdown, table1_markdown,
+    EventScores, RadiusEventScores, Rates, Report, ThresholdScores, TopologyScores,
+    scores_markdown, table1_markdown,
 };
 pub use score::{Counts, Evaluator, MetricsConfig, ThresholdCounts, score_pair, score_polylines};

@@ -68,6 +68,34 @@ pub struct EventScores {
     pub rates: Rates,
 }
 
+/// Fork and merge scores at one matching radius, with UrbanLaneGraph's split-detection figure
+/// `TP / (TP + FP + FN)` for each.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RadiusEventScores {
+    /// Matching radius in metres.
+    pub radius_m: f64,
+    /// Forks.
+    pub forks: EventScores,
+    /// Merges.
+    pub merges: EventScores,
+    /// Forks' `TP / (TP + FP + FN)`.
+    pub fork_split_detection: Option<f64>,
+    /// Merges' `TP / (TP + FP + FN)`.
+    pub merge_split_detection: Option<f64>,
+}
+
+impl RadiusEventScores {
+    fn from_counts(e: &crate::RadiusEvents) -> Self {
+        Self {
+            radius_m: e.radius_m,
+            forks: event_scores(&e.forks),
+            merges: event_scores(&e.merges),
+            fork_split_detection: e.forks.split_detection(),
+            merge_split_detection: e.merges.split_detection(),
+        }
+    }
+}
+
 /// Scores of a test set (or one image).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -89,6 +117,10 @@ pub struct Report {
     pub forks: EventScores,
     /// Merge events.
     pub merges: EventScores,
+    /// Forks and merges matched one to one at each radius of
+    /// [`crate::MetricsConfig::event_radii_m`].
+    #[serde(default)]
+    pub events_by_radius: Vec<RadiusEventScores>,
 }
 
 fn ratio(a: f64, b: f64) -> Option<f64> {
@@ -142,6 +174,11 @@ impl Report {
             },
             forks: event_scores(&c.forks),
             merges: event_scores(&c.merges),
+            events_by_radius: c
+                .events_by_radius
+                .iter()
+                .map(RadiusEventScores::from_counts)
+                .collect(),
         }
     }
 
@@ -203,6 +240,28 @@ impl Report {
                 pct(e.rates.precision),
                 pct(e.rates.recall)
             );
+        }
+        if !self.events_by_radius.is_empty() {
+            let _ = writeln!(s);
+            let _ = writeln!(
+                s,
+                "| events, one to one | fork P | fork R | fork TP/(TP+FP+FN) | merge P | merge R | merge TP/(TP+FP+FN) |"
+            );
+            let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
+            for e in &self.events_by_radius {
+                let _ = writeln!(
+                    s,
+                    "| within {} m | {} | {} | {} | {} | {} | {} |",
+                    e.radius_m,
+                    pct(e.forks.rates.precision),
+                    pct(e.forks.rates.recall),
+                    pct(e.fork_split_detection),
+                    pct(e.merges.rates.precision),
+                    pct(e.merges.rates.recall),
+                    pct(e.merge_split_detection),
+                );
+            }
+            let _ = writeln!(s);
         }
         let _ = writeln!(
             s,
@@ -294,6 +353,28 @@ impl Report {
             },
             forks: events(|r| &r.forks),
             merges: events(|r| &r.merges),
+            events_by_radius: (0..first.events_by_radius.len())
+                .filter(|&k| reports.iter().all(|r| r.events_by_radius.len() > k))
+                .map(|k| {
+                    let sum = |pick: fn(&RadiusEventScores) -> &EventScores| {
+                        let mut c = crate::EventCounts::default();
+                        for r in reports {
+                            let e = pick(&r.events_by_radius[k]);
+                            c.add(&crate::EventCounts {
+                                predicted: e.predicted,
+                                ground_truth: e.ground_truth,
+                                matched: e.matched,
+                            });
+                        }
+                        c
+                    };
+                    RadiusEventScores::from_counts(&crate::RadiusEvents {
+                        radius_m: first.events_by_radius[k].radius_m,
+                        forks: sum(|e| &e.forks),
+                        merges: sum(|e| &e.merges),
+                    })
+                })
+                .collect(),
         })
     }
 }

@@ -1,5 +1,5 @@
 use crate::error::{MetricsError, Result};
-use crate::events::{EventCounts, match_events};
+use crate::events::{EventCounts, RadiusEvents, events_at_radii, match_events};
 use crate::index::SegmentIndex;
 use crate::report::Report;
 use dagmap_geom::{Point2, Polyline, Vector2};
@@ -22,6 +22,9 @@ pub struct MetricsConfig {
     /// Radius for matching fork and merge events in pixels (ours: 40 px = 2 m at 5 cm/px, since
     /// a fork or merge point is only defined to about a metre along the road).
     pub event_radius_px: f64,
+    /// Radii (metres) at which forks and merges are also matched one to one, whatever the
+    /// resolution (issue 19: 2, 5 and 10 m).
+    pub event_radii_m: Vec<f64>,
 }
 
 impl Default for MetricsConfig {
@@ -32,6 +35,7 @@ impl Default for MetricsConfig {
             densify_px: 1.0,
             topology_radius_px: 20.0,
             event_radius_px: 40.0,
+            event_radii_m: vec![2.0, 5.0, 10.0],
         }
     }
 }
@@ -58,6 +62,9 @@ impl MetricsConfig {
         }
         for &t in &self.thresholds_px {
             pos("thresholds_px", t)?;
+        }
+        for &r in &self.event_radii_m {
+            pos("event_radii_m", r)?;
         }
         Ok(())
     }
@@ -96,6 +103,9 @@ pub struct Counts {
     pub forks: EventCounts,
     /// Merge events.
     pub merges: EventCounts,
+    /// Forks and merges at each of [`MetricsConfig::event_radii_m`].
+    #[serde(default)]
+    pub events_by_radius: Vec<RadiusEvents>,
 }
 
 impl Counts {
@@ -129,6 +139,18 @@ impl Counts {
         self.pred_unassigned += other.pred_unassigned;
         self.forks.add(&other.forks);
         self.merges.add(&other.merges);
+        if self.events_by_radius.is_empty() {
+            self.events_by_radius = other.events_by_radius.clone();
+        } else {
+            for (a, b) in self
+                .events_by_radius
+                .iter_mut()
+                .zip(&other.events_by_radius)
+            {
+                a.forks.add(&b.forks);
+                a.merges.add(&b.merges);
+            }
+        }
         Ok(())
     }
 }
@@ -302,6 +324,7 @@ pub fn score_polylines(
         pred_unassigned: unassigned,
         forks: EventCounts::default(),
         merges: EventCounts::default(),
+        events_by_radius: Vec::new(),
     })
 }
 
@@ -325,6 +348,7 @@ pub fn score_pair(pred: &LaneGraph, gt: &LaneGraph, config: &MetricsConfig) -> R
         &pos(gt, &mut gt.merges()),
         r,
     );
+    counts.events_by_radius = events_at_radii(pred, gt, &config.event_radii_m);
     Ok(counts)
 }
 

@@ -221,6 +221,74 @@ fn fork_and_merge_events_are_matched_within_the_radius() {
 }
 
 #[test]
+fn events_are_matched_one_to_one_at_2_5_and_10_m() {
+    // Ground truth: two exits (forks at x = 50 and x = 150) and one entry (merge at x = 260).
+    let fork = |at: f64, id: u32| {
+        let mut b = LaneBoundary::new(id, line(&[(at, 0.0), (at + 60.0, -8.0)]));
+        b.parent = Some(BoundaryId(0));
+        b
+    };
+    let merge = |at: f64, id: u32| {
+        let mut b = LaneBoundary::new(id, line(&[(at - 60.0, -8.0), (at, 0.0)]));
+        b.merges_into = Some(BoundaryId(0));
+        b
+    };
+    let main = LaneBoundary::new(0, line(&[(0.0, 0.0), (400.0, 0.0)]));
+    let gt = LaneGraph::from_boundaries(
+        &[main.clone(), fork(50.0, 1), fork(150.0, 2), merge(260.0, 3)],
+        &AttachOptions::default(),
+    )
+    .expect("gt");
+    // Predicted: a fork 1 m after the first (within 2 m), one 4 m after the second (within
+    // 5 m), a spurious fork at x = 330, and the merge 7 m early (within 10 m only).
+    let pred = LaneGraph::from_boundaries(
+        &[
+            main,
+            fork(51.0, 1),
+            fork(154.0, 2),
+            fork(330.0, 3),
+            merge(253.0, 4),
+        ],
+        &AttachOptions::default(),
+    )
+    .expect("pred");
+    let r = Report::from_counts(
+        &score_pair(&pred, &gt, &MetricsConfig::default()).expect("score"),
+        0.05,
+    );
+    let at = |m: f64| {
+        r.events_by_radius
+            .iter()
+            .find(|e| e.radius_m == m)
+            .copied()
+            .expect("radius")
+    };
+    let f = |e: &dagmap_metrics::EventScores| (e.predicted, e.ground_truth, e.matched);
+    assert_eq!(f(&at(2.0).forks), (3, 2, 1));
+    assert_eq!(f(&at(5.0).forks), (3, 2, 2));
+    assert_eq!(f(&at(10.0).forks), (3, 2, 2));
+    assert_eq!(f(&at(5.0).merges), (1, 1, 0));
+    assert_eq!(f(&at(10.0).merges), (1, 1, 1));
+    // Split detection TP / (TP + FP + FN): at 5 m, 2 / (2 + 1 + 0).
+    assert!((at(5.0).fork_split_detection.unwrap() - 2.0 / 3.0).abs() < 1e-12);
+    assert!((at(2.0).fork_split_detection.unwrap() - 1.0 / 4.0).abs() < 1e-12);
+    assert_eq!(at(5.0).merge_split_detection, Some(0.0));
+    let md = r.to_markdown("x");
+    assert!(
+        md.contains("| within 5 m | 66.7% | 100.0% | 66.7% |"),
+        "{md}"
+    );
+    // Pooled over two images and over two sets the counts add up.
+    let mut ev = dagmap_metrics::Evaluator::new(MetricsConfig::default()).unwrap();
+    ev.add(&pred, &gt).unwrap();
+    ev.add(&pred, &gt).unwrap();
+    let pooled = ev.report();
+    assert_eq!(f(&pooled.events_by_radius[1].forks), (6, 4, 4));
+    let mean = Report::mean_over_sets(&[r.clone(), pooled]).unwrap();
+    assert_eq!(f(&mean.events_by_radius[1].forks), (9, 6, 6));
+}
+
+#[test]
 fn empty_prediction_and_bad_config() {
     let gt = graph(&[line(&[(0.0, 0.0), (10.0, 0.0)])]);
     let c = score_pair(&LaneGraph::empty(), &gt, &MetricsConfig::default()).expect("score");
@@ -397,6 +465,13 @@ fn state_signal_compares_event_probability_near_and_far_from_events() {
     let mut flat = StateSignal::default();
     flat.add(&decoded(4.0, 0.97), &gt);
     assert!((flat.near_mean().unwrap() - flat.far_mean().unwrap()).abs() < 1e-6);
+    // The rank figure: 150 steps; the RoI (6.4 m ahead) of the parents at x = 54..60 holds the
+    // fork, so the vertices at x = 56..62 are the 4 positive steps, all at p = 0.4; of the 146
+    // others one (x = 64) ties with them at 0.4 and the rest have 0.03.
+    assert_eq!(s.roi_steps(), (4, 146));
+    let auroc = s.auroc().unwrap();
+    assert!((auroc - (145.0 + 0.5) / 146.0).abs() < 1e-9, "{auroc}");
+    assert!((flat.auroc().unwrap() - 0.5).abs() < 1e-9);
     // No events in the ground truth: nothing is near.
     let mut none = StateSignal::default();
     none.add(
@@ -404,6 +479,7 @@ fn state_signal_compares_event_probability_near_and_far_from_events() {
         &graph(&[line(&[(0.0, 0.0), (300.0, 0.0)])]),
     );
     assert_eq!((none.near_mean(), none.near_vertices), (None, 0));
+    assert_eq!(none.auroc(), None);
     s.merge(&flat);
     assert_eq!(s.near_vertices, 22);
 }

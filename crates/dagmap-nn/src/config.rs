@@ -17,6 +17,25 @@ pub enum NetKind {
     DtBaseline,
 }
 
+/// What a state label means: where the state header was taught to say Fork and Terminate. It
+/// decides how the decoder reads runs of Fork states and which state a branch starts with, so it
+/// belongs to the trained network, not to a run's flags.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StateLabels {
+    /// Ours before session 11: Fork at the one target vertex within half a step of a child's
+    /// start, Terminate at the last one; a branch is rolled out from its first vertex in state
+    /// Normal. Kept so that older models load and decode as they were trained.
+    #[default]
+    Vertex,
+    /// The paper's (supplementary "Training Details"): a step is Fork when *its RoI* (the
+    /// rotated box ahead of the parent along the step's direction) holds a fork point of the
+    /// boundary, Terminate when it holds the boundary's end, Normal otherwise
+    /// ([`crate::roi_state`]). A fork shows as a run of Fork steps, of which the decoder spawns
+    /// one branch; a branch starts from its fork vertex in state Fork.
+    Roi,
+}
+
 /// The network's shape (DAGMapper appendix "Network Architecture").
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -51,6 +70,8 @@ pub struct NetConfig {
     /// the headers. Off, there is no state header and no state channels; every vertex is
     /// Normal.
     pub state: bool,
+    /// What the state header's labels mean (default [`StateLabels::Vertex`], the older models').
+    pub state_labels: StateLabels,
 }
 
 impl Default for NetConfig {
@@ -68,6 +89,7 @@ impl Default for NetConfig {
             global_features: true,
             memory: true,
             state: true,
+            state_labels: StateLabels::Vertex,
         }
     }
 }

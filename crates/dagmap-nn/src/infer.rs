@@ -4,6 +4,7 @@
 //! traces from the DT regions the graph does not cover. Also the DT baseline of "Baselines"
 //! (threshold, binarize, skeletonize), from the same DT.
 
+use crate::config::StateLabels;
 use crate::model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden};
 use crate::train::grid_image_tensor;
 use crate::{NnError, Result};
@@ -109,6 +110,7 @@ impl Default for MapConfig {
                 loop_patience_m: 6.0,
                 fork_grace_steps: 4,
                 merge_tolerance_m: 1.0,
+                one_branch_per_run: false,
             },
             stitch: Some(StitchConfig::default()),
             attach: Some(AttachLooseConfig::default()),
@@ -200,8 +202,10 @@ impl VertexPredictor for NetPredictor<'_> {
 
     fn begin(&mut self, _start: &Vertex, why: TraceStart) -> Result<()> {
         self.hidden = Hidden::default();
-        // Training rolls a forked boundary out from its own first vertex, state Normal.
-        self.first_of_branch = why == TraceStart::ForkBranch;
+        // The older labels rolled a forked boundary out from its own first vertex, state
+        // Normal; the RoI labels from its fork vertex, state Fork (the parent's state).
+        self.first_of_branch =
+            why == TraceStart::ForkBranch && self.net.config.state_labels == StateLabels::Vertex;
         self.low = 0;
         self.steps = 0;
         self.traced = 0;
@@ -398,9 +402,16 @@ fn map_features_on_worker(
     };
     times.initial_s = t.elapsed().as_secs_f64();
 
+    // A header taught the paper's RoI labels says Fork for every step whose RoI holds the
+    // fork: one branch per run (docs/inference.md).
+    let decoder = DecoderConfig {
+        one_branch_per_run: cfg.decoder.one_branch_per_run
+            || net.config.state_labels == StateLabels::Roi,
+        ..cfg.decoder
+    };
     let t = Instant::now();
     let mut predictor = NetPredictor::new(net, feats, *grid, &dt, cfg);
-    let first = decode(&mut predictor, grid, &starts, &cfg.decoder)?;
+    let first = decode(&mut predictor, grid, &starts, &decoder)?;
     times.decode_s = t.elapsed().as_secs_f64();
     let mut graph = first.graph;
     let mut stats = vec![first.stats];
@@ -432,7 +443,7 @@ fn map_features_on_worker(
                 break;
             }
             let mut predictor = NetPredictor::new(net, feats, *grid, &dt, cfg);
-            let next = decode(&mut predictor, grid, &more, &cfg.decoder)?;
+            let next = decode(&mut predictor, grid, &more, &decoder)?;
             let added = next.graph.num_vertices();
             graph = graph.union(&next.graph)?;
             fresh = next.graph;

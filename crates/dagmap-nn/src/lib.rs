@@ -41,7 +41,7 @@ mod train;
 pub use amsgrad::{AmsGrad, AmsGradConfig, reinit, sorted_vars};
 pub use backbone::{Backbone, ConvIn, INPUT_MULTIPLE, ResBlock, backbone, conv_in, res_block};
 pub use checkpoint::{CheckpointState, load_checkpoint, read_checkpoint_config, save_checkpoint};
-pub use config::{Config, NetConfig, NetKind, TrainConfig};
+pub use config::{Config, NetConfig, NetKind, StateLabels, TrainConfig};
 pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,
 };
@@ -62,7 +62,9 @@ pub use ops::{
 };
 pub use pool::in_rayon_pool;
 pub use roi::{bilinear_sample, bilinear_sample_composed, roi_points};
-pub use train::{Losses, Sample, dt_target, image_tensor, roi_cell, train_step};
+pub use train::{
+    BoundaryEvents, Losses, Sample, dt_target, image_tensor, roi_cell, roi_state, train_step,
+};
 
 pub use candle_core;
 pub use candle_nn;

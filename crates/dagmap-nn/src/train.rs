@@ -4,7 +4,7 @@
 //! fed to the headers, truncated backpropagation every `tbptt` steps, and the four losses.
 
 use crate::amsgrad::AmsGrad;
-use crate::config::TrainConfig;
+use crate::config::{StateLabels, TrainConfig};
 use crate::loss::{chamfer, cosine, focal, l2};
 use crate::model::{DagMapperNet, FEATURE_STRIDE, Hidden};
 use candle_core::{Result, Tensor};
@@ -109,6 +109,57 @@ fn targets(
     out
 }
 
+/// Where one boundary's topology changes, in feature pixels: the start points of the boundaries
+/// that fork off it and, when it ends inside the window or merges, its end.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BoundaryEvents {
+    /// Fork points: where each child starts on this boundary.
+    pub forks: Vec<Point2>,
+    /// The terminating point, if the boundary ends in the window or merges into another.
+    pub end: Option<Point2>,
+}
+
+impl BoundaryEvents {
+    /// The events of `b` in `graph` (input pixels), in feature pixels of a `w4 x h4` window.
+    pub fn of(graph: &LaneGraph, b: &LaneBoundary, h4: f64, w4: f64) -> Self {
+        let to4 = |p: Point2| Point2::new(p.x / FEATURE_STRIDE, p.y / FEATURE_STRIDE);
+        let forks = graph
+            .to_boundaries()
+            .iter()
+            .filter(|c| c.parent == Some(b.id))
+            .map(|c| to4(c.polyline.start()))
+            .collect();
+        let end = to4(b.polyline.end());
+        let ends_inside = end.x > 1.0 && end.y > 1.0 && end.x < w4 - 1.0 && end.y < h4 - 1.0;
+        Self {
+            forks,
+            end: (ends_inside || b.merges_into.is_some()).then_some(end),
+        }
+    }
+}
+
+/// The ground-truth state of a rollout step as the paper obtains it "on the fly" (supplementary,
+/// "Training Details"): Fork when the step's RoI (`rows x cols` feature pixels anchored at
+/// `parent` along `theta`, the box [`crate::roi_points`] samples, see [`roi_cell`]) holds one of
+/// the boundary's fork points, otherwise Terminate when it holds the boundary's end, otherwise
+/// Normal. All in feature pixels.
+pub fn roi_state(
+    parent: Point2,
+    theta: f64,
+    rows: usize,
+    cols: usize,
+    events: &BoundaryEvents,
+) -> VertexState {
+    let inside = |p: Point2| roi_cell(parent, theta, p, rows, cols).is_some();
+    if events.forks.iter().any(|&f| inside(f)) {
+        VertexState::Fork
+    } else if events.end.is_some_and(inside) {
+        VertexState::Terminate
+    } else {
+        VertexState::Normal
+    }
+}
+
 /// `boundaries` reordered for [`TrainConfig::event_share`]: those carrying a Fork target or
 /// a merge first, each group in turn from `first` on.
 fn events_first(
@@ -187,6 +238,15 @@ pub fn train_step(
             continue;
         }
         let gt_line = Polyline::new(tg.iter().map(|t| t.0).collect())?;
+        let roi_labels = net.config.state_labels == StateLabels::Roi;
+        let events = BoundaryEvents::of(&sample.graph, b, h4 as f64, w4 as f64);
+        // With RoI labels a branch starts from its fork vertex in state Fork (as the decoder
+        // spawns it); the older labels rolled it out from a Normal first vertex.
+        let mut state_in = if roi_labels && b.parent.is_some() {
+            VertexState::Fork
+        } else {
+            tg[0].1
+        };
         let noise = cfg.init_noise_px / FEATURE_STRIDE;
         let start = tg[0].0;
         let mut parent = Tensor::new(
@@ -200,7 +260,7 @@ pub fn train_step(
         let mut preds: Vec<Tensor> = Vec::new();
         let mut reached = 0;
         for i in 1..tg.len().min(cfg.max_steps + 1) {
-            let parent_state = tg[i - 1].1;
+            let parent_state = state_in;
             let d = net.direction(&feats, &parent, parent_state, &mut hidden)?;
             let g = tg[i].0 - tg[i - 1].0;
             let g = g / g.norm().max(1e-9);
@@ -242,8 +302,20 @@ pub fn train_step(
                     n_roi += 1;
                 }
             }
+            let label = if roi_labels {
+                roi_state(
+                    p,
+                    theta,
+                    net.config.roi_height,
+                    net.config.roi_width,
+                    &events,
+                )
+            } else {
+                tg[i].1
+            };
+            state_in = label;
             if let Some(logits) = &logits {
-                let (fl, fw) = focal(logits, tg[i].1.index(), cfg.focal_gamma)?;
+                let (fl, fw) = focal(logits, label.index(), cfg.focal_gamma)?;
                 focal_w += fw.to_scalar::<f32>()? as f64;
                 focal_sum = Some(match focal_sum {
                     None => fl,
@@ -259,7 +331,7 @@ pub fn train_step(
             }
             let pv: Vec<f32> = parent.to_vec1()?;
             let outside = pv[0] < 0.0 || pv[1] < 0.0 || pv[0] >= w4 as f32 || pv[1] >= h4 as f32;
-            if outside || tg[i].1 == VertexState::Terminate {
+            if outside || label == VertexState::Terminate {
                 break;
             }
         }
@@ -403,6 +475,70 @@ mod tests {
             let t = Point2::new(f64::from(gx[k]), f64::from(gy[k]));
             assert_eq!(roi_cell(p, theta, t, 12, 16), Some(k));
         }
+    }
+
+    #[test]
+    fn roi_state_labels_a_fork_inside_at_the_edge_of_and_outside_the_roi() {
+        // A 12 x 16 RoI heading +x from (10, 10): along [0, 16), across [-6, 6).
+        let p = Point2::new(10.0, 10.0);
+        let fork = |x: f64, y: f64| BoundaryEvents {
+            forks: vec![Point2::new(x, y)],
+            end: None,
+        };
+        let label = |e: &BoundaryEvents, theta: f64| roi_state(p, theta, 12, 16, e);
+        // Inside: 5 px ahead, on the centre line.
+        assert_eq!(label(&fork(15.0, 10.0), 0.0), VertexState::Fork);
+        // At the edges: just inside the far end and the side, just outside both.
+        assert_eq!(label(&fork(25.4, 10.0), 0.0), VertexState::Fork);
+        assert_eq!(label(&fork(26.6, 10.0), 0.0), VertexState::Normal);
+        assert_eq!(label(&fork(15.0, 15.4), 0.0), VertexState::Fork);
+        assert_eq!(label(&fork(15.0, 16.6), 0.0), VertexState::Normal);
+        // Behind the parent: outside.
+        assert_eq!(label(&fork(8.0, 10.0), 0.0), VertexState::Normal);
+        // The predicted direction decides what the RoI covers: heading +y it is outside.
+        assert_eq!(
+            label(&fork(20.0, 10.0), std::f64::consts::FRAC_PI_2),
+            VertexState::Normal
+        );
+        assert_eq!(
+            label(&fork(10.0, 20.0), std::f64::consts::FRAC_PI_2),
+            VertexState::Fork
+        );
+        // An end in the RoI is Terminate; a fork in it wins over the end.
+        let end = BoundaryEvents {
+            forks: Vec::new(),
+            end: Some(Point2::new(20.0, 9.0)),
+        };
+        assert_eq!(label(&end, 0.0), VertexState::Terminate);
+        let both = BoundaryEvents {
+            forks: vec![Point2::new(12.0, 10.0)],
+            end: Some(Point2::new(20.0, 9.0)),
+        };
+        assert_eq!(label(&both, 0.0), VertexState::Fork);
+        assert_eq!(label(&BoundaryEvents::default(), 0.0), VertexState::Normal);
+    }
+
+    #[test]
+    fn boundary_events_name_children_and_inner_ends() {
+        use dagmap_graph::{AttachOptions, BoundaryId};
+        let line = |xy: &[(f64, f64)]| Polyline::from_xy(xy).unwrap();
+        let trunk = LaneBoundary::new(0, line(&[(0.0, 40.0), (400.0, 40.0)]));
+        let mut exit = LaneBoundary::new(1, line(&[(100.0, 40.0), (200.0, 60.0), (300.0, 90.0)]));
+        exit.parent = Some(BoundaryId(0));
+        let graph = LaneGraph::from_boundaries(&[trunk, exit], &AttachOptions::default()).unwrap();
+        let all = graph.to_boundaries();
+        let t = all.iter().find(|b| b.id.0 == 0).unwrap();
+        // Window 100 x 25 feature px: the trunk runs out of it (no end), its child starts at
+        // x = 100 input px = 25 feature px.
+        let e = BoundaryEvents::of(&graph, t, 25.0, 100.0);
+        assert_eq!(e.forks.len(), 1);
+        assert!((e.forks[0] - Point2::new(25.0, 10.0)).norm() < 1e-9);
+        assert_eq!(e.end, None);
+        // The exit ends at (75, 22.5), inside the window.
+        let x = all.iter().find(|b| b.id.0 == 1).unwrap();
+        let e = BoundaryEvents::of(&graph, x, 25.0, 100.0);
+        assert!(e.forks.is_empty());
+        assert!(e.end.is_some());
     }
 
     #[test]

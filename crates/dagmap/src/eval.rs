@@ -410,13 +410,23 @@ fn state_signal_markdown(s: &StateSignal) -> String {
     format!(
         "\nState header (Ours): mean probability of Fork or Terminate at the decoded vertices \
          within {} m of a ground-truth fork or merge {} ({} vertices), more than {} m from every \
-         one {} ({} vertices).\n",
+         one {} ({} vertices); ratio {}; AUROC {} for \"this step's RoI ({} m ahead, {} m \
+         wide) holds a ground-truth event\" ({} such steps of {}).\n",
         StateSignal::NEAR_M,
         f(s.near_mean()),
         s.near_vertices,
         StateSignal::FAR_M,
         f(s.far_mean()),
-        s.far_vertices
+        s.far_vertices,
+        match (s.near_mean(), s.far_mean()) {
+            (Some(n), Some(fm)) if fm > 0.0 => format!("{:.1}x", n / fm),
+            _ => "-".into(),
+        },
+        f(s.auroc()),
+        StateSignal::ROI_AHEAD_M,
+        StateSignal::ROI_ACROSS_M,
+        s.roi_steps().0,
+        s.roi_steps().0 + s.roi_steps().1,
     )
 }
 
