@@ -3,25 +3,11 @@
 //! Compiled as an integration test of the `dagmap` crate (see its Cargo.toml), so
 //! `CARGO_BIN_EXE_dagmap` is the freshly built binary.
 
+mod common;
+
+use common::{SMALL_SYNTH, dagmap, fixture, skip, small_dataset, small_dataset_with, text};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/fixtures")
-        .join(name)
-}
-
-fn dagmap(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dagmap"))
-        .args(args)
-        .output()
-        .expect("run dagmap")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
+use std::process::Command;
 
 #[test]
 fn score_prints_table_1_and_writes_json_and_overlay() {
@@ -240,7 +226,7 @@ fn lanelet2_python() -> Option<String> {
     match std::env::var("DAGMAP_LANELET2_PYTHON") {
         Ok(p) if !p.is_empty() => Some(p),
         _ => {
-            eprintln!("skipped: DAGMAP_LANELET2_PYTHON is not set (bash .ci/run sets it up)");
+            skip("DAGMAP_LANELET2_PYTHON is not set (bash .ci/run sets it up)");
             None
         }
     }
@@ -345,7 +331,7 @@ fn lanelet2_mapping_example_round_trips_through_our_writer() {
     let example = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data/lanelet2/mapping_example.osm");
     if !example.exists() {
-        eprintln!("skipped: {} not found", example.display());
+        skip(&format!("{} not found", example.display()));
         return;
     }
     let (said, r) = lanelet2_round_trip(&python, &example, &[]);
@@ -558,10 +544,10 @@ fn argoverse2_paint_is_brighter_than_the_road_around_it() {
     let log = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data/argoverse2/adcf7d18-0510-35b0-a2fa-b4cea13a6d76");
     if !log.exists() {
-        eprintln!(
-            "skipped: {} not found (../shared/data is absent)",
+        skip(&format!(
+            "{} not found (../shared/data is absent)",
             log.display()
-        );
+        ));
         return;
     }
     let av2 = dagmap::cloud::Av2Log::open(&log).expect("log");
@@ -717,41 +703,6 @@ fn rasterize_moves_a_sensor_frame_cloud_with_its_trajectory() {
 }
 
 /// A short road (180 m, one 100 m crop), one pass of a 32-beam head: a dataset in seconds.
-const SMALL_SYNTH: &str = r#"{
-  "highway": { "length_m": 180.0 },
-  "crop": { "length_m": 100.0 },
-  "drive": { "min_passes": 1, "max_passes": 1 },
-  "sensor": { "beams": 32, "max_elevation_deg": 15.0, "min_elevation_deg": -25.0 }
-}"#;
-
-/// A one-area dataset of `SMALL_SYNTH` highways at `dir/ds`, made with `seed`.
-fn small_dataset(dir: &Path, seed: u64) -> PathBuf {
-    small_dataset_with(dir, "ds", seed, &[])
-}
-
-/// [`small_dataset`] at `dir/name`, with `extra` flags for `dagmap synth`.
-fn small_dataset_with(dir: &Path, name: &str, seed: u64, extra: &[&str]) -> PathBuf {
-    let cfg = dir.join("small.json");
-    std::fs::write(&cfg, SMALL_SYNTH).expect("write");
-    let data = dir.join(name);
-    let seed = seed.to_string();
-    let mut args = vec![
-        "synth",
-        "--out",
-        data.to_str().unwrap(),
-        "--areas",
-        "1",
-        "--seed",
-        &seed,
-        "--config",
-        cfg.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let o = dagmap(&args);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    data
-}
-
 #[test]
 fn synth_writes_a_dataset_with_manifest_splits_and_previews() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -1506,7 +1457,7 @@ fn map_an_argoverse2_log_with_the_bundled_model() {
     let log = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data/argoverse2/adcf7d18-0510-35b0-a2fa-b4cea13a6d76");
     if !log.exists() {
-        eprintln!("skipped: {} is absent", log.display());
+        skip(&format!("{} is absent", log.display()));
         return;
     }
     let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-s0");

@@ -3,15 +3,25 @@
 use dagmap_cloud::*;
 use std::path::Path;
 
+/// Say that a test is skipped for want of `what` (data in ../shared, a tool); with
+/// `DAGMAP_REQUIRE_DATA` set (as `.ci/run` sets it) a skip is a failure instead.
+fn skip(what: &str) {
+    assert!(
+        std::env::var_os("DAGMAP_REQUIRE_DATA").is_none(),
+        "required but missing (DAGMAP_REQUIRE_DATA is set): {what}"
+    );
+    eprintln!("skipped: {what}");
+}
+
 #[test]
 fn real_sweeps_land_in_the_city_frame() {
     let log = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data/argoverse2/7fab2350-7eaf-3b7e-a39d-6937a4c1bede");
     if !log.exists() {
-        eprintln!(
-            "skipped: {} not found (../shared/data is absent)",
+        skip(&format!(
+            "{} not found (../shared/data is absent)",
             log.display()
-        );
+        ));
         return;
     }
     let av2 = Av2Log::open(&log).expect("log");

@@ -156,7 +156,22 @@ impl LaneGraph {
 
     /// Write a GeoJSON file atomically (temporary file, then rename).
     pub fn write_geojson(&self, path: &Path) -> Result<()> {
-        let fc = self.to_geojson();
+        self.write_geojson_with(path, &JsonObject::new())
+    }
+
+    /// [`LaneGraph::write_geojson`] with more keys in the collection's `"dagmap"` member, such
+    /// as the provenance of a prediction (the tool's version, the model's name and hash).
+    pub fn write_geojson_with(&self, path: &Path, extra: &JsonObject) -> Result<()> {
+        let mut fc = self.to_geojson();
+        if let Some(JsonValue::Object(d)) = fc
+            .foreign_members
+            .as_mut()
+            .and_then(|fm| fm.get_mut("dagmap"))
+        {
+            for (k, v) in extra {
+                d.insert(k.clone(), v.clone());
+            }
+        }
         write_atomically(path, |w| {
             serde_json::to_writer_pretty(&mut *w, &fc).map_err(std::io::Error::other)
         })

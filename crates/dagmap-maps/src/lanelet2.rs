@@ -9,8 +9,25 @@ use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// `text` escaped for a double-quoted XML attribute.
+fn xml_attr(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\n' | '\r' | '\t' => out.push(' '),
+            c if c.is_control() => {}
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 /// Settings of the Lanelet2 writer.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Lanelet2WriteOptions {
     /// Spacing (metres) of the stations at which neighbours are looked for.
@@ -25,6 +42,9 @@ pub struct Lanelet2WriteOptions {
     pub snap_m: f64,
     /// `ele` written on every node (the DAG is 2-D).
     pub elevation_m: f64,
+    /// The `<osm generator="...">` attribute: what made the file (the CLI names its version and
+    /// the model, for map audits).
+    pub generator: String,
 }
 
 impl Default for Lanelet2WriteOptions {
@@ -36,6 +56,7 @@ impl Default for Lanelet2WriteOptions {
             min_lanelet_m: 2.0,
             snap_m: 0.5,
             elevation_m: 0.0,
+            generator: "dagmap".into(),
         }
     }
 }
@@ -284,7 +305,11 @@ pub fn to_lanelet2(
     // 4. Nodes and line strings.
     let mut out = String::new();
     let _ = writeln!(out, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
-    let _ = writeln!(out, "<osm version=\"0.6\" generator=\"dagmap\">");
+    let _ = writeln!(
+        out,
+        "<osm version=\"0.6\" generator=\"{}\">",
+        xml_attr(&options.generator)
+    );
     let mut next_id: i64 = 1;
     let mut nodes: Vec<(i64, Point2)> = Vec::new();
     // Points within a millimetre are one node: fork and merge points land on their parent's.

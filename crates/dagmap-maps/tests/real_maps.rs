@@ -3,6 +3,16 @@
 use dagmap_maps::*;
 use std::path::{Path, PathBuf};
 
+/// Say that a test is skipped for want of `what` (data in ../shared, a tool); with
+/// `DAGMAP_REQUIRE_DATA` set (as `.ci/run` sets it) a skip is a failure instead.
+fn skip(what: &str) {
+    assert!(
+        std::env::var_os("DAGMAP_REQUIRE_DATA").is_none(),
+        "required but missing (DAGMAP_REQUIRE_DATA is set): {what}"
+    );
+    eprintln!("skipped: {what}");
+}
+
 fn data(rel: &str) -> Option<PathBuf> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data")
@@ -10,10 +20,10 @@ fn data(rel: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!(
-            "skipped: {} not found (../shared/data is absent)",
+        skip(&format!(
+            "{} not found (../shared/data is absent)",
             p.display()
-        );
+        ));
         None
     }
 }

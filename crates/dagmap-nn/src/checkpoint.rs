@@ -71,6 +71,160 @@ pub fn save_checkpoint(
     Ok(())
 }
 
+/// A model folder's files in memory (`config.toml`, `state.json`, `weights.safetensors` and,
+/// when calibrated, `map.json`): what a folder is read into and what a binary can embed, so
+/// that both load through one path ([`load_model_weights`]) and give identical outputs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelFiles {
+    /// The model's name: its folder's name (`cpu-s0`), or what the embedder calls it.
+    pub name: String,
+    /// Where it came from, for messages: the folder, or `embedded:<name>`.
+    pub origin: String,
+    /// `config.toml`.
+    pub config_toml: String,
+    /// `state.json`.
+    pub state_json: String,
+    /// `weights.safetensors`.
+    pub weights: std::borrow::Cow<'static, [u8]>,
+    /// `map.json`, the calibrated inference settings, if the model has them.
+    pub map_json: Option<String>,
+}
+
+impl ModelFiles {
+    /// Read a model folder. Missing files are errors naming the folder and the file;
+    /// `map.json` is optional.
+    pub fn read_dir(dir: &Path) -> Result<Self> {
+        let bad = |reason: String| NnError::Checkpoint {
+            path: dir.to_path_buf(),
+            reason,
+        };
+        if !dir.is_dir() {
+            return Err(bad(
+                "no such model folder (one holding weights.safetensors, config.toml and state.json)"
+                    .into(),
+            ));
+        }
+        let text =
+            |f: &str| std::fs::read_to_string(dir.join(f)).map_err(|e| bad(format!("{f}: {e}")));
+        let map_path = dir.join("map.json");
+        let map_json = if map_path.exists() {
+            Some(text("map.json")?)
+        } else {
+            None
+        };
+        let name = std::fs::canonicalize(dir)
+            .ok()
+            .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .unwrap_or_else(|| dir.display().to_string());
+        Ok(Self {
+            name,
+            origin: dir.display().to_string(),
+            config_toml: text("config.toml")?,
+            state_json: text("state.json")?,
+            weights: std::fs::read(dir.join("weights.safetensors"))
+                .map_err(|e| bad(format!("weights.safetensors: {e}")))?
+                .into(),
+            map_json,
+        })
+    }
+
+    fn bad(&self, reason: String) -> NnError {
+        NnError::Checkpoint {
+            path: self.origin.clone().into(),
+            reason,
+        }
+    }
+
+    /// The parsed `config.toml` (unknown keys refused, the network's ranges checked).
+    pub fn config(&self) -> Result<Config> {
+        let c: Config =
+            toml::from_str(&self.config_toml).map_err(|e| self.bad(format!("config.toml: {e}")))?;
+        c.net.validate()?;
+        Ok(c)
+    }
+
+    /// The SHA-256 of the model's content, lower-case hex: each file's name, length and bytes
+    /// in a fixed order (config.toml, state.json, weights.safetensors, map.json when present),
+    /// so a folder and its embedded copy hash the same and any changed byte changes it.
+    pub fn sha256(&self) -> String {
+        use sha2::Digest;
+        let mut h = sha2::Sha256::new();
+        let mut part = |name: &str, bytes: &[u8]| {
+            h.update(name.as_bytes());
+            h.update((bytes.len() as u64).to_le_bytes());
+            h.update(bytes);
+        };
+        part("config.toml", self.config_toml.as_bytes());
+        part("state.json", self.state_json.as_bytes());
+        part("weights.safetensors", &self.weights);
+        if let Some(m) = &self.map_json {
+            part("map.json", m.as_bytes());
+        }
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+/// Load a model's weights into `varmap` (built for `expected`): the network configuration must
+/// be the one the weights were trained with, every variable present with its shape, and every
+/// weight finite (a NaN or infinite tensor is refused with its name).
+pub fn load_model_weights(
+    files: &ModelFiles,
+    varmap: &VarMap,
+    expected: &Config,
+    device: &Device,
+) -> Result<CheckpointState> {
+    let cfg = files.config()?;
+    if cfg.net != expected.net {
+        return Err(files.bad(format!(
+            "it was trained with another network configuration ({:?}); this run uses {:?}",
+            cfg.net, expected.net
+        )));
+    }
+    let state: CheckpointState = serde_json::from_str(&files.state_json)
+        .map_err(|e| files.bad(format!("state.json: {e}")))?;
+    let weights = candle_core::safetensors::load_buffer(&files.weights, device)
+        .map_err(|e| files.bad(format!("weights.safetensors: {e}")))?;
+    set_vars(varmap, &weights, |r| files.bad(r))?;
+    Ok(state)
+}
+
+/// Set every variable of `varmap` from `weights`, checking presence, shape and finiteness.
+fn set_vars(
+    varmap: &VarMap,
+    weights: &HashMap<String, Tensor>,
+    bad: impl Fn(String) -> NnError,
+) -> Result<()> {
+    let data = varmap
+        .data()
+        .lock()
+        .map_err(|_| bad("poisoned variable map".into()))?;
+    for (name, var) in data.iter() {
+        let t = weights
+            .get(name)
+            .ok_or_else(|| bad(format!("weights.safetensors has no tensor {name}")))?;
+        if t.dims() != var.dims() {
+            return Err(bad(format!(
+                "tensor {name} has shape {:?}, the network needs {:?}",
+                t.dims(),
+                var.dims()
+            )));
+        }
+        let finite = t
+            .flatten_all()?
+            .to_dtype(candle_core::DType::F32)?
+            .to_vec1::<f32>()?
+            .iter()
+            .all(|v| v.is_finite());
+        if !finite {
+            return Err(bad(format!(
+                "tensor {name} holds NaN or infinite values (a diverged run?)"
+            )));
+        }
+        var.set(t)?;
+    }
+    Ok(())
+}
+
 /// Read a checkpoint's configuration (to build the network before loading weights).
 pub fn read_checkpoint_config(dir: &Path) -> Result<Config> {
     Config::read(&dir.join("config.toml")).map_err(|e| NnError::Checkpoint {
@@ -106,25 +260,7 @@ pub fn load_checkpoint(
         serde_json::from_str(&text).map_err(|e| bad(format!("state.json: {e}")))?;
     let weights = candle_core::safetensors::load(dir.join("weights.safetensors"), device)
         .map_err(|e| bad(format!("weights.safetensors: {e}")))?;
-    {
-        let data = varmap
-            .data()
-            .lock()
-            .map_err(|_| bad("poisoned variable map".into()))?;
-        for (name, var) in data.iter() {
-            let t = weights
-                .get(name)
-                .ok_or_else(|| bad(format!("weights.safetensors has no tensor {name}")))?;
-            if t.dims() != var.dims() {
-                return Err(bad(format!(
-                    "tensor {name} has shape {:?}, the network needs {:?}",
-                    t.dims(),
-                    var.dims()
-                )));
-            }
-            var.set(t)?;
-        }
-    }
+    set_vars(varmap, &weights, bad)?;
     if let Some(opt) = opt {
         let os = candle_core::safetensors::load(dir.join("optimizer.safetensors"), device)
             .map_err(|e| bad(format!("optimizer.safetensors: {e}")))?;

@@ -40,7 +40,10 @@ mod train;
 
 pub use amsgrad::{AmsGrad, AmsGradConfig, reinit, sorted_vars};
 pub use backbone::{Backbone, ConvIn, INPUT_MULTIPLE, ResBlock, backbone, conv_in, res_block};
-pub use checkpoint::{CheckpointState, load_checkpoint, read_checkpoint_config, save_checkpoint};
+pub use checkpoint::{
+    CheckpointState, ModelFiles, load_checkpoint, load_model_weights, read_checkpoint_config,
+    save_checkpoint,
+};
 pub use config::{Config, NetConfig, NetKind, StateLabels, TrainConfig};
 pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,

@@ -7,6 +7,16 @@ use dagmap_synth::*;
 use std::path::Path;
 use std::sync::OnceLock;
 
+/// Say that a test is skipped for want of `what` (data in ../shared, a tool); with
+/// `DAGMAP_REQUIRE_DATA` set (as `.ci/run` sets it) a skip is a failure instead.
+fn skip(what: &str) {
+    assert!(
+        std::env::var_os("DAGMAP_REQUIRE_DATA").is_none(),
+        "required but missing (DAGMAP_REQUIRE_DATA is set): {what}"
+    );
+    eprintln!("skipped: {what}");
+}
+
 /// One 400 m procedural area, two passes of the 64-beam sensor (shared by the tests below).
 fn area() -> &'static (World, AreaOutput) {
     static AREA: OnceLock<(World, AreaOutput)> = OnceLock::new();
@@ -251,10 +261,10 @@ fn splits_are_area_disjoint_70_15_15() {
 fn every_exid_map_gives_a_world_and_crops() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/commonroad/exiD");
     if !dir.exists() {
-        eprintln!(
-            "skipped: {} not found (../shared/data is absent)",
+        skip(&format!(
+            "{} not found (../shared/data is absent)",
             dir.display()
-        );
+        ));
         return;
     }
     let mut cfg = SynthConfig::default();
@@ -300,11 +310,11 @@ fn lanelet2_and_argoverse2_maps_give_worlds_and_crops() {
     let l2 = data.join("lanelet2/mapping_example.osm");
     let av2 = data.join("argoverse2/adcf7d18-0510-35b0-a2fa-b4cea13a6d76");
     if !l2.exists() || !av2.exists() {
-        eprintln!(
-            "skipped: {} or {} not found (../shared/data is absent)",
+        skip(&format!(
+            "{} or {} not found (../shared/data is absent)",
             l2.display(),
             av2.display()
-        );
+        ));
         return;
     }
     let mut cfg = SynthConfig::default();

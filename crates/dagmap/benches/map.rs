@@ -40,7 +40,7 @@ fn bench(c: &mut Criterion) {
     let dev = Device::Cpu;
     let model = load_model(&root, &dev).expect("model");
     let img = crop();
-    let cfg = model_map_config(None, &root).expect("the model's map.json");
+    let cfg = model_map_config(None, &model).expect("the model's map.json");
     let what = Path::new("bench crop");
     let out = in_rayon_pool(|| map_raster(&model, &img, &cfg, what, &dev)).expect("map");
     let t = out.times;

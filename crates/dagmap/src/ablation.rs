@@ -76,7 +76,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
     );
     let mut rows = Vec::new();
     for model in &models {
-        let base = crate::map::model_map_config(args.config.as_deref(), &model.path)?;
+        let base = crate::map::model_map_config(args.config.as_deref(), model)?;
         let mut evs = [
             Evaluator::new(metrics.clone())?,
             Evaluator::new(metrics.clone())?,

@@ -225,6 +225,7 @@ pub fn run(
         &args.output,
         args.lanelet2.as_deref(),
         crate::map::origin(args)?,
+        &model.provenance(),
     )?;
     println!(
         "wrote {}: {} boundaries, {} forks, {} merges over the drive",

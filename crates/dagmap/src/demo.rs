@@ -1,16 +1,17 @@
 //! `dagmap demo`: the whole pipeline on one synthetic highway crop with a fork and a merge,
 //! mapped by the bundled model; every output lands in one folder.
 
+use crate::bundled::DEFAULT_MODEL;
 use crate::eval::observed_gt;
-use crate::map::{load_model, map_raster, score_one, write_graph, write_overlay};
+use crate::map::{
+    load_chosen_model, map_raster, model_map_config, report_json, score_one, write_graph,
+    write_overlay,
+};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{Raster, RasterSidecar};
 use dagmap_nn::candle_core::Device;
 use dagmap_synth::{SynthConfig, World, make_area};
 use std::path::PathBuf;
-
-/// The model `dagmap demo` uses unless told otherwise (committed to the repository).
-pub const BUNDLED_MODEL: &str = "models/cpu-s0";
 
 /// Flags of `dagmap demo`.
 #[derive(Debug, Clone, clap::Args)]
@@ -18,9 +19,10 @@ pub struct Args {
     /// Where the outputs go.
     #[arg(long, default_value = "dagmap-demo")]
     pub out: PathBuf,
-    /// The model (a checkpoint directory).
-    #[arg(long, default_value = BUNDLED_MODEL)]
-    pub model: PathBuf,
+    /// The model (a checkpoint directory). Default: `$DAGMAP_MODEL`, else the model embedded
+    /// in the binary (`models/cpu-s0`).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// Seed of the synthetic highway (the bundled model was trained on seed 0's areas; the
     /// default world is not among them).
     #[arg(long, default_value_t = 2026)]
@@ -31,9 +33,10 @@ pub struct Args {
 pub fn run(args: &Args) -> Result<()> {
     let t0 = std::time::Instant::now();
     let dev = Device::Cpu;
-    let model = load_model(&args.model, &dev).with_context(|| {
+    let model = load_chosen_model(args.model.as_deref(), &dev).with_context(|| {
         format!(
-            "loading the model (run from the repository root, or pass --model; the bundled one is {BUNDLED_MODEL})"
+            "loading the model (without --model and ${}, the embedded {DEFAULT_MODEL})",
+            crate::bundled::MODEL_ENV
         )
     })?;
     let mut config = SynthConfig::default();
@@ -85,19 +88,26 @@ pub fn run(args: &Args) -> Result<()> {
         img.height() as f64 * crop.grid.metres_per_pixel,
         model.path.display()
     );
-    let cfg = crate::map::model_map_config(None, &model.path)?;
+    let cfg = model_map_config(None, &model)?;
+    let provenance = model.provenance();
     let out = map_raster(&model, &img, &cfg, &input, &dev)?;
     let geojson = args.out.join("prediction.geojson");
     let osm = args.out.join("prediction.osm");
-    write_graph(&out.graph, &geojson, Some(&osm), None)?;
+    write_graph(&out.graph, &geojson, Some(&osm), None, &provenance)?;
     let overlay = args.out.join("overlay.png");
     write_overlay(&img, &out.graph, Some(&gt), &overlay)?;
     let report = score_one(&out.graph, &gt, crop.grid.metres_per_pixel)?;
-    let md = report.to_markdown("dagmap (bundled model, synthetic crop)");
+    let md = format!(
+        "{}\nMade by {}, model {} (sha256 {}).\n",
+        report.to_markdown("dagmap (bundled model, synthetic crop)"),
+        provenance.generator,
+        provenance.model,
+        provenance.model_sha256
+    );
     let scores = args.out.join("scores.md");
     dagmap_geom::write_atomically(&scores, |w| std::io::Write::write_all(w, md.as_bytes()))
         .with_context(|| format!("writing {}", scores.display()))?;
-    let json = serde_json::to_vec_pretty(&report)?;
+    let json = report_json(&report, &provenance)?;
     dagmap_geom::write_atomically(&args.out.join("scores.json"), |w| {
         std::io::Write::write_all(w, &json)
     })?;

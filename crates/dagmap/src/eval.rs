@@ -251,7 +251,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let mut signal = StateSignal::default();
     for (k, (split, path)) in models.iter().enumerate() {
         let model = load_model(path, &dev)?;
-        let base = crate::map::model_map_config(args.config.as_deref(), path)?;
+        let base = crate::map::model_map_config(args.config.as_deref(), &model)?;
         let crops = select_crops(
             &manifest,
             &args.set.data,

@@ -19,6 +19,7 @@
 
 pub mod ablation;
 pub mod along;
+pub mod bundled;
 pub mod calibrate;
 pub mod demo;
 pub mod device;

@@ -1,11 +1,12 @@
 //! The `dagmap` command-line tool.
 
-use anyhow::Result;
-use clap::{Parser, Subcommand};
+use anyhow::{Context, Result};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use std::path::PathBuf;
 
 /// dagmap: lane-boundary DAGs (forks and merges included) from aggregated BEV LiDAR.
 #[derive(Debug, Parser)]
-#[command(name = "dagmap", version, about, long_about = None)]
+#[command(name = "dagmap", about, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -42,6 +43,22 @@ enum Command {
     /// Synthesize one highway crop with a fork and a merge, map it with the bundled model, and
     /// write the overlay, GeoJSON, Lanelet2 and scores to ./dagmap-demo/.
     Demo(dagmap::demo::Args),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell) to stdout.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Write the man page (roff) to stdout, or to `-o FILE`.
+    Man {
+        /// Write here instead of stdout.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+}
+
+/// The command line's definition, with the version naming the commit and the default model.
+fn command() -> clap::Command {
+    Cli::command().version(dagmap::bundled::version_text())
 }
 
 /// Pin the thread count candle would choose in `RAYON_NUM_THREADS`, when it is unset.
@@ -70,7 +87,10 @@ fn main() -> std::process::ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
-    let cli = Cli::parse();
+    let cli = match Cli::from_arg_matches(&command().get_matches()) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
     build_pool();
     match dagmap_nn::in_rayon_pool(move || run(cli)) {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -122,6 +142,21 @@ fn run(cli: Cli) -> Result<()> {
         Command::Ablation(args) => dagmap::ablation::run(&args).map(|_| ()),
         Command::Calibrate(args) => dagmap::calibrate::run(&args),
         Command::Demo(args) => dagmap::demo::run(&args),
+        Command::Completions { shell } => {
+            clap_complete::generate(shell, &mut command(), "dagmap", &mut std::io::stdout());
+            Ok(())
+        }
+        Command::Man { output } => {
+            let mut roff = Vec::new();
+            clap_mangen::Man::new(command()).render(&mut roff)?;
+            match output {
+                Some(path) => {
+                    dagmap_geom::write_atomically(&path, |w| std::io::Write::write_all(w, &roff))
+                        .with_context(|| format!("writing {}", path.display()))
+                }
+                None => Ok(std::io::Write::write_all(&mut std::io::stdout(), &roff)?),
+            }
+        }
     }
 }
 

@@ -1,6 +1,7 @@
 //! `dagmap map`: a BEV raster or a point cloud to a lane graph with a trained model (DAGMapper,
 //! "Topology Extraction"), written as GeoJSON, optionally Lanelet2 and an overlay PNG.
 
+use crate::bundled::{ModelChoice, Provenance};
 use crate::overlay::{FORK_COLOUR, GROUND_TRUTH, GraphStyle, MERGE_COLOUR, Overlay, PREDICTION};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster, RasterSidecar};
@@ -10,8 +11,8 @@ use dagmap_metrics::{Evaluator, MetricsConfig, Report};
 use dagmap_nn::candle_core::{DType, Device};
 use dagmap_nn::candle_nn::{VarBuilder, VarMap};
 use dagmap_nn::{
-    Config, DagMapperNet, DtNet, MapConfig, MapOutput, NetKind, dagmapper, dt_net, load_checkpoint,
-    map_image, read_checkpoint_config,
+    Config, DagMapperNet, DtNet, MapConfig, MapOutput, ModelFiles, NetKind, dagmapper, dt_net,
+    load_model_weights, map_image,
 };
 use std::path::{Path, PathBuf};
 
@@ -19,9 +20,10 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
     /// The model: a checkpoint directory (`weights.safetensors`, `config.toml`, ...), for
-    /// example `models/cpu-s0` or a run's `checkpoint/`.
+    /// example a run's `checkpoint/`. Default: `$DAGMAP_MODEL`, else the model embedded in the
+    /// binary (`models/cpu-s0`).
     #[arg(long)]
-    pub model: PathBuf,
+    pub model: Option<PathBuf>,
     /// A BEV intensity PNG with its `.json` sidecar (from `dagmap rasterize` or a synthetic
     /// crop), or a point cloud (LAS/LAZ, an Argoverse 2 sensor-log directory), rasterized first.
     pub input: PathBuf,
@@ -84,8 +86,17 @@ pub struct Model {
     pub net: DagMapperNet,
     /// Its configuration (the resolution it was trained at is `train.metres_per_pixel`).
     pub config: Config,
-    /// Where it came from.
+    /// Where it came from: its folder, or `embedded:<name>`.
     pub path: PathBuf,
+    /// Its files (config, weights, `map.json`).
+    pub files: ModelFiles,
+}
+
+impl Model {
+    /// What made outputs of this model.
+    pub fn provenance(&self) -> Provenance {
+        Provenance::of(&self.files)
+    }
 }
 
 /// Load a checkpoint directory for inference.
@@ -96,18 +107,32 @@ pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
             dir.display()
         );
     }
-    let config = read_checkpoint_config(dir)?;
+    load_model_files(ModelFiles::read_dir(dir)?, dev)
+}
+
+/// Load the model `--model` names, else `$DAGMAP_MODEL`'s, else the embedded default.
+pub fn load_chosen_model(flag: Option<&Path>, dev: &Device) -> Result<Model> {
+    match ModelChoice::resolve(flag) {
+        ModelChoice::Flag(dir) => load_model(&dir, dev),
+        choice => load_model_files(choice.files()?, dev),
+    }
+}
+
+/// Load a model's files (a folder read into memory, or the embedded model) for inference.
+pub fn load_model_files(files: ModelFiles, dev: &Device) -> Result<Model> {
+    let config = files.config()?;
     if config.net.kind != NetKind::Dagmapper {
         bail!(
             "{}: a DT-baseline model (`kind = \"dt-baseline\"`), which draws no lane graph of its own: give it to `dagmap eval --dt-model`; mapping needs a DAGMapper model such as models/cpu-s0",
-            dir.display()
+            files.origin
         );
     }
-    let net = build_and_load(dir, &config, dev, |c, vb| dagmapper(c, vb))?;
+    let net = build_on_constants(&files, &config, dev, |c, vb| dagmapper(c, vb))?;
     Ok(Model {
         net,
         config,
-        path: dir.to_path_buf(),
+        path: PathBuf::from(&files.origin),
+        files,
     })
 }
 
@@ -118,19 +143,19 @@ pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
 /// never comes: each result holds its inputs, so all of a pass's activations live until its
 /// output is dropped (`eval` with the DT network peaked at 6.9 GB on two 400 m x 60 m crops). On constants the
 /// activations are freed as soon as the next layer has read them (docs/benchmarks.md).
-fn build_and_load<N>(
-    dir: &Path,
+fn build_on_constants<N>(
+    files: &ModelFiles,
     config: &Config,
     dev: &Device,
     build: impl Fn(&dagmap_nn::NetConfig, VarBuilder<'_>) -> dagmap_nn::candle_core::Result<N>,
 ) -> Result<N> {
     let vars = VarMap::new();
     build(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
-    load_checkpoint(dir, &vars, config, None, dev)?;
+    load_model_weights(files, &vars, config, dev)?;
     let constants = vars
         .data()
         .lock()
-        .map_err(|_| anyhow::anyhow!("{}: the loaded weights' lock is poisoned", dir.display()))?
+        .map_err(|_| anyhow::anyhow!("{}: the loaded weights' lock is poisoned", files.origin))?
         .iter()
         .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
         .collect();
@@ -164,7 +189,8 @@ pub fn load_dt_model(dir: &Path, dev: &Device) -> Result<DtModel> {
     if !dir.exists() {
         bail!("{}: no such model", dir.display());
     }
-    let config = read_checkpoint_config(dir)?;
+    let files = ModelFiles::read_dir(dir)?;
+    let config = files.config()?;
     if config.net.kind != NetKind::DtBaseline {
         bail!(
             "{}: not a DT-baseline model (its config has kind {:?}; train one with configs/dt-baseline.toml)",
@@ -172,7 +198,7 @@ pub fn load_dt_model(dir: &Path, dev: &Device) -> Result<DtModel> {
             config.net.kind
         );
     }
-    let net = build_and_load(dir, &config, dev, |c, vb| dt_net(c, vb))?;
+    let net = build_on_constants(&files, &config, dev, |c, vb| dt_net(c, vb))?;
     Ok(DtModel {
         net,
         config,
@@ -302,6 +328,20 @@ pub fn write_dt_overlay(
     o.write_png(path)
 }
 
+/// A score report as JSON, with what made the prediction (`"provenance"`).
+pub fn report_json(report: &Report, provenance: &Provenance) -> Result<Vec<u8>> {
+    #[derive(serde::Serialize)]
+    struct WithProvenance<'a> {
+        #[serde(flatten)]
+        report: &'a Report,
+        provenance: &'a Provenance,
+    }
+    Ok(serde_json::to_vec_pretty(&WithProvenance {
+        report,
+        provenance,
+    })?)
+}
+
 /// The paper's metrics of one prediction at the raster's resolution (the pixel thresholds are
 /// pixels of `mpp`).
 pub fn score_one(pred: &LaneGraph, gt: &LaneGraph, mpp: f64) -> Result<Report> {
@@ -313,22 +353,26 @@ pub fn score_one(pred: &LaneGraph, gt: &LaneGraph, mpp: f64) -> Result<Report> {
     Ok(ev.report())
 }
 
-/// Write GeoJSON and, when asked, Lanelet2.
+/// Write GeoJSON and, when asked, Lanelet2, each naming what made it (`provenance`).
 pub fn write_graph(
     graph: &LaneGraph,
     geojson: &Path,
     lanelet2: Option<&Path>,
     origin: Option<(f64, f64)>,
+    provenance: &Provenance,
 ) -> Result<()> {
     graph
-        .write_geojson(geojson)
+        .write_geojson_with(geojson, &provenance.json())
         .with_context(|| format!("writing {}", geojson.display()))?;
     if let Some(path) = lanelet2 {
         let (lat, lon) = origin.unwrap_or(crate::maps::DEFAULT_ORIGIN);
         let stats = write_lanelet2(
             graph,
             &GeoFrame::at(lat, lon),
-            &Lanelet2WriteOptions::default(),
+            &Lanelet2WriteOptions {
+                generator: provenance.generator_attr(),
+                ..Lanelet2WriteOptions::default()
+            },
             path,
         )?;
         println!(
@@ -346,14 +390,21 @@ pub fn write_graph(
 /// from the defaults), written by `dagmap calibrate --write`.
 pub const MODEL_MAP_CONFIG: &str = "map.json";
 
-/// The inference settings for `model`: `--config`'s file when given, else the model folder's
-/// [`MODEL_MAP_CONFIG`] when it has one, else the defaults.
-pub fn model_map_config(config: Option<&Path>, model: &Path) -> Result<MapConfig> {
-    let own = model.join(MODEL_MAP_CONFIG);
-    match config {
-        Some(p) => read_map_config(Some(p)),
-        None if own.exists() => read_map_config(Some(&own)),
-        None => Ok(MapConfig::default()),
+/// The inference settings for `model`: `--config`'s file when given, else the model's
+/// [`MODEL_MAP_CONFIG`] when it has one, else the defaults (said on stderr: an uncalibrated
+/// model maps with the default ridge setting).
+pub fn model_map_config(config: Option<&Path>, model: &Model) -> Result<MapConfig> {
+    match (config, &model.files.map_json) {
+        (Some(p), _) => read_map_config(Some(p)),
+        (None, Some(text)) => serde_json::from_str(text)
+            .with_context(|| format!("{}/{MODEL_MAP_CONFIG}: not a MapConfig", model.files.origin)),
+        (None, None) => {
+            eprintln!(
+                "note: {} has no {MODEL_MAP_CONFIG} (not calibrated): mapping with the default inference settings",
+                model.files.origin
+            );
+            Ok(MapConfig::default())
+        }
     }
 }
 
@@ -384,8 +435,8 @@ pub fn load_gt(path: &Path, grid: &BevGrid) -> Result<LaneGraph> {
 /// Run `dagmap map`.
 pub fn run(args: &Args) -> Result<()> {
     let dev = crate::device::open(&args.device)?;
-    let model = load_model(&args.model, &dev)?;
-    let mut cfg = model_map_config(args.config.as_deref(), &args.model)?;
+    let model = load_chosen_model(args.model.as_deref(), &dev)?;
+    let mut cfg = model_map_config(args.config.as_deref(), &model)?;
     if args.no_recovery {
         cfg.recovery = false;
     }
@@ -424,9 +475,13 @@ pub fn run(args: &Args) -> Result<()> {
     let img = read_bev(&png)?;
     let out = map_raster(&model, &img, &cfg, &args.input, &dev)?;
     report_times(&args.input, &out);
-    write_outputs(args, &img, &out, cfg.dt_threshold, |p| {
-        load_gt(p, img.grid())
-    })
+    write_outputs(
+        args,
+        &img,
+        &out,
+        (cfg.dt_threshold, &model.provenance()),
+        |p| load_gt(p, img.grid()),
+    )
 }
 
 /// The outputs every input kind shares: GeoJSON, Lanelet2, the scores against `--gt` (read by
@@ -435,7 +490,7 @@ pub(crate) fn write_outputs(
     args: &Args,
     img: &Raster<u8>,
     out: &MapOutput,
-    threshold: f32,
+    (threshold, provenance): (f32, &Provenance),
     read_gt: impl FnOnce(&Path) -> Result<LaneGraph>,
 ) -> Result<()> {
     write_graph(
@@ -443,6 +498,7 @@ pub(crate) fn write_outputs(
         &args.output,
         args.lanelet2.as_deref(),
         origin(args)?,
+        provenance,
     )?;
     println!("wrote {}", args.output.display());
     let gt = match &args.gt {
@@ -453,7 +509,7 @@ pub(crate) fn write_outputs(
         let r = score_one(&out.graph, gt, img.grid().metres_per_pixel)?;
         println!("{}", r.to_markdown("dagmap map"));
         if let Some(path) = &args.json {
-            let json = serde_json::to_vec_pretty(&r)?;
+            let json = report_json(&r, provenance)?;
             dagmap_geom::write_atomically(path, |w| std::io::Write::write_all(w, &json))
                 .with_context(|| format!("writing {}", path.display()))?;
         }
@@ -520,12 +576,18 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<
     );
     let out = map_raster(model, &img, cfg, &args.input, dev)?;
     report_times(&args.input, &out);
-    write_outputs(args, &img, &out, cfg.dt_threshold, |p| {
-        let world = crate::maps::load(p, None)?;
-        let in_crop = world.clipped_to_grid(&grid)?;
-        // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
-        crate::eval::observed_gt_with(&in_crop, &img, 0.0, 2)
-    })
+    write_outputs(
+        args,
+        &img,
+        &out,
+        (cfg.dt_threshold, &model.provenance()),
+        |p| {
+            let world = crate::maps::load(p, None)?;
+            let in_crop = world.clipped_to_grid(&grid)?;
+            // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
+            crate::eval::observed_gt_with(&in_crop, &img, 0.0, 2)
+        },
+    )
 }
 
 /// Print the counts and the time per stage.
