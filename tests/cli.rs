@@ -746,6 +746,60 @@ fn synth_writes_a_dataset_with_manifest_splits_and_previews() {
 }
 
 #[test]
+fn synth_refuses_an_occupied_folder_and_unbounded_counts() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("ds");
+    std::fs::create_dir(&out).unwrap();
+    let sentinel = out.join("notes.txt");
+    std::fs::write(&sentinel, b"mine").unwrap();
+    let o = dagmap(&["synth", "--out", out.to_str().unwrap(), "--areas", "1"]);
+    assert!(!o.status.success());
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("not empty") && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&sentinel).unwrap(), b"mine");
+    assert!(!out.join("manifest.json").exists());
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        dir.path().join("big").to_str().unwrap(),
+        "--areas",
+        "4294967295",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("at most 10000"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(!dir.path().join("big").exists());
+}
+
+#[test]
+fn eval_never_replaces_a_results_file_it_cannot_read() {
+    // Fails before any model is loaded: the results file is checked when the section is
+    // written, so this drives replace_section directly through the library.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let results = dir.path().join("results.md");
+    let bytes = b"# mine\n\xff\xfe not utf-8\n".to_vec();
+    std::fs::write(&results, &bytes).unwrap();
+    let e = dagmap::eval::replace_section(&results, "x", "body").unwrap_err();
+    assert!(format!("{e:#}").contains("not UTF-8"), "{e:#}");
+    assert_eq!(std::fs::read(&results).unwrap(), bytes);
+    // A readable file keeps everything outside the section.
+    std::fs::write(&results, "# mine\n").unwrap();
+    dagmap::eval::replace_section(&results, "x", "body").unwrap();
+    dagmap::eval::replace_section(&results, "x", "new").unwrap();
+    let t = std::fs::read_to_string(&results).unwrap();
+    assert!(
+        t.starts_with("# mine\n") && t.contains("new") && !t.contains("body"),
+        "{t}"
+    );
+}
+
+#[test]
 fn synth_refuses_bad_configs_and_unpainted_maps() {
     let dir = tempfile::tempdir().expect("tempdir");
     let cfg = dir.path().join("bad.json");

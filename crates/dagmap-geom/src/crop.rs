@@ -112,6 +112,28 @@ pub fn crops_along(
         .collect()
 }
 
+/// Crops of `config.length_m` along `path` centred on each of `centres_m` (arc lengths along
+/// `path`), shifted to stay on the path where a centre is nearer an end than half a length;
+/// across the path as [`crops_along`]. The paper evaluates on crops cut at every fork and
+/// merge area; this cuts them.
+pub fn crops_centred_at(
+    path: &Polyline,
+    road_in_world: &[Point2],
+    config: &CropConfig,
+    centres_m: &[f64],
+) -> Result<Vec<Crop>> {
+    config.validate()?;
+    let total = path.length();
+    let length = config.length_m.min(total);
+    centres_m
+        .iter()
+        .map(|&c| {
+            let s0 = (c - length / 2.0).clamp(0.0, (total - length).max(0.0));
+            crop_for(path, road_in_world, config, s0, s0 + length)
+        })
+        .collect()
+}
+
 fn crop_for(
     path: &Polyline,
     road_in_world: &[Point2],

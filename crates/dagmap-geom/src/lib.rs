@@ -36,7 +36,7 @@ mod skeleton;
 
 pub use angle::{heading_of, unit_from_heading, wrap_angle};
 pub use atomic::write_atomically;
-pub use crop::{Crop, CropConfig, Tile, crops_along, tiles};
+pub use crop::{Crop, CropConfig, Tile, crops_along, crops_centred_at, tiles};
 pub use draw::{draw_polyline, draw_polyline_with};
 pub use edt::{
     InverseDtConfig, PAPER_DT_BASELINE_THRESHOLD_PX, PAPER_DT_CLIP_MAX, PAPER_DT_PEAK,

@@ -189,6 +189,24 @@ pub struct TrainConfig {
     pub checkpoint_every_s: f64,
     /// Seed.
     pub seed: u64,
+    /// The data the run trained on, filled in by `dagmap train` from the dataset's manifest
+    /// (none in a configuration file, nor in models trained before it was recorded).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trained_on: Option<TrainedOn>,
+}
+
+/// What a model was trained on: so that an evaluation can say when its "test" set comes from
+/// another dataset than the one the model's splits were drawn from.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TrainedOn {
+    /// The dataset folder's name (`synth-r0`).
+    pub data: String,
+    /// The simulator that wrote it (`dagmap-synth 0.1.0`).
+    pub simulator: String,
+    /// The manifest's `content_sha256`.
+    pub content_sha256: String,
+    /// The split whose `train` part it used.
+    pub split: usize,
 }
 
 impl Default for TrainConfig {
@@ -210,6 +228,7 @@ impl Default for TrainConfig {
             steps: 2000,
             checkpoint_every_s: 120.0,
             seed: 0,
+            trained_on: None,
         }
     }
 }

@@ -68,6 +68,12 @@ pub struct MapConfig {
     /// The ConvRNNs' memory is cleared every this many steps: training rolls out at most
     /// `TrainConfig::max_steps`, and a ReLU RNN run far past its training horizon can blow up.
     pub memory_steps: usize,
+    /// A vertex is Fork when the state header gives Fork at least this probability, even where
+    /// Normal is likelier (ours: a header trained on rare events ranks them well but seldom
+    /// puts them first; chosen on a dev set, docs/inference.md). `None`: the most likely state.
+    pub fork_min_prob: Option<f32>,
+    /// The same for Terminate (checked after Fork).
+    pub terminate_min_prob: Option<f32>,
     /// Algorithm 1's settings.
     pub decoder: DecoderConfig,
     /// Join traces that continue one another and drop short stubs, after recovery (ours, not
@@ -103,6 +109,8 @@ impl Default for MapConfig {
             end_dt: 2.0,
             memory_steps: 30,
             max_turn_rad: 0.35,
+            fork_min_prob: None,
+            terminate_min_prob: None,
             decoder: DecoderConfig {
                 max_steps: 400,
                 max_boundaries: 200,
@@ -248,7 +256,8 @@ impl VertexPredictor for NetPredictor<'_> {
             &mut self.hidden,
         )?;
         let pos: Vec<f32> = pos.to_vec1()?;
-        // The most likely state and its probability (a model without state: Normal, 1).
+        // The most likely state and its probability (a model without state: Normal, 1), or
+        // Fork / Terminate above their thresholds.
         let (mut k, mut best) = (0usize, 1f32);
         if let (true, Some(logits)) = (use_state, &logits) {
             best = f32::MIN;
@@ -257,6 +266,15 @@ impl VertexPredictor for NetPredictor<'_> {
                 if v > best {
                     (k, best) = (i, v);
                 }
+            }
+            if let Some(t) = self.cfg.fork_min_prob
+                && probs[1] >= t
+            {
+                (k, best) = (1, probs[1]);
+            } else if let Some(t) = self.cfg.terminate_min_prob
+                && probs[2] >= t
+            {
+                (k, best) = (2, probs[2]);
             }
         }
         let state = match k {

@@ -44,7 +44,7 @@ pub use checkpoint::{
     CheckpointState, ModelFiles, load_checkpoint, load_model_weights, read_checkpoint_config,
     save_checkpoint,
 };
-pub use config::{Config, NetConfig, NetKind, StateLabels, TrainConfig};
+pub use config::{Config, NetConfig, NetKind, StateLabels, TrainConfig, TrainedOn};
 pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,
 };

@@ -5,7 +5,7 @@ use crate::error::{Result, SynthError};
 use crate::scan::{Pass, ScanStats, plan_passes, scan_world};
 use crate::{Surface, World};
 use dagmap_cloud::{BevImage, LasWriter, LowestReturnRaster, RasterizeConfig, TimedPose};
-use dagmap_geom::{BevGrid, crops_along};
+use dagmap_geom::{BevGrid, crops_along, crops_centred_at};
 use dagmap_graph::{LaneGraph, VisibilityOptions};
 use std::path::Path;
 
@@ -54,7 +54,25 @@ pub fn make_area(
         .into_iter()
         .filter(|&p| world.crop_path.nearest(p).distance <= 30.0)
         .collect();
-    let crops = crops_along(&world.crop_path, &road, &config.crop)?;
+    let crops = if config.event_crops {
+        let graph = world.graph()?;
+        let arcs: Vec<f64> = graph
+            .forks()
+            .chain(graph.merges())
+            .map(|v| world.crop_path.nearest(graph.vertex(v).position))
+            .filter(|n| n.distance <= 30.0)
+            .map(|n| n.arc)
+            .collect();
+        if arcs.is_empty() {
+            return Err(SynthError::Config {
+                field: "event_crops",
+                reason: "the world has no fork or merge within 30 m of the drive".into(),
+            });
+        }
+        crops_centred_at(&world.crop_path, &road, &config.crop, &arcs)?
+    } else {
+        crops_along(&world.crop_path, &road, &config.crop)?
+    };
     let floor = world
         .crop_path
         .points()

@@ -401,6 +401,10 @@ pub struct SynthConfig {
     pub traffic: TrafficConfig,
     /// The crops (the paper's: 400 m by at most 60 m at 5 cm/px).
     pub crop: CropConfig,
+    /// Cut one crop centred on every fork and merge within 30 m of the drive instead of
+    /// consecutive crops along it (test sets that hold every event, as the paper crops "at
+    /// every fork/merge area"); crops of nearby events overlap.
+    pub event_crops: bool,
 }
 
 impl SynthConfig {

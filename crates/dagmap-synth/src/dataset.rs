@@ -82,6 +82,34 @@ pub struct Manifest {
     pub crops: Vec<ManifestCrop>,
     /// Three splits by area (the paper's three cross-validation splits).
     pub splits: Vec<Split>,
+    /// What wrote it: `dagmap-synth <version>` ([`SIMULATOR`]); empty in older manifests.
+    #[serde(default)]
+    pub simulator: String,
+    /// SHA-256 of the crops' contents ([`content_sha256`]): what a model records it was
+    /// trained on; empty in older manifests.
+    #[serde(default)]
+    pub content_sha256: String,
+}
+
+/// The simulator's name and version, recorded in every manifest.
+pub const SIMULATOR: &str = concat!("dagmap-synth ", env!("CARGO_PKG_VERSION"));
+
+/// SHA-256 over every crop's id, raster PNG, sidecar and ground truth, in manifest order (lower
+/// -case hex): two datasets hash the same exactly when their crops are the same bytes.
+pub fn content_sha256(dir: &Path, crops: &[ManifestCrop]) -> Result<String> {
+    use sha2::Digest;
+    let mut h = sha2::Sha256::new();
+    for c in crops {
+        h.update(c.id.as_bytes());
+        let sidecar = format!("{}.json", c.raster);
+        for rel in [&c.raster, &sidecar, &c.ground_truth] {
+            let path = dir.join(rel);
+            let bytes = std::fs::read(&path).map_err(io(&path))?;
+            h.update((bytes.len() as u64).to_le_bytes());
+            h.update(&bytes);
+        }
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
 impl Manifest {
@@ -255,12 +283,15 @@ pub fn write_dataset(
         all.extend(crops);
         progress(a + 1, total);
     }
+    let content = content_sha256(out, &all)?;
     let manifest = Manifest {
         format: MANIFEST_FORMAT.into(),
         seed: options.seed,
         config: cfg.clone(),
         crops: all,
         splits: splits(&area_ids, options.seed),
+        simulator: SIMULATOR.into(),
+        content_sha256: content,
     };
     write_json(&out.join("manifest.json"), &manifest)?;
     Ok(manifest)

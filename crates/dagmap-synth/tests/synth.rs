@@ -173,6 +173,42 @@ fn ground_truth_in_the_crop_is_the_visible_world_graph() {
     }
 }
 
+#[test]
+fn event_crops_are_centred_on_every_fork_and_merge() {
+    let mut cfg = small();
+    cfg.highway.length_m = 400.0;
+    cfg.crop.length_m = 100.0;
+    cfg.event_crops = true;
+    let world = World::procedural(&cfg, 4).unwrap();
+    let graph = world.graph().unwrap();
+    let events: Vec<_> = graph
+        .forks()
+        .chain(graph.merges())
+        .map(|v| graph.vertex(v).position)
+        .filter(|&p| world.crop_path.nearest(p).distance <= 30.0)
+        .collect();
+    assert!(!events.is_empty());
+    let out = make_area(&world, &cfg, 4, None).unwrap();
+    assert_eq!(out.crops.len(), events.len());
+    for (c, e) in out.crops.iter().zip(&events) {
+        // The event lies in its crop, in the middle half along the drive unless the crop was
+        // shifted to stay on the road's ends.
+        let px = c.grid.pixel_from_world(*e);
+        assert!(c.grid.contains_world(*e), "{e:?} outside its crop");
+        let u = px.x / c.grid.width as f64;
+        let arc = world.crop_path.nearest(*e).arc;
+        let near_end = arc < 50.0 || arc > world.crop_path.length() - 50.0;
+        assert!(
+            near_end || (0.25..=0.75).contains(&u),
+            "event at {u:.2} of its crop"
+        );
+    }
+    // Without events near the drive the option is a clear error, not an empty area.
+    let mut plain = small();
+    plain.event_crops = false;
+    assert!(!make_area(&world, &plain, 4, None).unwrap().crops.is_empty());
+}
+
 fn small() -> SynthConfig {
     let mut c = SynthConfig::default();
     c.highway.length_m = 180.0;

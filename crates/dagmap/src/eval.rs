@@ -6,7 +6,9 @@ use crate::map::{DtModel, Model, downsample, load_dt_model, load_model, write_ov
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Point2, Raster, heading_of, write_atomically};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
-use dagmap_metrics::{Evaluator, MetricsConfig, Report, StateSignal, table1_markdown};
+use dagmap_metrics::{
+    Evaluator, EventScores, MetricsConfig, RadiusEventScores, Report, StateSignal, table1_markdown,
+};
 use dagmap_nn::candle_core::Device;
 use dagmap_nn::{MapConfig, dt_baseline, image_features, map_features};
 use dagmap_synth::{Manifest, ManifestCrop};
@@ -251,6 +253,9 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let mut signal = StateSignal::default();
     for (k, (split, path)) in models.iter().enumerate() {
         let model = load_model(path, &dev)?;
+        if let Some(note) = data_note(&model.config, &args.set.data, &manifest) {
+            eprintln!("{}: {note}", path.display());
+        }
         let base = crate::map::model_map_config(args.config.as_deref(), &model)?;
         let crops = select_crops(
             &manifest,
@@ -404,6 +409,40 @@ fn score_crops(
     Ok((reports, secs, signal))
 }
 
+/// What to tell the user about the data a model was trained on against the dataset it is
+/// evaluated on: nothing when the model was trained on another dataset (a held-out set) or on
+/// this one with the same content hash; a warning when the names agree and the content does
+/// not (its "test" areas may not be the ones held out), or when the model records nothing.
+pub fn data_note(config: &dagmap_nn::Config, data: &Path, manifest: &Manifest) -> Option<String> {
+    let name = crate::train::dataset_name(data);
+    match &config.train.trained_on {
+        None => Some(format!(
+            "the model records no training data (trained before dagmap recorded it), so whether {name} is held out cannot be checked"
+        )),
+        Some(t) if t.data == name && t.content_sha256 != manifest.content_sha256 => Some(format!(
+            "warning: the model was trained on a {} with content sha256 {} ({}); this {name} hashes {} ({}): it is another dataset of the same name, and its test part need not be held out",
+            t.data,
+            short(&t.content_sha256),
+            t.simulator,
+            short(&manifest.content_sha256),
+            if manifest.simulator.is_empty() {
+                "an older simulator"
+            } else {
+                &manifest.simulator
+            },
+        )),
+        Some(_) => None,
+    }
+}
+
+fn short(hash: &str) -> &str {
+    if hash.is_empty() {
+        "(none)"
+    } else {
+        &hash[..hash.len().min(12)]
+    }
+}
+
 /// A line on what Ours' state header says about the ground truth's events ([`StateSignal`]).
 fn state_signal_markdown(s: &StateSignal) -> String {
     let f = |m: Option<f64>| m.map_or("-".to_string(), |v| format!("{v:.3}"));
@@ -509,9 +548,20 @@ pub fn topology_markdown(labels: &[&str], rows: &[(Vec<String>, &Report)]) -> St
     for l in labels {
         md.push_str(&format!(" {l} |"));
     }
-    md.push_str(" Topology correct | Forks P / R | Merges P / R |\n|");
+    let radii: Vec<f64> = rows
+        .first()
+        .map(|(_, r)| r.events_by_radius.iter().map(|e| e.radius_m).collect())
+        .unwrap_or_default();
+    md.push_str(" Topology correct |");
+    for kind in ["Forks", "Merges"] {
+        for r in &radii {
+            md.push_str(&format!(" {kind} P / R, {r} m |"));
+        }
+    }
+    md.push_str(" Split detection (forks / merges, 5 m) |\n|");
     md.push_str(&"---|".repeat(labels.len()));
-    md.push_str("---:|---:|---:|\n");
+    md.push_str(&"---:|".repeat(2 + 2 * radii.len()));
+    md.push('\n');
     let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v));
     for (names, r) in rows {
         md.push('|');
@@ -519,14 +569,29 @@ pub fn topology_markdown(labels: &[&str], rows: &[(Vec<String>, &Report)]) -> St
             md.push_str(&format!(" {n} |"));
         }
         md.push_str(&format!(
-            " {} ({} of {}) | {} / {} | {} / {} |\n",
+            " {} ({} of {}) |",
             pct(r.topology.share_correct),
             r.topology.correct,
             r.topology.gt_boundaries,
-            pct(r.forks.rates.precision),
-            pct(r.forks.rates.recall),
-            pct(r.merges.rates.precision),
-            pct(r.merges.rates.recall),
+        ));
+        for pick in [
+            (|e: &RadiusEventScores| e.forks) as fn(&RadiusEventScores) -> EventScores,
+            |e: &RadiusEventScores| e.merges,
+        ] {
+            for e in &r.events_by_radius {
+                let x = pick(e);
+                md.push_str(&format!(
+                    " {} / {} |",
+                    pct(x.rates.precision),
+                    pct(x.rates.recall)
+                ));
+            }
+        }
+        let five = r.events_by_radius.iter().find(|e| e.radius_m == 5.0);
+        md.push_str(&format!(
+            " {} / {} |\n",
+            pct(five.and_then(|e| e.fork_split_detection)),
+            pct(five.and_then(|e| e.merge_split_detection)),
         ));
     }
     md
@@ -539,7 +604,18 @@ pub fn replace_section(path: &Path, name: &str, body: &str) -> Result<()> {
         format!("<!-- eval:{name} -->"),
         format!("<!-- /eval:{name} -->"),
     );
-    let old = std::fs::read_to_string(path).unwrap_or_default();
+    // A results file that exists must be read, never replaced by an empty one.
+    let old = match std::fs::read(path) {
+        Ok(bytes) => String::from_utf8(bytes).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: not UTF-8 text (byte {}), so its sections cannot be replaced; it is left as it was",
+                path.display(),
+                e.utf8_error().valid_up_to()
+            )
+        })?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
     let block = format!("{open}\n{body}\n{close}");
     let new = match (old.find(&open), old.find(&close)) {
         (Some(a), Some(b)) if b > a => format!("{}{block}{}", &old[..a], &old[b + close.len()..]),

@@ -37,10 +37,33 @@ pub struct Args {
     /// Keep areas that an interrupted run already finished.
     #[arg(long)]
     pub resume: bool,
+    /// Write into a non-empty `--out` that holds no resumable dataset (its files are replaced).
+    #[arg(long)]
+    pub force: bool,
+    /// One crop centred on every fork and merge near the drive instead of consecutive crops
+    /// (`SynthConfig::event_crops`): test sets that hold every event.
+    #[arg(long)]
+    pub event_crops: bool,
 }
+
+/// Most procedural areas one command makes (about 10 s each: 10 000 is more than a day).
+pub const MAX_AREAS: usize = 10_000;
 
 /// Make the dataset.
 pub fn run(args: &Args) -> Result<()> {
+    if args.areas > MAX_AREAS {
+        bail!(
+            "--areas {}: at most {MAX_AREAS} per dataset (about 10 s each)",
+            args.areas
+        );
+    }
+    let occupied = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
+    if occupied && !args.resume && !args.force {
+        bail!(
+            "{}: the folder is not empty; pass --resume to finish an interrupted dataset there, --force to replace what it holds, or choose another --out",
+            args.out.display()
+        );
+    }
     let mut config: SynthConfig = match &args.config {
         Some(p) => {
             let text =
@@ -55,6 +78,9 @@ pub fn run(args: &Args) -> Result<()> {
         }
         config.drive.min_passes = p;
         config.drive.max_passes = p;
+    }
+    if args.event_crops {
+        config.event_crops = true;
     }
     let mut maps = Vec::new();
     for m in &args.map {

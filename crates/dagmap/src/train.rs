@@ -46,6 +46,14 @@ pub struct Args {
     pub device: String,
 }
 
+/// A dataset folder's name (`datasets/synth-r0` -> `synth-r0`).
+pub fn dataset_name(dir: &std::path::Path) -> String {
+    std::fs::canonicalize(dir)
+        .ok()
+        .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| dir.display().to_string())
+}
+
 /// A training crop in memory, at the configured resolution.
 struct Crop {
     grid: BevGrid,
@@ -131,8 +139,14 @@ enum Net {
 
 /// Train.
 pub fn run(args: &Args) -> Result<()> {
-    let cfg = Config::read(&args.config)?;
+    let mut cfg = Config::read(&args.config)?;
     let manifest = Manifest::read(&args.data)?;
+    cfg.train.trained_on = Some(dagmap_nn::TrainedOn {
+        data: dataset_name(&args.data),
+        simulator: manifest.simulator.clone(),
+        content_sha256: manifest.content_sha256.clone(),
+        split: args.split,
+    });
     let crops = load_crops(
         &args.data,
         &manifest,
@@ -210,6 +224,20 @@ pub fn run(args: &Args) -> Result<()> {
             Net::Dag(net) => train_step(net, &mut opt, &sample, &cfg.train, step, &mut normal)?,
             Net::Dt(net) => train_dt_step(net, &mut opt, &sample, &cfg.train)?,
         };
+        if !l.total.is_finite() {
+            // Keep the last good checkpoint and the log up to it; save nothing from here.
+            write_csv(&csv_path, &rows)?;
+            bail!(
+                "step {step}: the loss is not finite ({:?}: Chamfer {}, direction {}, state {}, DT {}, RoI {}); stopped without saving, the last good checkpoint is {} (lower the learning rate, or --resume from it)",
+                l.total,
+                l.chamfer,
+                l.direction,
+                l.state,
+                l.dt,
+                l.roi,
+                ckpt.display()
+            );
+        }
         rows.push(format!(
             "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3}",
             l.total,
