@@ -69,6 +69,24 @@ train-all data="datasets/synth-s0":
     for s in 1 2; do RAYON_NUM_THREADS=1 cargo run --release -- train --config configs/cpu.toml --data {{data}} --split $s --out runs/cv-s$s; done
     for s in 0 1 2; do RAYON_NUM_THREADS=1 cargo run --release -- train --config configs/dt-baseline.toml --data {{data}} --split $s --out runs/dt-s$s; done
 
+# The datasets of issue 19: 86 training areas (60 in split 0's train part), the dev set, 24 unseen procedural areas, and crops centred on every fork and merge of the five exiD maps
+datasets-roi:
+    test -f datasets/synth-r0/manifest.json || cargo run --release -- synth --out datasets/synth-r0 --areas 86 --seed 20
+    test -f datasets/synth-dev/manifest.json || cargo run --release -- synth --out datasets/synth-dev --areas 10 --seed 5 --passes 2
+    test -f datasets/synth-u24/manifest.json || cargo run --release -- synth --out datasets/synth-u24 --areas 24 --seed 31 --passes 2
+    test -f datasets/synth-exid-events/manifest.json || cargo run --release -- synth --out datasets/synth-exid-events --areas 0 --seed 3 --passes 2 --event-crops {{ EXID_MAPS }}
+
+# Train the RoI-labelled model of issue 19 (configs/cpu-roi.toml) on datasets/synth-r0; resumes from runs/cpu-roi/checkpoint
+train-roi: datasets-roi
+    cargo run --release -- train --config configs/cpu-roi.toml --data datasets/synth-r0 --out runs/cpu-roi {{ if path_exists("runs/cpu-roi/checkpoint") == "true" { "--resume" } else { "" } }}
+
+# Score the bundled RoI-labelled model (models/cpu-roi) against the old one and the DT network on the issue-19 test sets, into docs/results.md
+eval-roi model="models/cpu-roi" old="models/cpu-s0" dt="models/dt-baseline/s0": datasets-roi
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section roi-u24 --json runs/eval/roi-u24.json --overlays runs/eval/roi-u24
+    cargo run --release -- eval --model {{old}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section roi-u24-old --json runs/eval/roi-u24-old.json
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section roi-exid-events --json runs/eval/roi-exid-events.json --overlays runs/eval/roi-exid-events
+    cargo run --release -- eval --model {{old}} --data datasets/synth-exid-events --part all --results docs/results.md --section roi-exid-events-old --json runs/eval/roi-exid-events-old.json
+
 # Train the CPU configuration on a synthetic dataset (made first if missing): about an hour on 2 cores
 train data="datasets/synth-s0" out="runs/cpu":
     test -f {{data}}/manifest.json || cargo run --release -- synth --out {{data}} --areas 12 --seed 0 --passes 2

@@ -20,11 +20,11 @@ pub struct Args {
     #[arg(long, default_value = "dagmap-demo")]
     pub out: PathBuf,
     /// The model (a checkpoint directory). Default: `$DAGMAP_MODEL`, else the model embedded
-    /// in the binary (`models/cpu-s0`).
+    /// in the binary (`models/cpu-roi`).
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// Seed of the synthetic highway (the bundled model was trained on seed 0's areas; the
-    /// default world is not among them).
+    /// Seed of the synthetic highway (a dataset's areas get 64-bit seeds drawn from the
+    /// dataset's seed, so the default world is none of the bundled models' training areas).
     #[arg(long, default_value_t = 2026)]
     pub seed: u64,
 }

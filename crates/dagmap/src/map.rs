@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 pub struct Args {
     /// The model: a checkpoint directory (`weights.safetensors`, `config.toml`, ...), for
     /// example a run's `checkpoint/`. Default: `$DAGMAP_MODEL`, else the model embedded in the
-    /// binary (`models/cpu-s0`).
+    /// binary (`models/cpu-roi`).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// A BEV intensity PNG with its `.json` sidecar (from `dagmap rasterize` or a synthetic
