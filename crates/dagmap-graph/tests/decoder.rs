@@ -229,3 +229,76 @@ fn predictor_errors_name_the_boundary_and_step() {
     let e = decode(&mut Failing, &grid, &[start], &DecoderConfig::default()).expect_err("fails");
     assert!(matches!(e, GraphError::Predictor { step: 1, .. }), "{e}");
 }
+
+/// A predictor that walks +x one metre a step, says Fork at the trunk's steps listed in
+/// `forks`, and traces each branch down-right for a few steps.
+struct Scripted {
+    forks: Vec<usize>,
+    step: usize,
+    branch: bool,
+}
+
+impl VertexPredictor for Scripted {
+    type Error = String;
+
+    fn begin(&mut self, _start: &Vertex, why: TraceStart) -> Result<(), String> {
+        self.step = 0;
+        self.branch = why == TraceStart::ForkBranch;
+        Ok(())
+    }
+
+    fn step(&mut self, parent: &Vertex) -> Result<Step, String> {
+        self.step += 1;
+        let (dir, limit) = if self.branch { (-0.5f64, 6) } else { (0.0, 40) };
+        if self.step > limit {
+            return Ok(Step::End);
+        }
+        let state = if !self.branch && self.forks.contains(&self.step) {
+            VertexState::Fork
+        } else {
+            VertexState::Normal
+        };
+        Ok(Step::Vertex(Prediction {
+            direction: dir,
+            position: parent.position + Point2::new(dir.cos(), dir.sin()).coords,
+            state,
+            confidence: 0.9,
+        }))
+    }
+}
+
+#[test]
+fn one_branch_per_run_of_fork_steps() {
+    let grid = BevGrid::covering(Point2::new(-1.0, -20.0), Point2::new(50.0, 5.0), 0.05, 1.0)
+        .expect("grid");
+    let start = [Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Normal)];
+    let run = |forks: Vec<usize>, one: bool| {
+        let mut p = Scripted {
+            forks,
+            step: 0,
+            branch: false,
+        };
+        let cfg = DecoderConfig {
+            one_branch_per_run: one,
+            fork_grace_steps: 10,
+            ..DecoderConfig::default()
+        };
+        decode(&mut p, &grid, &start, &cfg).expect("decode").graph
+    };
+    // A run of three Fork steps (10, 11, 12) and, after a gap, a second event at 30.
+    let each = run(vec![10, 11, 12, 30], false);
+    let once = run(vec![10, 11, 12, 30], true);
+    assert_eq!(
+        each.forks().count(),
+        4,
+        "Algorithm 1 as written: a branch per Fork"
+    );
+    assert_eq!(once.forks().count(), 2, "one branch per run");
+    // The branch of the run hangs off its last Fork, x = 12.
+    let xs: Vec<f64> = once.forks().map(|v| once.vertex(v).position.x).collect();
+    assert!(xs.iter().any(|&x| (x - 12.0).abs() < 1e-9), "{xs:?}");
+    assert!(xs.iter().any(|&x| (x - 30.0).abs() < 1e-9), "{xs:?}");
+    // One Normal step inside a run keeps it one event.
+    assert_eq!(run(vec![10, 12], true).forks().count(), 1);
+    assert_eq!(run(vec![10, 13], true).forks().count(), 2);
+}

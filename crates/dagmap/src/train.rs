@@ -228,13 +228,7 @@ pub fn run(args: &Args) -> Result<()> {
             // Keep the last good checkpoint and the log up to it; save nothing from here.
             write_csv(&csv_path, &rows)?;
             bail!(
-                "step {step}: the loss is not finite ({:?}: Chamfer {}, direction {}, state {}, DT {}, RoI {}); stopped without saving, the last good checkpoint is {} (lower the learning rate, or --resume from it)",
-                l.total,
-                l.chamfer,
-                l.direction,
-                l.state,
-                l.dt,
-                l.roi,
+                "step {step}: the loss is not finite ({l:?}); stopped without saving, the last good checkpoint is {} (lower the learning rate, or --resume from it)",
                 ckpt.display()
             );
         }
