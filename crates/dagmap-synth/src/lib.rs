@@ -36,7 +36,8 @@ pub use config::{
     TrafficConfig,
 };
 pub use dataset::{
-    DatasetOptions, MANIFEST_FORMAT, Manifest, ManifestCrop, Split, splits, write_dataset,
+    DatasetOptions, MANIFEST_FORMAT, Manifest, ManifestCrop, SIMULATOR, Split, content_sha256,
+    splits, write_dataset,
 };
 pub use error::{Result, SynthError};
 pub use rng::{Rng, value_noise};

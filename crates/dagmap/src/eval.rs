@@ -101,6 +101,8 @@ const TAGS: [&str; 5] = ["dt", "hran", "ours_no_r", "ours", "dtnet"];
 #[derive(Serialize)]
 struct Output {
     model: String,
+    /// Each model's content hash (`ModelFiles::sha256`), in `model`'s order.
+    model_sha256: Vec<String>,
     data: String,
     split: usize,
     part: String,
@@ -312,6 +314,10 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
                 .map(|(_, m)| m.display().to_string())
                 .collect::<Vec<_>>()
                 .join(" "),
+            model_sha256: models
+                .iter()
+                .map(|(_, m)| dagmap_nn::ModelFiles::read_dir(m).map(|f| f.sha256()))
+                .collect::<std::result::Result<_, _>>()?,
             data: args.set.data.display().to_string(),
             split: args.set.split,
             part: args.set.part.clone(),
@@ -385,8 +391,15 @@ fn score_crops(
         if let Some(dir) = &args.predictions {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
             gt.write_geojson(&dir.join(format!("{}_gt.geojson", c.id)))?;
-            for (tag, p) in TAGS.iter().zip(&preds) {
-                p.write_geojson(&dir.join(format!("{}_{tag}.geojson", c.id)))?;
+            // The first four come from `model`'s network; the DT network's row is another model.
+            let made_by = model.provenance().json();
+            for (k, (tag, p)) in TAGS.iter().zip(&preds).enumerate() {
+                let path = dir.join(format!("{}_{tag}.geojson", c.id));
+                if k < 4 {
+                    p.write_geojson_with(&path, &made_by)?;
+                } else {
+                    p.write_geojson(&path)?;
+                }
             }
         }
         if let Some(dir) = &args.overlays {
