@@ -104,6 +104,18 @@ pub enum GeomError {
         /// The cause.
         source: serde_json::Error,
     },
+    /// A sidecar parsed but describes no usable grid.
+    #[error("{path}: sidecar field {field} is {value}: {reason}")]
+    SidecarValue {
+        /// The sidecar file.
+        path: PathBuf,
+        /// The offending field (`grid.metres_per_pixel`, ...).
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        reason: &'static str,
+    },
 }
 
 /// `Result` with [`GeomError`].

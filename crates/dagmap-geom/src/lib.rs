@@ -46,7 +46,9 @@ pub use edt::{
 pub use error::{GeomError, Result};
 pub use grid::{BevGrid, DEFAULT_METRES_PER_PIXEL};
 pub use polyline::{Nearest, Polyline, segment_distance};
-pub use raster::{DEFAULT_MAX_RASTER_BYTES, Raster, RasterSidecar};
+pub use raster::{
+    DEFAULT_MAX_RASTER_BYTES, MAX_SIDECAR_MPP, MIN_SIDECAR_MPP, Raster, RasterSidecar,
+};
 pub use skeleton::{
     NodeKind, SkeletonEndpoint, SkeletonPath, skeleton_endpoints, skeletonize, trace_skeleton,
 };

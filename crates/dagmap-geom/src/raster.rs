@@ -260,18 +260,51 @@ impl RasterSidecar {
         write_atomically(&path, |f| std::io::Write::write_all(f, &json)).map_err(io_err(&path))
     }
 
-    /// Read the sidecar of `png`.
+    /// Read the sidecar of `png`. A grid whose resolution lies outside [`MIN_SIDECAR_MPP`,
+    /// `MAX_SIDECAR_MPP`] or without pixels is refused
+    /// with the field named ([`GeomError::SidecarValue`]).
     pub fn read_for(png: &Path) -> Result<Self> {
         let path = sidecar_path(png);
         let text = std::fs::read(&path).map_err(io_err(&path))?;
-        serde_json::from_slice(&text).map_err(|source| GeomError::Sidecar {
+        let side: Self = serde_json::from_slice(&text).map_err(|source| GeomError::Sidecar {
             line: source.line(),
             column: source.column(),
-            path,
+            path: path.clone(),
             source,
-        })
+        })?;
+        let g = &side.grid;
+        let bad = |field, value: f64, reason| {
+            Err(GeomError::SidecarValue {
+                path: path.clone(),
+                field,
+                value,
+                reason,
+            })
+        };
+        if !(g.metres_per_pixel.is_finite()
+            && (MIN_SIDECAR_MPP..=MAX_SIDECAR_MPP).contains(&g.metres_per_pixel))
+        {
+            return bad(
+                "grid.metres_per_pixel",
+                g.metres_per_pixel,
+                "must be between 0.1 mm and 100 m per pixel",
+            );
+        }
+        if g.width == 0 || g.height == 0 {
+            return bad(
+                "grid.width x grid.height",
+                (g.width * g.height) as f64,
+                "must be at least 1 x 1 pixel",
+            );
+        }
+        Ok(side)
     }
 }
+
+/// Finest pixel a sidecar may claim (0.1 mm): finer ones are a corrupt or hostile file.
+pub const MIN_SIDECAR_MPP: f64 = 1e-4;
+/// Coarsest pixel a sidecar may claim (100 m).
+pub const MAX_SIDECAR_MPP: f64 = 100.0;
 
 impl Raster<u8> {
     /// Write as an 8-bit grayscale PNG (atomically).
@@ -354,6 +387,55 @@ mod tests {
 
     fn grid(w: usize, h: usize) -> BevGrid {
         BevGrid::new(Point2::new(5.0, 7.0), 0.05, w, h).expect("grid")
+    }
+
+    #[test]
+    fn sidecars_with_unusable_grids_are_refused_with_the_field() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let png = dir.path().join("x.png");
+        let good = serde_json::to_value(RasterSidecar {
+            grid: grid(4, 4),
+            crs: None,
+            values: None,
+        })
+        .unwrap();
+        // JSON has no NaN or infinity: such values do not parse at all (a Sidecar error).
+        let cases: [(&str, serde_json::Value, &str); 5] = [
+            (
+                "metres_per_pixel",
+                serde_json::json!(-0.05),
+                "grid.metres_per_pixel",
+            ),
+            (
+                "metres_per_pixel",
+                serde_json::json!(0.0),
+                "grid.metres_per_pixel",
+            ),
+            (
+                "metres_per_pixel",
+                serde_json::json!(1e-9),
+                "grid.metres_per_pixel",
+            ),
+            (
+                "metres_per_pixel",
+                serde_json::json!(1e6),
+                "grid.metres_per_pixel",
+            ),
+            ("width", serde_json::json!(0), "grid.width x grid.height"),
+        ];
+        for (key, value, field) in cases {
+            let mut v = good.clone();
+            v["grid"][key] = value;
+            std::fs::write(sidecar_path(&png), serde_json::to_string(&v).unwrap()).unwrap();
+            let e = RasterSidecar::read_for(&png).unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                msg.contains(field) && msg.contains("x.png.json"),
+                "{key}: {msg}"
+            );
+        }
+        std::fs::write(sidecar_path(&png), serde_json::to_string(&good).unwrap()).unwrap();
+        assert_eq!(RasterSidecar::read_for(&png).unwrap().grid, grid(4, 4));
     }
 
     #[test]

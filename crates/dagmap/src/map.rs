@@ -212,7 +212,8 @@ pub fn downsample(img: &Raster<u8>, mpp: f64) -> (BevGrid, Vec<f32>) {
     let factor = (mpp / g.metres_per_pixel).round().max(1.0) as usize;
     let grid = g.downsampled(factor);
     let mut pixels = vec![0f32; grid.num_cells()];
-    let mut counts = vec![0u16; grid.num_cells()];
+    // u32: a cell of a very fine raster can average more than 65 535 pixels.
+    let mut counts = vec![0u32; grid.num_cells()];
     for r in 0..g.height {
         for col in 0..g.width {
             let k = (r / factor) * grid.width + col / factor;
@@ -221,7 +222,7 @@ pub fn downsample(img: &Raster<u8>, mpp: f64) -> (BevGrid, Vec<f32>) {
         }
     }
     for (p, n) in pixels.iter_mut().zip(&counts) {
-        *p /= f32::from((*n).max(1));
+        *p /= (*n).max(1) as f32;
     }
     (grid, pixels)
 }
@@ -629,6 +630,18 @@ pub(crate) fn report_times(input: &Path, out: &MapOutput) {
 mod tests {
     use super::*;
     use dagmap_nn::candle_core::Tensor;
+
+    /// A cell of a fine raster can average more pixels than a u16 counts (300 x 300 pixels of
+    /// 0.5 mm into one 10 cm cell... here 90 000 into one): the mean is still the pixels' mean.
+    #[test]
+    fn downsample_averages_more_pixels_per_cell_than_a_u16_counts() {
+        let g = BevGrid::new(dagmap_geom::Point2::new(0.0, 0.0), 1e-4, 300, 300).unwrap();
+        let img = Raster::from_vec(g, vec![200u8; 300 * 300]).unwrap();
+        let (grid, pixels) = downsample(&img, 0.1);
+        assert_eq!((grid.width, grid.height), (1, 1));
+        // (f32 sums of 90 000 values: a few parts in 10 000 off, not a wrapped count.)
+        assert!((pixels[0] - 200.0 / 255.0).abs() < 1e-3, "{}", pixels[0]);
+    }
 
     /// Loaded for inference, a model's weights are constants: a forward pass records no graph,
     /// so its activations are freed as it goes (the bundled models, committed in the repo).
