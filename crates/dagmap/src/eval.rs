@@ -374,6 +374,12 @@ fn score_crops(
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    // Hashed once, when predictions are written: the provenance in every prediction file.
+    let made_by = args
+        .predictions
+        .as_ref()
+        .map(|_| model.provenance().json())
+        .unwrap_or_default();
     let t0 = std::time::Instant::now();
     for c in crops {
         bar.set_message(c.id.clone());
@@ -392,7 +398,6 @@ fn score_crops(
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
             gt.write_geojson(&dir.join(format!("{}_gt.geojson", c.id)))?;
             // The first four come from `model`'s network; the DT network's row is another model.
-            let made_by = model.provenance().json();
             for (k, (tag, p)) in TAGS.iter().zip(&preds).enumerate() {
                 let path = dir.join(format!("{}_{tag}.geojson", c.id));
                 if k < 4 {
