@@ -198,7 +198,8 @@ fn convert_refuses_bad_maps_and_unknown_outputs() {
     let out = dagmap(&["convert", a9, "-o", txt.to_str().expect("utf-8")]);
     assert!(!out.status.success());
     assert!(
-        text(&out.stderr).contains("cannot tell the format"),
+        text(&out.stderr).contains("cannot tell the output format")
+            && text(&out.stderr).contains("--to"),
         "{}",
         text(&out.stderr)
     );

@@ -77,16 +77,62 @@ pub struct LasSource {
     total: u64,
 }
 
+/// An end of file where more bytes were due, directly or inside the LAZ decoder (which reports
+/// it as its own I/O error, only as text).
+fn is_unexpected_eof(e: &las::Error) -> bool {
+    match e {
+        las::Error::Io(io) => io.kind() == std::io::ErrorKind::UnexpectedEof,
+        other => other.to_string().contains("failed to fill whole buffer"),
+    }
+}
+
 impl LasSource {
     /// Open a LAS/LAZ file and read its header.
+    ///
+    /// An uncompressed file shorter than its header announces is refused here, before any
+    /// point is read or buffer sized from the count.
     pub fn open(path: &Path) -> Result<Self> {
-        let reader = las::Reader::from_path(path).map_err(|source| CloudError::Las {
-            path: path.to_path_buf(),
-            what: "reading the header",
-            points_read: 0,
-            source,
+        let file_len = std::fs::metadata(path)
+            .map_err(|source| CloudError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?
+            .len();
+        let reader = las::Reader::from_path(path).map_err(|source| match source {
+            ref e if is_unexpected_eof(e) => CloudError::Format {
+                path: path.to_path_buf(),
+                what: "reading the header",
+                reason: format!(
+                    "truncated: the file ends inside its header, variable-length records or (LAZ) chunk table ({file_len} bytes)"
+                ),
+            },
+            source => CloudError::Las {
+                path: path.to_path_buf(),
+                what: "reading the header",
+                points_read: 0,
+                source,
+            },
         })?;
         let total = reader.header().number_of_points();
+        if !reader.header().point_format().is_compressed {
+            let record = u64::from(reader.header().point_format().len());
+            let offset = reader
+                .header()
+                .clone()
+                .into_raw()
+                .map(|raw| u64::from(raw.offset_to_point_data))
+                .unwrap_or(0);
+            let needed = total.saturating_mul(record).saturating_add(offset);
+            if needed > file_len {
+                return Err(CloudError::Format {
+                    path: path.to_path_buf(),
+                    what: "checking the header",
+                    reason: format!(
+                        "truncated: the header announces {total} points of {record} bytes from byte {offset} ({needed} bytes), the file holds {file_len}"
+                    ),
+                });
+            }
+        }
         let buffer = las::PointDataBuilder::new()
             .for_header(reader.header())
             .build();
@@ -145,6 +191,11 @@ impl LasSource {
     /// Errors name the file and how many points were read before.
     pub fn next_batch(&mut self, max: usize, batch: &mut PointBatch) -> Result<bool> {
         batch.clear();
+        if max == 0 {
+            return Err(CloudError::Config {
+                reason: "a batch must hold at least one point".into(),
+            });
+        }
         let n = self
             .reader
             .fill_points(max as u64, &mut self.buffer)

@@ -96,7 +96,8 @@ fn truncated_and_corrupt_files_are_typed_errors() {
         let bytes = std::fs::read(&path).expect("read");
         let cut = dir.path().join(format!("cut-{name}"));
         std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
-        // LAS fails while reading points; LAZ already at open (its chunk table is at the end).
+        // Both fail at open: LAS because the header announces more bytes than the file holds,
+        // LAZ because its chunk table is at the end.
         let err = match LasSource::open(&cut) {
             Ok(mut src) => {
                 let mut b = PointBatch::default();
@@ -108,15 +109,15 @@ fn truncated_and_corrupt_files_are_typed_errors() {
                     }
                 }
             }
-            Err(e) => {
-                assert!(name.ends_with(".laz"), "{name}: {e}");
-                e
-            }
+            Err(e) => e,
         };
         let msg = err.to_string();
         assert!(msg.contains(&format!("cut-{name}")), "{msg}");
         assert!(
-            matches!(err, CloudError::Truncated { .. } | CloudError::Las { .. }),
+            matches!(
+                err,
+                CloudError::Truncated { .. } | CloudError::Format { .. }
+            ) && msg.contains("truncated"),
             "{msg}"
         );
     }

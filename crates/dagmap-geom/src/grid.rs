@@ -62,6 +62,28 @@ impl BevGrid {
         Self::new(Point2::new(lo.x, hi.y), metres_per_pixel, width, height)
     }
 
+    /// The smallest north-up grid in which every point of the closed box `[min, max]` falls in
+    /// a pixel: a point on the box's south or east edge too (pixels are half-open, so
+    /// [`covering`](Self::covering) of an extent that is a whole number of pixels leaves that
+    /// edge outside). For clouds whose header bounds are their points' own extremes.
+    pub fn covering_points(min: Point2, max: Point2, metres_per_pixel: f64) -> Result<Self> {
+        positive("metres_per_pixel", metres_per_pixel)?;
+        let width = ((max.x - min.x) / metres_per_pixel).floor().max(0.0) as usize + 1;
+        let height = ((max.y - min.y) / metres_per_pixel).floor().max(0.0) as usize + 1;
+        // The origin sits half a pixel's slack above the top edge, so `max.y` rounds into row 0
+        // and `min.y` into the last row whatever the floating-point error.
+        let slack = 0.5 * (height as f64 * metres_per_pixel - (max.y - min.y));
+        Self::new(
+            Point2::new(
+                min.x - 0.5 * (width as f64 * metres_per_pixel - (max.x - min.x)),
+                max.y + slack,
+            ),
+            metres_per_pixel,
+            width,
+            height,
+        )
+    }
+
     /// An oriented crop: `length_m` along `yaw` by `width_m` across it, centred on `centre`.
     ///
     /// This is the paper's rotated crop along the trajectory (400 m by at most 60 m at 5 cm/px).
@@ -195,6 +217,22 @@ impl BevGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn covering_points_holds_every_edge_of_the_box() {
+        let (lo, hi) = (Point2::new(0.0, 0.0), Point2::new(40.0, 20.0));
+        let g = BevGrid::covering_points(lo, hi, 0.05).expect("grid");
+        assert_eq!((g.width, g.height), (801, 401));
+        for p in [lo, hi, Point2::new(0.0, 20.0), Point2::new(40.0, 0.0)] {
+            let q = g.pixel_from_world(p);
+            assert!(
+                q.x >= 0.0 && q.y >= 0.0 && (q.x as usize) < g.width && (q.y as usize) < g.height,
+                "{p} -> {q}"
+            );
+        }
+        let one = BevGrid::covering_points(lo, lo, 0.05).expect("grid");
+        assert_eq!((one.width, one.height), (1, 1));
+    }
 
     #[test]
     fn north_up_axes() {

@@ -35,7 +35,10 @@ mod raster;
 mod skeleton;
 
 pub use angle::{heading_of, unit_from_heading, wrap_angle};
-pub use atomic::write_atomically;
+pub use atomic::{
+    OutputStage, STDOUT_PATH, check_output_path, check_output_target, is_plain_file_name,
+    write_atomically,
+};
 pub use crop::{Crop, CropConfig, Tile, crops_along, crops_centred_at, tiles};
 pub use draw::{draw_polyline, draw_polyline_with};
 pub use edt::{

@@ -266,7 +266,15 @@ impl RasterSidecar {
     pub fn read_for(png: &Path) -> Result<Self> {
         let path = sidecar_path(png);
         let text = std::fs::read(&path).map_err(io_err(&path))?;
-        let side: Self = serde_json::from_slice(&text).map_err(|source| GeomError::Sidecar {
+        Self::parse(&text, &path)
+    }
+
+    /// Parse and check a sidecar's bytes (`path` names it in errors): see [`read_for`].
+    ///
+    /// [`read_for`]: Self::read_for
+    pub fn parse(text: &[u8], path: &Path) -> Result<Self> {
+        let path = path.to_path_buf();
+        let side: Self = serde_json::from_slice(text).map_err(|source| GeomError::Sidecar {
             line: source.line(),
             column: source.column(),
             path: path.clone(),
@@ -293,9 +301,20 @@ impl RasterSidecar {
         if g.width == 0 || g.height == 0 {
             return bad(
                 "grid.width x grid.height",
-                (g.width * g.height) as f64,
+                g.width as f64 * g.height as f64,
                 "must be at least 1 x 1 pixel",
             );
+        }
+        for (field, v) in [
+            ("grid.origin[0]", g.origin.x),
+            ("grid.origin[1]", g.origin.y),
+        ] {
+            if !(v.is_finite() && v.abs() <= 1e8) {
+                return bad(field, v, "must be finite and within 100 000 km");
+            }
+        }
+        if !(g.yaw.is_finite() && g.yaw.abs() <= 1e3) {
+            return bad("grid.yaw", g.yaw, "must be a finite angle in radians");
         }
         Ok(side)
     }

@@ -136,6 +136,18 @@ impl LaneGraph {
                 cur = boundaries[index[&p]].parent;
             }
         }
+        // Nor may merge links (a boundary that ends on one that, through merges, ends on it).
+        for b in boundaries {
+            let mut cur = b.merges_into;
+            let mut steps = 0;
+            while let Some(t) = cur {
+                steps += 1;
+                if steps > boundaries.len() {
+                    return Err(GraphError::MergeCycle { boundary: b.id });
+                }
+                cur = boundaries[index[&t]].merges_into;
+            }
+        }
         // Fork requests on each parent: (arc, child index); merge checks.
         let mut forks: Vec<Vec<(f64, usize)>> = vec![Vec::new(); boundaries.len()];
         for (ci, b) in boundaries.iter().enumerate() {

@@ -89,6 +89,12 @@ pub enum GraphError {
         /// A boundary on the cycle.
         boundary: BoundaryId,
     },
+    /// The boundaries' merge links form a cycle.
+    #[error("boundary {boundary} merges, through merges_into links, into itself")]
+    MergeCycle {
+        /// A boundary on the cycle.
+        boundary: BoundaryId,
+    },
     /// A forking boundary does not start on its parent.
     #[error(
         "boundary {boundary} starts {distance:.3} m from its parent {parent} (tolerance {tolerance} m)"

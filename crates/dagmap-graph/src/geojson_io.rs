@@ -233,6 +233,22 @@ pub fn boundaries_from_geojson(fc: &FeatureCollection, context: &str) -> Result<
                     }),
             }
         };
+        // Per-point arrays we write (`states`, `confidence`) must match the vertices: one of
+        // another length means the file was edited inconsistently.
+        for key in ["states", "confidence"] {
+            match get(key) {
+                None | Some(JsonValue::Null) => {}
+                Some(JsonValue::Array(a)) if a.len() == pts.len() => {}
+                Some(JsonValue::Array(a)) => {
+                    return Err(err(format!(
+                        "`{key}` has {} entries for {} vertices",
+                        a.len(),
+                        pts.len()
+                    )));
+                }
+                Some(v) => return Err(err(format!("`{key}` must be a list, found {v}"))),
+            }
+        }
         let id = id_of("id")?.unwrap_or(BoundaryId(i as u32));
         let polyline = Polyline::new(pts).map_err(|e| err(format!("boundary {id}: {e}")))?;
         let marking = match get("marking") {

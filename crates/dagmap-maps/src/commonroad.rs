@@ -195,6 +195,22 @@ impl CommonRoadMap {
             };
             let (left, lm) = bound("leftBound")?;
             let (right, rm) = bound("rightBound")?;
+            // CommonRoad pairs the bounds point by point: both hold the same number of points.
+            let count = |tag: &str| {
+                child(node, tag).map_or(0, |b| {
+                    b.children().filter(|c| c.has_tag_name("point")).count()
+                })
+            };
+            let (nl, nr) = (count("leftBound"), count("rightBound"));
+            if nl != nr {
+                return Err(err(
+                    name.clone(),
+                    node,
+                    format!(
+                        "<leftBound> has {nl} points, <rightBound> {nr}: CommonRoad pairs them point by point"
+                    ),
+                ));
+            }
             let refs = |tag: &str| -> Result<Vec<i64>> {
                 node.children()
                     .filter(|c| c.has_tag_name(tag))

@@ -33,7 +33,7 @@ pub enum MapError {
         source: serde_json::Error,
     },
     /// An element is missing something or holds an invalid value.
-    #[error("{context}: {element} (line {line}): {reason}")]
+    #[error("{context}: {element}{}: {reason}", at_line(*line))]
     Element {
         /// The file.
         context: String,
@@ -63,7 +63,7 @@ pub enum MapError {
         element: String,
     },
     /// Assembling boundaries into a lane graph failed.
-    #[error("{context}: {source}")]
+    #[error("{}", with_context(context, source))]
     Graph {
         /// The file.
         context: String,
@@ -104,5 +104,25 @@ pub(crate) fn element_error(
         element,
         line: doc.text_pos_at(node.range().start).row,
         reason,
+    }
+}
+
+/// `context: source`, unless the source's message already starts with the context (the
+/// GeoJSON reader's errors name their file themselves).
+fn with_context(context: &str, source: &dagmap_graph::GraphError) -> String {
+    let text = source.to_string();
+    if !context.is_empty() && text.starts_with(context) {
+        text
+    } else {
+        format!("{context}: {text}")
+    }
+}
+
+/// ` (line N)`, or nothing when the line is unknown (0).
+fn at_line(line: u32) -> String {
+    if line == 0 {
+        String::new()
+    } else {
+        format!(" (line {line})")
     }
 }

@@ -94,22 +94,76 @@ pub fn read_geojson_any(
             reason: format!("not a GeoJSON FeatureCollection: {e}"),
         })?;
     let member = frame_member(&fc).cloned();
-    let flagged_local = member
-        .as_ref()
-        .and_then(|m| m.get("frame"))
-        .and_then(JsonValue::as_str)
-        == Some("local_metric");
-    // Coordinates outside longitude/latitude ranges cannot be RFC 7946: metres without the flag.
-    let out_of_range = fc
+    let bad = |element: &str, reason: String| MapError::Element {
+        context: context.clone(),
+        element: element.into(),
+        line: 0,
+        reason,
+    };
+    let declared = match member.as_ref().and_then(|m| m.get("frame")) {
+        None => None,
+        Some(JsonValue::String(f)) if f == "local_metric" || f == "wgs84" => Some(f.clone()),
+        Some(other) => {
+            return Err(bad(
+                "dagmap.frame",
+                format!(
+                    "unknown frame {other}: \"local_metric\" (metres) or \"wgs84\" (longitude/latitude)"
+                ),
+            ));
+        }
+    };
+    let flagged_local = declared.as_deref() == Some("local_metric");
+    // Per LineString: whether every coordinate is within longitude/latitude ranges, and its
+    // bounding box's larger side.
+    let lines: Vec<(usize, bool, f64)> = fc
         .features
         .iter()
-        .any(|f| match f.geometry.as_ref().map(|g| &g.value) {
-            Some(GeometryValue::LineString { coordinates }) => coordinates.iter().any(|p| {
-                p.as_slice().len() >= 2
-                    && (p.as_slice()[0].abs() > 180.0 || p.as_slice()[1].abs() > 90.0)
-            }),
-            _ => false,
-        });
+        .enumerate()
+        .filter_map(|(k, f)| match f.geometry.as_ref().map(|g| &g.value) {
+            Some(GeometryValue::LineString { coordinates }) => {
+                let pts: Vec<&[f64]> = coordinates
+                    .iter()
+                    .map(|p| p.as_slice())
+                    .filter(|p| p.len() >= 2)
+                    .collect();
+                let in_range = pts
+                    .iter()
+                    .all(|p| p[0].abs() <= 180.0 && p[1].abs() <= 90.0);
+                let side = |i: usize| {
+                    let lo = pts.iter().map(|p| p[i]).fold(f64::INFINITY, f64::min);
+                    let hi = pts.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max);
+                    hi - lo
+                };
+                Some((k, in_range, side(0).max(side(1))))
+            }
+            _ => None,
+        })
+        .collect();
+    // Coordinates outside longitude/latitude ranges cannot be RFC 7946: metres without the flag.
+    let out_of_range = lines.iter().any(|&(_, in_range, _)| !in_range);
+    if declared.as_deref() == Some("wgs84")
+        && let Some(&(k, _, _)) = lines.iter().find(|&&(_, in_range, _)| !in_range)
+    {
+        return Err(bad(
+            &format!("feature {k}"),
+            "the file declares WGS84 but this line has coordinates outside longitude/latitude ranges".into(),
+        ));
+    }
+    if declared.is_none() && out_of_range {
+        // Read as metres: a line that spans less than 1 cm, inside longitude/latitude ranges,
+        // beside lines of metres is a line of degrees (a 1 km line in lon/lat), not a boundary.
+        let widest = lines.iter().map(|l| l.2).fold(0.0, f64::max);
+        if let Some(&(k, _, _)) = lines
+            .iter()
+            .find(|&&(_, in_range, side)| in_range && side < 0.01 && side > 0.0)
+            .filter(|_| widest > 1.0)
+        {
+            return Err(bad(
+                &format!("feature {k}"),
+                "this line looks like longitude/latitude while others are metres: a file holds one frame (flag it with \"dagmap\": {\"frame\": ...})".into(),
+            ));
+        }
+    }
     let is_local = flagged_local || out_of_range;
     let used = if is_local {
         None

@@ -32,4 +32,7 @@ pub use report::{
     EventScores, RadiusEventScores, Rates, Report, ThresholdScores, TopologyScores,
     scores_markdown, table1_markdown,
 };
-pub use score::{Counts, Evaluator, MetricsConfig, ThresholdCounts, score_pair, score_polylines};
+pub use score::{
+    Counts, Evaluator, MAX_SCORE_COORDINATE_M, MAX_SCORE_INDEX_SEGMENTS, MAX_SCORE_PIECES,
+    MetricsConfig, ThresholdCounts, score_pair, score_polylines,
+};

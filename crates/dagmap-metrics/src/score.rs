@@ -257,6 +257,65 @@ fn sweep(
     }
 }
 
+/// The largest coordinate (metres, either axis) a scored vertex may have: beyond any projected
+/// CRS on Earth (UTM northings reach 10 000 km).
+pub const MAX_SCORE_COORDINATE_M: f64 = 1e8;
+/// The most index segments (one per `radius` of line) scoring may build, about 1.3 GB.
+pub const MAX_SCORE_INDEX_SEGMENTS: f64 = 3e7;
+/// The most densified pieces (one per `densify_px` of line, both ways) scoring may measure,
+/// a few minutes of work.
+pub const MAX_SCORE_PIECES: f64 = 2e9;
+
+/// Refuse inputs whose scoring would not fit in memory or time: non-finite or absurd
+/// coordinates, or more index segments / pieces than the caps (class 2 of docs/reliability.md).
+fn check_work(
+    pred: &[&Polyline],
+    gt: &[&Polyline],
+    radius_m: f64,
+    max_t_m: f64,
+    piece_m: f64,
+) -> Result<()> {
+    let mut pieces = 0.0;
+    let mut index_segments = 0.0;
+    for (set, lines, cell) in [
+        ("prediction", pred, max_t_m),
+        ("ground truth", gt, radius_m),
+    ] {
+        let cell = cell.max(1e-6);
+        for (line, pl) in lines.iter().enumerate() {
+            for (vertex, p) in pl.points().iter().enumerate() {
+                if !(p.x.is_finite()
+                    && p.y.is_finite()
+                    && p.x.abs() <= MAX_SCORE_COORDINATE_M
+                    && p.y.abs() <= MAX_SCORE_COORDINATE_M)
+                {
+                    return Err(MetricsError::Coordinate {
+                        set,
+                        line,
+                        vertex,
+                        x: p.x,
+                        y: p.y,
+                    });
+                }
+            }
+            for (a, b) in pl.segments() {
+                let len = (b - a).norm();
+                pieces += (len / piece_m).ceil().max(1.0);
+                index_segments += (len / cell).ceil().max(1.0);
+            }
+        }
+    }
+    for (what, n, max) in [
+        ("densified pieces", pieces, MAX_SCORE_PIECES),
+        ("index segments", index_segments, MAX_SCORE_INDEX_SEGMENTS),
+    ] {
+        if n > max {
+            return Err(MetricsError::TooMuchWork { what, n, max });
+        }
+    }
+    Ok(())
+}
+
 /// Score predicted against ground-truth polylines (no events): precision/recall lengths and
 /// topology. Both sets are in metres.
 pub fn score_polylines(
@@ -271,6 +330,7 @@ pub fn score_polylines(
     let max_t = thresholds_m.iter().copied().fold(0.0, f64::max);
     let radius = max_t.max(topo_m);
     let piece = config.densify_px * mpp;
+    check_work(pred, gt, radius, max_t, piece)?;
     let mut gt_index = SegmentIndex::new(gt, radius);
     let mut pred_index = SegmentIndex::new(pred, max_t);
     let p = sweep(

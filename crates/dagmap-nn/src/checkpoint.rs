@@ -44,14 +44,48 @@ pub fn save_checkpoint(
     let tmp = parent.join(format!(".{name}.tmp"));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    varmap.save(tmp.join("weights.safetensors"))?;
+    let written = write_checkpoint_files(&tmp, varmap, opt, config, step);
+    if written.is_err() {
+        // A full disk or a failed write leaves the last complete checkpoint, and no debris.
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    written?;
+    let old = parent.join(format!(".{name}.old"));
+    let _ = std::fs::remove_dir_all(&old);
+    if dir.exists() {
+        std::fs::rename(dir, &old).map_err(io(dir))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(io(dir))?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// The four files of a checkpoint into `tmp`, each synced; errors name the file.
+fn write_checkpoint_files(
+    tmp: &Path,
+    varmap: &VarMap,
+    opt: &AmsGrad,
+    config: &Config,
+    step: u64,
+) -> Result<()> {
+    let candle_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |e: candle_core::Error| NnError::Checkpoint {
+            path,
+            reason: format!("writing failed: {e}"),
+        }
+    };
+    let weights = tmp.join("weights.safetensors");
+    varmap.save(&weights).map_err(candle_err(&weights))?;
+    let optimizer = tmp.join("optimizer.safetensors");
     let state: HashMap<String, Tensor> = opt.state().into_iter().collect();
-    candle_core::safetensors::save(&state, tmp.join("optimizer.safetensors"))?;
+    candle_core::safetensors::save(&state, &optimizer).map_err(candle_err(&optimizer))?;
     let toml = toml::to_string_pretty(config).map_err(|e| NnError::Config {
         field: "config",
         reason: e.to_string(),
     })?;
-    std::fs::write(tmp.join("config.toml"), toml).map_err(io(&tmp))?;
+    let config_path = tmp.join("config.toml");
+    std::fs::write(&config_path, toml).map_err(io(&config_path))?;
     let st = serde_json::to_string_pretty(&CheckpointState {
         step,
         optimizer_step: opt.t,
@@ -60,14 +94,13 @@ pub fn save_checkpoint(
         field: "state",
         reason: e.to_string(),
     })?;
-    std::fs::write(tmp.join("state.json"), st).map_err(io(&tmp))?;
-    let old = parent.join(format!(".{name}.old"));
-    let _ = std::fs::remove_dir_all(&old);
-    if dir.exists() {
-        std::fs::rename(dir, &old).map_err(io(dir))?;
+    let state_path = tmp.join("state.json");
+    std::fs::write(&state_path, st).map_err(io(&state_path))?;
+    for f in [&weights, &optimizer, &config_path, &state_path] {
+        std::fs::File::open(f)
+            .and_then(|file| file.sync_all())
+            .map_err(io(f))?;
     }
-    std::fs::rename(&tmp, dir).map_err(io(dir))?;
-    let _ = std::fs::remove_dir_all(&old);
     Ok(())
 }
 

@@ -250,9 +250,16 @@ impl Config {
             path: path.to_path_buf(),
             source,
         })?;
-        let c: Config = toml::from_str(&text).map_err(|e| NnError::Config {
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parse TOML text (`origin`, a file name, prefixes errors) and check it, as [`read`].
+    ///
+    /// [`read`]: Self::read
+    pub fn parse(text: &str, origin: &str) -> Result<Self> {
+        let c: Config = toml::from_str(text).map_err(|e| NnError::Config {
             field: "file",
-            reason: format!("{}: {e}", path.display()),
+            reason: format!("{origin}: {e}"),
         })?;
         c.net.validate()?;
         Ok(c)

@@ -120,10 +120,60 @@ impl Manifest {
             path: path.clone(),
             source,
         })?;
-        serde_json::from_str(&text).map_err(|e| SynthError::Io {
-            path,
+        Self::parse(&text, &path)
+    }
+
+    /// Parse and check a manifest's text (`path` names it in errors), as [`read`].
+    ///
+    /// [`read`]: Self::read
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let manifest: Manifest = serde_json::from_str(text).map_err(|e| SynthError::Io {
+            path: path.to_path_buf(),
             source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
-        })
+        })?;
+        manifest.validate(path)?;
+        Ok(manifest)
+    }
+
+    /// Refuse what would make readers misread the dataset or write outside their folders: an
+    /// unknown format version, crop ids and area names that are not plain file names (they
+    /// name output files), file paths that are absolute or climb out of the dataset.
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        let bad = |place: String, reason: String| SynthError::Manifest {
+            path: path.to_path_buf(),
+            place,
+            reason,
+        };
+        if self.format != MANIFEST_FORMAT {
+            return Err(bad(
+                "format".into(),
+                format!(
+                    "unknown manifest format {:?} (this build reads {MANIFEST_FORMAT:?})",
+                    self.format
+                ),
+            ));
+        }
+        for (k, c) in self.crops.iter().enumerate() {
+            for (field, name) in [("id", &c.id), ("area", &c.area)] {
+                if !dagmap_geom::is_plain_file_name(name) {
+                    return Err(bad(
+                        format!("crops[{k}].{field}"),
+                        format!(
+                            "{name:?} is not a plain file name (no separators, `..` or absolute paths)"
+                        ),
+                    ));
+                }
+            }
+            for (field, rel) in [("raster", &c.raster), ("ground_truth", &c.ground_truth)] {
+                if !is_inside_relative(rel) {
+                    return Err(bad(
+                        format!("crops[{k}].{field}"),
+                        format!("{rel:?} must be a relative path inside the dataset"),
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The crops of one split's part (`"train"`, `"val"` or `"test"`).
@@ -142,6 +192,16 @@ impl Manifest {
             .filter(|c| areas.contains(&c.area))
             .collect()
     }
+}
+
+/// A relative path with only normal components (no root, prefix, `.` or `..`).
+fn is_inside_relative(rel: &str) -> bool {
+    use std::path::Component;
+    !rel.is_empty()
+        && !rel.contains('\0')
+        && Path::new(rel)
+            .components()
+            .all(|c| matches!(c, Component::Normal(_)))
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SynthError + '_ {
@@ -205,6 +265,14 @@ pub fn write_dataset(
         ));
     }
     let out = &options.out;
+    // A dataset is complete only once its manifest is written, last: drop an old one first, so
+    // a run killed half-way never leaves an old manifest over new crops.
+    let manifest_path = out.join("manifest.json");
+    match std::fs::remove_file(&manifest_path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io(&manifest_path)(e)),
+    }
     for d in ["crops", "gt", "areas", "clouds"] {
         if d == "clouds" && !options.clouds {
             continue;

@@ -32,6 +32,16 @@ pub enum SynthError {
     /// Rasterizing or writing the cloud failed.
     #[error(transparent)]
     Cloud(#[from] dagmap_cloud::CloudError),
+    /// A dataset manifest holds a value readers must not follow.
+    #[error("{path}: {place}: {reason}")]
+    Manifest {
+        /// The manifest file.
+        path: PathBuf,
+        /// Where in it (`crops[3].id`).
+        place: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// Reading or writing a file failed.
     #[error("{path}: {source}")]
     Io {

@@ -220,6 +220,8 @@ pub fn run(
     }
     bar.finish_and_clear();
     let graph = graph.stitched(&StitchConfig::default())?;
+    // Every output lands together at the end, or none does.
+    let stage = dagmap_geom::OutputStage::begin();
     write_graph(
         &graph,
         &args.output,
@@ -277,6 +279,7 @@ pub fn run(
             path.display()
         );
     }
+    stage.commit().context("committing the outputs")?;
     Ok(())
 }
 

@@ -226,6 +226,11 @@ pub fn read_crop(data: &Path, c: &ManifestCrop) -> Result<(Raster<u8>, LaneGraph
 /// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
 pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let dev = Device::Cpu;
+    // Outputs first: a results file that cannot be updated fails now, not after the evaluation.
+    crate::check_outputs([args.json.as_deref(), args.results.as_deref()])?;
+    if let Some(path) = &args.results {
+        read_results(path)?;
+    }
     if !args.cv.is_empty() && args.set.split != 0 {
         bail!(
             "--cv scores --model on split 0 and the --cv models on splits 1, 2, ...: drop --split"
@@ -622,18 +627,7 @@ pub fn replace_section(path: &Path, name: &str, body: &str) -> Result<()> {
         format!("<!-- eval:{name} -->"),
         format!("<!-- /eval:{name} -->"),
     );
-    // A results file that exists must be read, never replaced by an empty one.
-    let old = match std::fs::read(path) {
-        Ok(bytes) => String::from_utf8(bytes).map_err(|e| {
-            anyhow::anyhow!(
-                "{}: not UTF-8 text (byte {}), so its sections cannot be replaced; it is left as it was",
-                path.display(),
-                e.utf8_error().valid_up_to()
-            )
-        })?,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
-    };
+    let old = read_results(path)?;
     let block = format!("{open}\n{body}\n{close}");
     let new = match (old.find(&open), old.find(&close)) {
         (Some(a), Some(b)) if b > a => format!("{}{block}{}", &old[..a], &old[b + close.len()..]),
@@ -641,4 +635,20 @@ pub fn replace_section(path: &Path, name: &str, body: &str) -> Result<()> {
     };
     write_atomically(path, |w| std::io::Write::write_all(w, new.as_bytes()))
         .with_context(|| format!("writing {}", path.display()))
+}
+
+/// A results file's text (empty when it does not exist yet). A file that exists must be read,
+/// never replaced by an empty one: one that is not UTF-8 is an error that leaves it as it was.
+fn read_results(path: &Path) -> Result<String> {
+    match std::fs::read(path) {
+        Ok(bytes) => String::from_utf8(bytes).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: not UTF-8 text (byte {}), so its sections cannot be replaced; it is left as it was",
+                path.display(),
+                e.utf8_error().valid_up_to()
+            )
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(String::new()),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
 }

@@ -38,3 +38,26 @@ pub use dagmap_graph as graph;
 pub use dagmap_maps as maps_io;
 pub use dagmap_metrics as metrics;
 pub use dagmap_synth as synth_lib;
+
+/// Print a status line about `output`: to stdout, or to stderr when `output` is `-` (then
+/// stdout carries the data itself). A closed stream is not an error worth a panic.
+pub fn say(output: &std::path::Path, line: &str) {
+    use std::io::Write;
+    if output.as_os_str() == dagmap_geom::STDOUT_PATH {
+        let _ = writeln!(std::io::stderr(), "{line}");
+    } else {
+        let _ = writeln!(std::io::stdout(), "{line}");
+    }
+}
+
+/// Check every output a command will write before it starts
+/// ([`dagmap_geom::check_output_path`]): the error names the path.
+pub fn check_outputs<'a>(
+    paths: impl IntoIterator<Item = Option<&'a std::path::Path>>,
+) -> anyhow::Result<()> {
+    for path in paths.into_iter().flatten() {
+        dagmap_geom::check_output_path(path)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    }
+    Ok(())
+}

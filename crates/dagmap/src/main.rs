@@ -78,7 +78,19 @@ fn pin_thread_count() {
     }
 }
 
+/// Let a closed pipe end the process as it ends every Unix filter (`dagmap score ... | head`),
+/// instead of Rust's default of ignoring SIGPIPE, which turns the next `println!` into a panic.
+#[allow(unsafe_code)]
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first in `main`, before any thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> std::process::ExitCode {
+    default_sigpipe();
     pin_thread_count();
     tracing_subscriber::fmt()
         .with_env_filter(

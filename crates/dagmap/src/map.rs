@@ -377,7 +377,7 @@ pub fn write_graph(
             path,
         )?;
         println!(
-            "wrote {}: {} lanelets, {} line strings (local origin lat {lat}, lon {lon})",
+            "Lanelet2 {}: {} lanelets, {} line strings (local origin lat {lat}, lon {lon})",
             path.display(),
             stats.lanelets,
             stats.linestrings
@@ -444,6 +444,14 @@ pub fn run(args: &Args) -> Result<()> {
     if args.json.is_some() && args.gt.is_none() {
         bail!("--json writes the scores against --gt: give --gt too");
     }
+    // Every output must be writable before any work starts.
+    crate::check_outputs([
+        Some(args.output.as_path()),
+        args.lanelet2.as_deref(),
+        args.json.as_deref(),
+        args.overlay.as_deref(),
+        args.dt_overlay.as_deref(),
+    ])?;
     if args.input.is_dir() {
         if args.along.is_some() {
             bail!("--along applies to LAS/LAZ clouds; an Argoverse 2 log carries its own poses");
@@ -474,6 +482,11 @@ pub fn run(args: &Args) -> Result<()> {
         png
     };
     let img = read_bev(&png)?;
+    // The ground truth is read before mapping: a bad --gt fails before the work.
+    let gt = match &args.gt {
+        Some(p) => Some(load_gt(p, img.grid())?),
+        None => None,
+    };
     let out = map_raster(&model, &img, &cfg, &args.input, &dev)?;
     report_times(&args.input, &out);
     write_outputs(
@@ -481,19 +494,25 @@ pub fn run(args: &Args) -> Result<()> {
         &img,
         &out,
         (cfg.dt_threshold, &model.provenance()),
-        |p| load_gt(p, img.grid()),
+        gt,
     )
 }
 
-/// The outputs every input kind shares: GeoJSON, Lanelet2, the scores against `--gt` (read by
-/// `read_gt`) and the overlay.
+/// The outputs every input kind shares: GeoJSON, Lanelet2, the scores against `--gt` (read
+/// already) and the overlays, all committed together.
 pub(crate) fn write_outputs(
     args: &Args,
     img: &Raster<u8>,
     out: &MapOutput,
     (threshold, provenance): (f32, &Provenance),
-    read_gt: impl FnOnce(&Path) -> Result<LaneGraph>,
+    gt: Option<LaneGraph>,
 ) -> Result<()> {
+    let report = match &gt {
+        Some(gt) => Some(score_one(&out.graph, gt, img.grid().metres_per_pixel)?),
+        None => None,
+    };
+    // Then every output together: one that fails leaves all the old ones as they were.
+    let stage = dagmap_geom::OutputStage::begin();
     write_graph(
         &out.graph,
         &args.output,
@@ -501,27 +520,22 @@ pub(crate) fn write_outputs(
         origin(args)?,
         provenance,
     )?;
-    println!("wrote {}", args.output.display());
-    let gt = match &args.gt {
-        Some(p) => Some(read_gt(p)?),
-        None => None,
-    };
-    if let Some(gt) = &gt {
-        let r = score_one(&out.graph, gt, img.grid().metres_per_pixel)?;
-        println!("{}", r.to_markdown("dagmap map"));
-        if let Some(path) = &args.json {
-            let json = report_json(&r, provenance)?;
-            dagmap_geom::write_atomically(path, |w| std::io::Write::write_all(w, &json))
-                .with_context(|| format!("writing {}", path.display()))?;
-        }
+    if let (Some(r), Some(path)) = (&report, &args.json) {
+        let json = report_json(r, provenance)?;
+        dagmap_geom::write_atomically(path, |w| std::io::Write::write_all(w, &json))
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.overlay {
         write_overlay(img, &out.graph, gt.as_ref(), path)?;
-        println!("wrote {}", path.display());
     }
     if let Some(path) = &args.dt_overlay {
         write_dt_overlay(img, out, path, threshold)?;
+    }
+    for path in stage.commit().context("committing the outputs")? {
         println!("wrote {}", path.display());
+    }
+    if let Some(r) = &report {
+        println!("{}", r.to_markdown("dagmap map"));
     }
     Ok(())
 }
@@ -575,6 +589,15 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<
         grid.width,
         grid.height
     );
+    let gt = match &args.gt {
+        Some(p) => {
+            let world = crate::maps::load(p, None)?;
+            let in_crop = world.clipped_to_grid(&grid)?;
+            // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
+            Some(crate::eval::observed_gt_with(&in_crop, &img, 0.0, 2)?)
+        }
+        None => None,
+    };
     let out = map_raster(model, &img, cfg, &args.input, dev)?;
     report_times(&args.input, &out);
     write_outputs(
@@ -582,12 +605,7 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<
         &img,
         &out,
         (cfg.dt_threshold, &model.provenance()),
-        |p| {
-            let world = crate::maps::load(p, None)?;
-            let in_crop = world.clipped_to_grid(&grid)?;
-            // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
-            crate::eval::observed_gt_with(&in_crop, &img, 0.0, 2)
-        },
+        gt,
     )
 }
 

@@ -95,6 +95,31 @@ impl Format {
     }
 }
 
+impl Format {
+    /// Guess an output's format from its name: `.geojson` or `.osm`.
+    pub fn guess_output(path: &Path) -> Result<Self> {
+        if path.is_dir() {
+            bail!(
+                "{}: is a directory; give the output file's name (`.geojson` or `.osm`)",
+                path.display()
+            );
+        }
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
+            Some("geojson") => Ok(Format::Geojson),
+            Some("osm") => Ok(Format::Lanelet2),
+            _ => bail!(
+                "{}: cannot tell the output format from the name (`.geojson` or `.osm`); pass --to",
+                path.display()
+            ),
+        }
+    }
+}
+
 /// Read any supported map as a lane graph.
 pub fn load(path: &Path, from: Option<Format>) -> Result<LaneGraph> {
     Ok(load_map(path, from)?.graph)
@@ -173,19 +198,23 @@ pub struct ConvertArgs {
 
 /// Convert a map.
 pub fn convert(args: &ConvertArgs) -> Result<()> {
-    let map = load_map(&args.input, args.from)?;
+    crate::check_outputs([Some(args.output.as_path())])?;
     let to = match args.to {
         Some(f) => f,
-        None => Format::guess(&args.output)?,
+        None => Format::guess_output(&args.output)?,
     };
+    let map = load_map(&args.input, args.from)?;
     match to {
         Format::Geojson => match (map.frame, args.local) {
             (Some(frame), false) => {
                 write_wgs84_geojson(&map.graph, &frame, &args.output)?;
-                println!(
-                    "wrote {} in WGS84 ({} boundaries)",
-                    args.output.display(),
-                    map.graph.boundary_metas().len()
+                crate::say(
+                    &args.output,
+                    &format!(
+                        "wrote {} in WGS84 ({} boundaries)",
+                        args.output.display(),
+                        map.graph.boundary_metas().len()
+                    ),
                 );
                 return Ok(());
             }
@@ -212,21 +241,30 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                 &args.output,
             )?;
             let (lat, lon) = frame.wgs84_from_local(dagmap_geom::Point2::origin());
-            println!(
-                "wrote {}: {} line strings, {} lanelets, {} nodes; local origin at lat {lat:.9}, lon {lon:.9}",
-                args.output.display(),
-                stats.linestrings,
-                stats.lanelets,
-                stats.nodes
+            crate::say(
+                &args.output,
+                &format!(
+                    "wrote {}: {} line strings, {} lanelets, {} nodes; local origin at lat {lat:.9}, lon {lon:.9}",
+                    args.output.display(),
+                    stats.linestrings,
+                    stats.lanelets,
+                    stats.nodes
+                ),
             );
             return Ok(());
         }
-        other => bail!("{}: cannot write {other:?}", args.output.display()),
+        other => bail!(
+            "{}: dagmap writes maps as GeoJSON or Lanelet2 only, not {other:?}: pass --to geojson or --to lanelet2",
+            args.output.display()
+        ),
     }
-    println!(
-        "wrote {} ({} boundaries)",
-        args.output.display(),
-        map.graph.boundary_metas().len()
+    crate::say(
+        &args.output,
+        &format!(
+            "wrote {} ({} boundaries)",
+            args.output.display(),
+            map.graph.boundary_metas().len()
+        ),
     );
     Ok(())
 }
@@ -260,6 +298,7 @@ pub fn marking_colour(m: Marking) -> [u8; 3] {
 /// Draw a map: boundaries coloured by marking (solid white, dashed yellow, unmarked grey,
 /// unknown blue), forks blue dots, merges orange dots.
 pub fn render(args: &RenderArgs) -> Result<()> {
+    crate::check_outputs([Some(args.output.as_path())])?;
     let graph = load(&args.input, args.from)?;
     let mut o = Overlay::covering(&[&graph], args.res, 5.0).context("canvas")?;
     let radius = (0.15 / args.res).max(1.0);
@@ -281,12 +320,15 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     }
     o.write_png(&args.output)?;
     let g = o.grid();
-    println!(
-        "wrote {} ({} x {} px at {} m/px)",
-        args.output.display(),
-        g.width,
-        g.height,
-        args.res
+    crate::say(
+        &args.output,
+        &format!(
+            "wrote {} ({} x {} px at {} m/px)",
+            args.output.display(),
+            g.width,
+            g.height,
+            args.res
+        ),
     );
     Ok(())
 }

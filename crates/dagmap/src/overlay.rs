@@ -1,6 +1,6 @@
 //! PNG overlays: lane graphs drawn over a raster, so people can look at every stage.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use dagmap_geom::{BevGrid, Point2, Polyline, Raster, draw_polyline_with};
 use dagmap_graph::LaneGraph;
 use std::path::Path;
@@ -135,8 +135,7 @@ impl Overlay {
 
     /// Write the PNG (atomically).
     pub fn write_png(&self, path: &Path) -> Result<()> {
-        self.canvas
-            .write_png(path)
-            .with_context(|| format!("writing overlay {}", path.display()))
+        // The error names the path already.
+        Ok(self.canvas.write_png(path)?)
     }
 }

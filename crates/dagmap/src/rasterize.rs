@@ -37,8 +37,8 @@ pub struct Args {
     /// Largest raster, in bytes of working memory.
     #[arg(long, default_value_t = dagmap_geom::DEFAULT_MAX_RASTER_BYTES)]
     pub max_raster_bytes: usize,
-    /// Points read per batch.
-    #[arg(long, default_value_t = 1 << 20)]
+    /// Points read per batch (1 to 2^26).
+    #[arg(long, default_value_t = 1 << 20, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1 << 26))]
     pub batch: usize,
     /// For a LAS/LAZ cloud recorded in the sensor frame: a CSV trajectory (`t,x,y,z,qw,qx,qy,qz`,
     /// time in the cloud's GPS time) that moves each point into the world at its time.
@@ -116,6 +116,20 @@ pub fn run(args: &Args) -> Result<()> {
     if !(0.0..=100.0).contains(&args.percentile) {
         bail!("--percentile must be within 0..=100");
     }
+    // Every output must be writable, and every input is read and checked, before any output
+    // is written.
+    let sidecar = PathBuf::from(format!("{}.json", args.output.display()));
+    crate::check_outputs([
+        Some(args.output.as_path()),
+        Some(sidecar.as_path()),
+        args.raw16.as_deref(),
+        args.coverage.as_deref(),
+        args.overlay_out.as_deref(),
+    ])?;
+    let overlay_graph = match &args.overlay {
+        Some(map) => Some(crate::maps::load(map, None)?),
+        None => None,
+    };
     let mut src = Source::open(&args.input)?;
     let trajectory = match &args.trajectory {
         Some(t) if matches!(src, Source::Las(_)) => Some(Trajectory::read_csv(t)?),
@@ -186,7 +200,20 @@ pub fn run(args: &Args) -> Result<()> {
         }
         .into());
     }
-    let grid = BevGrid::covering(lo, hi, args.res, 0.0)?;
+    if !(lo.x.is_finite() && lo.y.is_finite() && hi.x.is_finite() && hi.y.is_finite())
+        || lo.x > hi.x
+        || lo.y > hi.y
+    {
+        bail!(
+            "{}: the bounds ({}, {}) - ({}, {}) are not a finite box",
+            args.input.display(),
+            lo.x,
+            lo.y,
+            hi.x,
+            hi.y
+        );
+    }
+    let grid = BevGrid::covering_points(lo, hi, args.res)?;
     // The georeference: what the LAS declares, or the Argoverse 2 city frame.
     let crs = match &src {
         Source::Las(s) => s.crs(),
@@ -266,6 +293,8 @@ pub fn run(args: &Args) -> Result<()> {
         .into());
     }
     let (u8img, scaled_by) = to_u8(&image, args.percentile, args.rescale);
+    // All outputs (image, sidecar, raw, coverage, overlay) land together or not at all.
+    let stage = dagmap_geom::OutputStage::begin();
     u8img.write_png(&args.output)?;
     RasterSidecar {
         grid,
@@ -291,8 +320,8 @@ pub fn run(args: &Args) -> Result<()> {
             .map(|&c| c.min(u32::from(u16::MAX)) as u16)
             .write_png(path)?;
     }
-    if let Some(map) = &args.overlay {
-        let graph = crate::maps::load(map, None)?;
+    let mut overlay_written = None;
+    if let Some(graph) = &overlay_graph {
         let out = args.overlay_out.clone().unwrap_or_else(|| {
             let stem = args
                 .output
@@ -303,13 +332,17 @@ pub fn run(args: &Args) -> Result<()> {
         });
         let mut o = crate::overlay::Overlay::on_gray(&u8img);
         o.draw_graph(
-            &graph,
+            graph,
             crate::overlay::GraphStyle {
                 colour: [40, 220, 90],
                 radius_px: 0.5,
             },
         );
         o.write_png(&out)?;
+        overlay_written = Some(out);
+    }
+    stage.commit().context("committing the outputs")?;
+    if let Some(out) = overlay_written {
         println!("wrote {} (the map over the image)", out.display());
     }
     println!(

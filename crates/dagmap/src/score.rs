@@ -40,6 +40,7 @@ pub struct Args {
 
 /// Score and print; returns the report.
 pub fn run(args: &Args) -> Result<Report> {
+    crate::check_outputs([args.json.as_deref(), args.overlay.as_deref()])?;
     let attach = AttachOptions {
         tolerance_m: args.attach_tolerance,
     };
@@ -59,9 +60,16 @@ pub fn run(args: &Args) -> Result<Report> {
         ..MetricsConfig::default()
     };
     let mut ev = Evaluator::new(config)?;
-    ev.add(&pred, &gt)?;
+    ev.add(&pred, &gt).with_context(|| {
+        format!(
+            "scoring {} (prediction) against {} (ground truth)",
+            args.pred.display(),
+            args.gt.display()
+        )
+    })?;
     let report = ev.report();
-    println!("{}", report.to_markdown(&args.pred.display().to_string()));
+    // The report and the overlay land together, or neither does.
+    let stage = dagmap_geom::OutputStage::begin();
     if let Some(path) = &args.json {
         let json = serde_json::to_vec_pretty(&report)?;
         write_atomically(path, |w| std::io::Write::write_all(w, &json))
@@ -75,5 +83,7 @@ pub fn run(args: &Args) -> Result<Report> {
         o.write_png(path)?;
         tracing::info!(path = %path.display(), "wrote overlay");
     }
+    stage.commit().context("committing the outputs")?;
+    println!("{}", report.to_markdown(&args.pred.display().to_string()));
     Ok(report)
 }
