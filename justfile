@@ -87,6 +87,15 @@ eval-roi model="models/cpu-roi" old="models/cpu-s0" dt="models/dt-baseline/s0": 
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section roi-exid-events --json runs/eval/roi-exid-events.json --overlays runs/eval/roi-exid-events
     cargo run --release -- eval --model {{old}} --data datasets/synth-exid-events --part all --results docs/results.md --section roi-exid-events-old --json runs/eval/roi-exid-events-old.json
 
+# Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth, with the evidence rule on and off (issue 24; docs/results.md)
+eval-av2 model="models/cpu-roi":
+    mkdir -p runs/av2
+    python3 -c 'import json; m = json.load(open("{{model}}/map.json")); m["evidence"] = None; json.dump(m, open("runs/av2/no-evidence.json", "w"))'
+    for log in adcf7d18-0510-35b0-a2fa-b4cea13a6d76 7fab2350-7eaf-3b7e-a39d-6937a4c1bede; do \
+        cargo run --release -- map --model {{model}} ../shared/data/argoverse2/$log -o runs/av2/$log.geojson --gt ../shared/data/argoverse2/$log --json runs/av2/$log.json --overlay runs/av2/$log.png; \
+        cargo run --release -- map --model {{model}} ../shared/data/argoverse2/$log -o runs/av2/$log-no-evidence.geojson --gt ../shared/data/argoverse2/$log --json runs/av2/$log-no-evidence.json --config runs/av2/no-evidence.json; \
+    done
+
 # Train the CPU configuration on a synthetic dataset (made first if missing): about an hour on 2 cores
 train data="datasets/synth-s0" out="runs/cpu":
     test -f {{data}}/manifest.json || cargo run --release -- synth --out {{data}} --areas 12 --seed 0 --passes 2

@@ -162,7 +162,22 @@ impl LaneGraph {
     /// [`LaneGraph::write_geojson`] with more keys in the collection's `"dagmap"` member, such
     /// as the provenance of a prediction (the tool's version, the model's name and hash).
     pub fn write_geojson_with(&self, path: &Path, extra: &JsonObject) -> Result<()> {
+        self.write_geojson_annotated(path, extra, None)
+    }
+
+    /// [`LaneGraph::write_geojson_with`], and with `evidence` each boundary's evidence figures
+    /// ([`crate::Evidence::boundary`]): `observed_share` and `paint_contrast` per boundary,
+    /// `support` and `contrast` per vertex, beside `confidence`, so a reviewer can sort by them.
+    pub fn write_geojson_annotated(
+        &self,
+        path: &Path,
+        extra: &JsonObject,
+        evidence: Option<(&crate::Evidence, &crate::EvidenceConfig)>,
+    ) -> Result<()> {
         let mut fc = self.to_geojson();
+        if let Some((ev, cfg)) = evidence {
+            annotate_evidence(&mut fc, ev, cfg);
+        }
         if let Some(JsonValue::Object(d)) = fc
             .foreign_members
             .as_mut()
@@ -277,4 +292,46 @@ pub fn boundaries_from_geojson(fc: &FeatureCollection, context: &str) -> Result<
         });
     }
     Ok(out)
+}
+
+/// Add each boundary feature's evidence figures (see [`LaneGraph::write_geojson_annotated`]).
+fn annotate_evidence(
+    fc: &mut FeatureCollection,
+    evidence: &crate::Evidence,
+    config: &crate::EvidenceConfig,
+) {
+    let round = |v: f64| (v * 1000.0).round() / 1000.0;
+    for f in &mut fc.features {
+        let Some(GeometryValue::LineString { coordinates }) = f.geometry.as_ref().map(|g| &g.value)
+        else {
+            continue;
+        };
+        let pts: Vec<Point2> = coordinates
+            .iter()
+            .map(|c| Point2::new(c.as_slice()[0], c.as_slice()[1]))
+            .collect();
+        let Ok(line) = Polyline::new(pts) else {
+            continue;
+        };
+        let e = evidence.boundary(&line, config);
+        let props = f.properties.get_or_insert_with(JsonObject::new);
+        props.insert("observed_share".into(), round(e.observed_share).into());
+        props.insert("paint_contrast".into(), round(e.paint_contrast).into());
+        props.insert(
+            "support".into(),
+            e.support
+                .iter()
+                .map(|&v| JsonValue::from(round(f64::from(v))))
+                .collect::<Vec<_>>()
+                .into(),
+        );
+        props.insert(
+            "contrast".into(),
+            e.contrast
+                .iter()
+                .map(|&v| JsonValue::from(round(f64::from(v))))
+                .collect::<Vec<_>>()
+                .into(),
+        );
+    }
 }

@@ -379,6 +379,14 @@ impl LaneGraph {
         }
     }
 
+    /// Set a vertex's confidence (clamped to `[0, 1]`): the only vertex field that no
+    /// invariant depends on, so it may change after the graph is built.
+    pub fn set_confidence(&mut self, id: VertexId, confidence: f32) {
+        if let Some(v) = self.vertices.get_mut(id) {
+            v.confidence = confidence.clamp(0.0, 1.0);
+        }
+    }
+
     /// All vertices.
     pub fn vertices(&self) -> &[Vertex] {
         &self.vertices

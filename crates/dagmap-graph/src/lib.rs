@@ -24,6 +24,7 @@ mod clip;
 mod decoder;
 mod dedupe;
 mod error;
+mod evidence;
 mod follow;
 mod geojson_io;
 mod graph;
@@ -38,6 +39,7 @@ pub use decoder::{
 };
 pub use dedupe::DuplicateConfig;
 pub use error::{GraphError, Result};
+pub use evidence::{BoundaryEvidence, Evidence, EvidenceConfig};
 pub use follow::{FollowError, GroundTruthPredictor};
 pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojson};
 pub use graph::{

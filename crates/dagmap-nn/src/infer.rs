@@ -14,9 +14,9 @@ use dagmap_geom::{
     skeletonize, trace_skeleton, wrap_angle,
 };
 use dagmap_graph::{
-    AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, DuplicateConfig, LaneBoundary,
-    LaneGraph, Prediction, RidgeConfig, Step, StitchConfig, TraceStart, Vertex, VertexPredictor,
-    VertexState, decode, infer_topology,
+    AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, DuplicateConfig, Evidence,
+    EvidenceConfig, LaneBoundary, LaneGraph, Prediction, RidgeConfig, Step, StitchConfig,
+    TraceStart, Vertex, VertexPredictor, VertexState, decode, infer_topology,
 };
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -89,6 +89,10 @@ pub struct MapConfig {
     /// so each model's weight is fitted on its training crops (`dagmap calibrate`,
     /// `dagmap_graph::RidgeFit`, docs/inference.md).
     pub ridge: Option<RidgeConfig>,
+    /// "No evidence, no line" (issue 24, docs/inference.md): after everything else, cut every
+    /// boundary where it runs more than `max_gap_m` from a LiDAR return of the input
+    /// ([`evidence_filtered`]). `None`: keep lines across gaps.
+    pub evidence: Option<EvidenceConfig>,
 }
 
 impl Default for MapConfig {
@@ -123,6 +127,7 @@ impl Default for MapConfig {
             stitch: Some(StitchConfig::default()),
             attach: Some(AttachLooseConfig::default()),
             ridge: None,
+            evidence: Some(EvidenceConfig::default()),
         }
     }
 }
@@ -386,7 +391,29 @@ pub fn map_image(
     let features_s = t.elapsed().as_secs_f64();
     let mut out = map_features(net, &feats, dt, grid, cfg, initial)?;
     out.times.features_s = features_s;
+    out.graph = evidence_filtered(&out.graph, pixels, grid, cfg)?;
     Ok(out)
+}
+
+/// `graph` cut to where the input has returns, by `cfg.evidence` (unchanged when `None`).
+/// `pixels` are [`map_image`]'s (intensity / 255 on `grid`; 0 where no return landed).
+pub fn evidence_filtered(
+    graph: &LaneGraph,
+    pixels: &[f32],
+    grid: &BevGrid,
+    cfg: &MapConfig,
+) -> Result<LaneGraph> {
+    let Some(ec) = &cfg.evidence else {
+        return Ok(graph.clone());
+    };
+    let img = Raster::from_vec(
+        *grid,
+        pixels
+            .iter()
+            .map(|&p| (p * 255.0).round().clamp(0.0, 255.0) as u8)
+            .collect(),
+    )?;
+    Ok(graph.evidence_only(&Evidence::from_intensity(&img), ec)?)
 }
 
 /// Everything after the global stage of [`map_image`]: initial vertices, Algorithm 1, recovery.

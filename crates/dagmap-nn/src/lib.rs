@@ -55,8 +55,8 @@ pub use heads::{
     dt_header, position_header, roi_input, state_header,
 };
 pub use infer::{
-    MapConfig, MapOutput, NetPredictor, StageTimes, dt_baseline, image_features, map_features,
-    map_image,
+    MapConfig, MapOutput, NetPredictor, StageTimes, dt_baseline, evidence_filtered, image_features,
+    map_features, map_image,
 };
 pub use loss::{chamfer, cosine, focal, l2, log_sigmoid};
 pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper};

@@ -228,6 +228,7 @@ pub fn run(
         args.lanelet2.as_deref(),
         crate::map::origin(args)?,
         &model.provenance(),
+        None,
     )?;
     println!(
         "wrote {}: {} boundaries, {} forks, {} merges over the drive",

@@ -69,6 +69,8 @@ pub fn run(args: &Args) -> Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let img: Raster<u8> = crop.image.intensity.map(|&v| v.min(255) as u8);
     let input = args.out.join("input.png");
+    // The demo's files land together at the end, or none of them does.
+    let stage = dagmap_geom::OutputStage::begin();
     img.write_png(&input)?;
     RasterSidecar {
         grid: crop.grid,
@@ -93,7 +95,16 @@ pub fn run(args: &Args) -> Result<()> {
     let out = map_raster(&model, &img, &cfg, &input, &dev)?;
     let geojson = args.out.join("prediction.geojson");
     let osm = args.out.join("prediction.osm");
-    write_graph(&out.graph, &geojson, Some(&osm), None, &provenance)?;
+    let evidence = dagmap_graph::Evidence::from_intensity(&img);
+    let ec = cfg.evidence.unwrap_or_default();
+    write_graph(
+        &out.graph,
+        &geojson,
+        Some(&osm),
+        None,
+        &provenance,
+        Some((&evidence, &ec)),
+    )?;
     let overlay = args.out.join("overlay.png");
     write_overlay(&img, &out.graph, Some(&gt), &overlay)?;
     let report = score_one(&out.graph, &gt, crop.grid.metres_per_pixel)?;
@@ -111,6 +122,7 @@ pub fn run(args: &Args) -> Result<()> {
     dagmap_geom::write_atomically(&args.out.join("scores.json"), |w| {
         std::io::Write::write_all(w, &json)
     })?;
+    stage.commit().context("committing the outputs")?;
     println!("{md}");
     let t = out.times;
     println!(

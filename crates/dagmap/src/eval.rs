@@ -395,6 +395,14 @@ fn score_crops(
             let dt = m.net.dt_on_grid(&pixels, &grid, dev)?;
             preds.push(dt_baseline(&dt, base.dt_threshold, base.min_path_px, 1.0)?);
         }
+        // The evidence rule, as `dagmap map` applies it, for every method alike.
+        if let Some(ec) = &base.evidence {
+            let evidence = dagmap_graph::Evidence::from_intensity(&img);
+            preds = preds
+                .iter()
+                .map(|p| p.evidence_only(&evidence, ec))
+                .collect::<std::result::Result<_, _>>()?;
+        }
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
         }

@@ -5,7 +5,7 @@ use crate::bundled::{ModelChoice, Provenance};
 use crate::overlay::{FORK_COLOUR, GROUND_TRUTH, GraphStyle, MERGE_COLOUR, Overlay, PREDICTION};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster, RasterSidecar};
-use dagmap_graph::LaneGraph;
+use dagmap_graph::{Evidence, EvidenceConfig, LaneGraph};
 use dagmap_maps::{GeoFrame, Lanelet2WriteOptions, write_lanelet2};
 use dagmap_metrics::{Evaluator, MetricsConfig, Report};
 use dagmap_nn::candle_core::{DType, Device};
@@ -361,9 +361,10 @@ pub fn write_graph(
     lanelet2: Option<&Path>,
     origin: Option<(f64, f64)>,
     provenance: &Provenance,
+    evidence: Option<(&Evidence, &EvidenceConfig)>,
 ) -> Result<()> {
     graph
-        .write_geojson_with(geojson, &provenance.json())
+        .write_geojson_annotated(geojson, &provenance.json(), evidence)
         .with_context(|| format!("writing {}", geojson.display()))?;
     if let Some(path) = lanelet2 {
         let (lat, lon) = origin.unwrap_or(crate::maps::DEFAULT_ORIGIN);
@@ -493,7 +494,7 @@ pub fn run(args: &Args) -> Result<()> {
         args,
         &img,
         &out,
-        (cfg.dt_threshold, &model.provenance()),
+        (cfg.dt_threshold, &model.provenance(), cfg.evidence),
         gt,
     )
 }
@@ -504,9 +505,12 @@ pub(crate) fn write_outputs(
     args: &Args,
     img: &Raster<u8>,
     out: &MapOutput,
-    (threshold, provenance): (f32, &Provenance),
+    (threshold, provenance, evidence): (f32, &Provenance, Option<EvidenceConfig>),
     gt: Option<LaneGraph>,
 ) -> Result<()> {
+    // Every boundary's evidence figures go into the GeoJSON, whether or not the rule cut.
+    let ev = Evidence::from_intensity(img);
+    let ec = evidence.unwrap_or_default();
     let report = match &gt {
         Some(gt) => Some(score_one(&out.graph, gt, img.grid().metres_per_pixel)?),
         None => None,
@@ -519,6 +523,7 @@ pub(crate) fn write_outputs(
         args.lanelet2.as_deref(),
         origin(args)?,
         provenance,
+        Some((&ev, &ec)),
     )?;
     if let (Some(r), Some(path)) = (&report, &args.json) {
         let json = report_json(r, provenance)?;
@@ -534,6 +539,20 @@ pub(crate) fn write_outputs(
     for path in stage.commit().context("committing the outputs")? {
         println!("wrote {}", path.display());
     }
+    let far = out
+        .graph
+        .vertices()
+        .iter()
+        .map(|v| ev.gap_at(v.position))
+        .fold(0.0, f64::max);
+    println!(
+        "evidence: {} vertices, the farthest {far:.2} m from a LiDAR return (rule: {})",
+        out.graph.num_vertices(),
+        match evidence {
+            Some(e) => format!("cut beyond {} m", e.max_gap_m),
+            None => "off".into(),
+        }
+    );
     if let Some(r) = &report {
         println!("{}", r.to_markdown("dagmap map"));
     }
@@ -604,7 +623,7 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<
         args,
         &img,
         &out,
-        (cfg.dt_threshold, &model.provenance()),
+        (cfg.dt_threshold, &model.provenance(), cfg.evidence),
         gt,
     )
 }

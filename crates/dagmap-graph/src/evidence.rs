@@ -1,0 +1,365 @@
+//! "No evidence, no line": where a predicted lane graph has LiDAR returns under it, and how much
+//! paint (issue 24; docs/inference.md, "Evidence").
+//!
+//! The paper maps dense, aggregated highway scans, where every pixel has returns. Real surveys
+//! have gaps (a single pass, occlusions, the edge of the sensor's range), and a network trained
+//! on dense scans continues lines across them. [`Evidence`] is built from the raster the network
+//! saw: a pixel with intensity above 0 holds at least one return (the rasterizer writes 0
+//! where none landed). From it:
+//! - [`LaneGraph::evidence_only`] cuts every boundary where it runs more than
+//!   [`EvidenceConfig::max_gap_m`] from the nearest return, and drops what is left shorter than
+//!   [`EvidenceConfig::min_piece_m`];
+//! - [`Evidence::boundary`] gives each boundary and vertex a figure a reviewer can sort by: the
+//!   share of pixels with returns around it (`support`) and the paint contrast (intensity on
+//!   the line against beside it).
+
+use crate::{LaneGraph, Result};
+use dagmap_geom::{Point2, Polyline, Raster, Vector2, distance_transform};
+use serde::{Deserialize, Serialize};
+
+/// Settings of the evidence rule.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EvidenceConfig {
+    /// A point of a boundary is supported when a return lies within this distance (metres).
+    /// 2 m is the evaluation's own rule for observed road (a 1 m cell with one return, gaps up
+    /// to 2 m bridged, `dagmap map --gt` on a sensor log) and the bound issue 24 puts on a
+    /// predicted vertex; it cuts a line that crosses more than 4 m of empty raster.
+    pub max_gap_m: f64,
+    /// Pieces of a cut boundary shorter than this (metres) are dropped.
+    pub min_piece_m: f64,
+    /// Boundaries are tested every this many metres.
+    pub spacing_m: f64,
+    /// Radius (metres) around a vertex in which `support` counts pixels with returns.
+    pub support_radius_m: f64,
+    /// Half-width (metres) of the band on the line in which paint intensity is averaged.
+    pub paint_band_m: f64,
+    /// Distance (metres) across the line, on both sides, where the background is sampled.
+    pub background_offset_m: f64,
+}
+
+impl Default for EvidenceConfig {
+    fn default() -> Self {
+        Self {
+            max_gap_m: 2.0,
+            min_piece_m: 2.0,
+            spacing_m: 0.25,
+            support_radius_m: 0.5,
+            paint_band_m: 0.1,
+            background_offset_m: 0.6,
+        }
+    }
+}
+
+/// What the raster says about where there are returns.
+#[derive(Clone, Debug)]
+pub struct Evidence {
+    /// The BEV intensity (0: no return).
+    intensity: Raster<u8>,
+    /// Distance (metres) from each pixel to the nearest pixel with a return.
+    gap_m: Raster<f32>,
+}
+
+/// The evidence figures of one boundary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BoundaryEvidence {
+    /// Share of the boundary's length within [`EvidenceConfig::max_gap_m`] of a return.
+    pub observed_share: f64,
+    /// Mean paint contrast along the boundary: the mean intensity on the line minus the mean of
+    /// returns beside it, over 255 (in -1..1; painted lines on asphalt are well above 0).
+    pub paint_contrast: f64,
+    /// Per vertex: the share of pixels with returns within
+    /// [`EvidenceConfig::support_radius_m`].
+    pub support: Vec<f32>,
+    /// Per vertex: the paint contrast at it.
+    pub contrast: Vec<f32>,
+}
+
+impl Evidence {
+    /// Evidence from a BEV intensity raster (a pixel above 0 holds a return).
+    pub fn from_intensity(intensity: &Raster<u8>) -> Self {
+        let mpp = intensity.grid().metres_per_pixel as f32;
+        let seen = intensity.map(|&v| v > 0);
+        let gap_m = distance_transform(&seen).map(|&d| d * mpp);
+        Self {
+            intensity: intensity.clone(),
+            gap_m,
+        }
+    }
+
+    /// The raster the evidence comes from.
+    pub fn intensity(&self) -> &Raster<u8> {
+        &self.intensity
+    }
+
+    /// Distance (metres) from `p_in_world` to the nearest return; infinity outside the raster.
+    pub fn gap_at(&self, p_in_world: Point2) -> f64 {
+        match self.pixel(p_in_world) {
+            Some((c, r)) => f64::from(self.gap_m.data()[r * self.gap_m.width() + c]),
+            None => f64::INFINITY,
+        }
+    }
+
+    /// Whether `p_in_world` is within `config.max_gap_m` of a return.
+    pub fn observed(&self, p_in_world: Point2, config: &EvidenceConfig) -> bool {
+        self.gap_at(p_in_world) <= config.max_gap_m
+    }
+
+    fn pixel(&self, p_in_world: Point2) -> Option<(usize, usize)> {
+        let q = self.intensity.grid().pixel_from_world(p_in_world);
+        let (w, h) = (
+            self.intensity.width() as f64,
+            self.intensity.height() as f64,
+        );
+        (q.x >= 0.0 && q.y >= 0.0 && q.x < w && q.y < h).then(|| (q.x as usize, q.y as usize))
+    }
+
+    /// Pixels within `radius_m` of `p_in_world`: (count, with a return, mean intensity of
+    /// those with one).
+    fn disk(&self, p_in_world: Point2, radius_m: f64) -> (usize, usize, f64) {
+        let g = self.intensity.grid();
+        let q = g.pixel_from_world(p_in_world);
+        let r = (radius_m / g.metres_per_pixel).max(0.5);
+        let (w, h) = (
+            self.intensity.width() as i64,
+            self.intensity.height() as i64,
+        );
+        let (c0, c1) = ((q.x - r).floor() as i64, (q.x + r).ceil() as i64);
+        let (r0, r1) = ((q.y - r).floor() as i64, (q.y + r).ceil() as i64);
+        let (mut n, mut hit, mut sum) = (0usize, 0usize, 0.0);
+        for row in r0.max(0)..r1.min(h) {
+            for col in c0.max(0)..c1.min(w) {
+                let (dx, dy) = (col as f64 + 0.5 - q.x, row as f64 + 0.5 - q.y);
+                if dx * dx + dy * dy > r * r {
+                    continue;
+                }
+                n += 1;
+                let v = self.intensity.data()[row as usize * w as usize + col as usize];
+                if v > 0 {
+                    hit += 1;
+                    sum += f64::from(v);
+                }
+            }
+        }
+        (n, hit, if hit > 0 { sum / hit as f64 } else { 0.0 })
+    }
+
+    /// Share of pixels with a return within `config.support_radius_m` of `p_in_world`.
+    pub fn support_at(&self, p_in_world: Point2, config: &EvidenceConfig) -> f64 {
+        let (n, hit, _) = self.disk(p_in_world, config.support_radius_m);
+        if n == 0 { 0.0 } else { hit as f64 / n as f64 }
+    }
+
+    /// Paint contrast at `p_in_world` across `normal` (unit): mean intensity within
+    /// `paint_band_m` minus the mean at `background_offset_m` on both sides, over 255; 0 where
+    /// either has no return.
+    pub fn contrast_at(&self, p_in_world: Point2, normal: Vector2, config: &EvidenceConfig) -> f64 {
+        let (_, on_hits, on) = self.disk(p_in_world, config.paint_band_m);
+        let mut side = (0usize, 0.0);
+        for s in [-1.0, 1.0] {
+            let (_, hits, mean) = self.disk(
+                p_in_world + normal * (s * config.background_offset_m),
+                config.paint_band_m,
+            );
+            side.0 += hits;
+            side.1 += mean * hits as f64;
+        }
+        if on_hits == 0 || side.0 == 0 {
+            return 0.0;
+        }
+        (on - side.1 / side.0 as f64) / 255.0
+    }
+
+    /// The evidence figures of `line` (world frame).
+    pub fn boundary(&self, line: &Polyline, config: &EvidenceConfig) -> BoundaryEvidence {
+        let pts = line.points();
+        let normal_at = |k: usize| {
+            let (a, b) = if k + 1 < pts.len() {
+                (pts[k], pts[k + 1])
+            } else {
+                (pts[k - 1], pts[k])
+            };
+            let d = b - a;
+            let n = d.norm();
+            if n > 0.0 {
+                Vector2::new(-d.y / n, d.x / n)
+            } else {
+                Vector2::new(0.0, 1.0)
+            }
+        };
+        let support = pts
+            .iter()
+            .map(|&p| self.support_at(p, config) as f32)
+            .collect();
+        let contrast = (0..pts.len())
+            .map(|k| self.contrast_at(pts[k], normal_at(k), config) as f32)
+            .collect();
+        let (mut total, mut seen, mut paint) = (0.0, 0.0, 0.0);
+        for (a, b) in line.segments() {
+            let len = (b - a).norm();
+            let n = (len / config.spacing_m).ceil().max(1.0) as usize;
+            let piece = len / n as f64;
+            let normal = if len > 0.0 {
+                Vector2::new(-(b - a).y / len, (b - a).x / len)
+            } else {
+                Vector2::new(0.0, 1.0)
+            };
+            for k in 0..n {
+                let p = a + (b - a) * ((k as f64 + 0.5) / n as f64);
+                total += piece;
+                if self.observed(p, config) {
+                    seen += piece;
+                }
+                paint += piece * self.contrast_at(p, normal, config);
+            }
+        }
+        BoundaryEvidence {
+            observed_share: if total > 0.0 { seen / total } else { 0.0 },
+            paint_contrast: if total > 0.0 { paint / total } else { 0.0 },
+            support,
+            contrast,
+        }
+    }
+}
+
+impl LaneGraph {
+    /// This graph cut to where there is evidence: every boundary is sampled every
+    /// `config.spacing_m` and cut where it runs more than `config.max_gap_m` from the nearest
+    /// return; pieces shorter than `config.min_piece_m` are dropped. A fork or merge whose point
+    /// lies in a gap is lost with it (its pieces become plain boundaries). Vertices keep their
+    /// confidence; no kept vertex lies farther than `config.max_gap_m` from a return. A graph
+    /// with evidence everywhere is returned unchanged.
+    pub fn evidence_only(&self, evidence: &Evidence, config: &EvidenceConfig) -> Result<LaneGraph> {
+        let all_seen = self.to_boundaries().iter().all(|b| {
+            b.polyline.segments().all(|(a, c)| {
+                let n = ((c - a).norm() / config.spacing_m).ceil().max(1.0) as usize;
+                (0..=n).all(|k| evidence.observed(a + (c - a) * (k as f64 / n as f64), config))
+            })
+        });
+        if all_seen {
+            return Ok(self.clone());
+        }
+        // Cut points are interpolated between samples `spacing_m` apart, and the distance to the
+        // nearest return changes by at most that between them: testing against the gap less
+        // one spacing keeps every kept point within `max_gap_m`.
+        let strict = config.max_gap_m - config.spacing_m;
+        let mut pieces = crate::clip_boundaries_to_observed(
+            &self.to_boundaries(),
+            |p| evidence.gap_at(p) <= strict,
+            config.spacing_m,
+            config.min_piece_m,
+        );
+        // The clip samples every `spacing_m`; thin each piece back to its corners (1 cm), so
+        // the output keeps the decoder's vertex spacing.
+        for b in &mut pieces {
+            if let Ok(thin) = b.polyline.simplify(0.01) {
+                b.polyline = thin;
+            }
+        }
+        let mut cut = LaneGraph::from_boundaries(
+            &pieces,
+            &crate::AttachOptions {
+                tolerance_m: f64::MAX,
+            },
+        )?;
+        // The clip rebuilds vertices from the polylines; give each its nearest original
+        // vertex's confidence (cut points lie on a segment of the original).
+        let original: Vec<(Point2, f32)> = self
+            .vertices()
+            .iter()
+            .map(|v| (v.position, v.confidence))
+            .collect();
+        let cell = 2.0;
+        let mut buckets: std::collections::HashMap<(i64, i64), Vec<usize>> =
+            std::collections::HashMap::new();
+        let key = |p: Point2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+        for (i, (p, _)) in original.iter().enumerate() {
+            buckets.entry(key(*p)).or_default().push(i);
+        }
+        for id in 0..cut.num_vertices() {
+            let p = cut.vertex(id).position;
+            let (kx, ky) = key(p);
+            let mut best = (f64::INFINITY, 1.0f32);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for &i in buckets.get(&(kx + dx, ky + dy)).into_iter().flatten() {
+                        let d = (original[i].0 - p).norm_squared();
+                        if d < best.0 {
+                            best = (d, original[i].1);
+                        }
+                    }
+                }
+            }
+            cut.set_confidence(id, best.1);
+        }
+        Ok(cut)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{AttachOptions, LaneBoundary};
+    use dagmap_geom::BevGrid;
+
+    /// A 40 m x 10 m raster at 0.1 m/px with returns everywhere except columns in `gap`.
+    fn raster(gap: std::ops::Range<usize>) -> Raster<u8> {
+        let grid = BevGrid::new(Point2::new(0.0, 10.0), 0.1, 400, 100).expect("grid");
+        let mut r = Raster::new(grid, 20u8).expect("raster");
+        for row in 0..100 {
+            for col in 0..400 {
+                if gap.contains(&col) {
+                    r.data_mut()[row * 400 + col] = 0;
+                } else if (48..52).contains(&row) {
+                    r.data_mut()[row * 400 + col] = 200; // paint at y = 5 m
+                }
+            }
+        }
+        r
+    }
+
+    fn line(y: f64) -> LaneGraph {
+        let pl = Polyline::new(vec![Point2::new(0.5, y), Point2::new(39.5, y)]).expect("line");
+        LaneGraph::from_boundaries(&[LaneBoundary::new(0, pl)], &AttachOptions::default())
+            .expect("graph")
+    }
+
+    #[test]
+    fn a_band_without_returns_cuts_the_line() {
+        let ev = Evidence::from_intensity(&raster(100..200)); // x in [10, 20) m empty
+        let cfg = EvidenceConfig::default();
+        let cut = line(5.0).evidence_only(&ev, &cfg).expect("cut");
+        let b = cut.to_boundaries();
+        assert_eq!(b.len(), 2, "one piece on each side of the gap");
+        for piece in &b {
+            for p in piece.polyline.points() {
+                assert!(ev.gap_at(*p) <= cfg.max_gap_m + 1e-9, "{p}");
+                assert!(p.x < 12.01 || p.x > 17.99, "{p} in the gap");
+            }
+        }
+    }
+
+    #[test]
+    fn full_evidence_leaves_the_graph_unchanged() {
+        let ev = Evidence::from_intensity(&raster(0..0));
+        let g = line(5.0);
+        assert_eq!(
+            g.evidence_only(&ev, &EvidenceConfig::default())
+                .expect("cut"),
+            g
+        );
+    }
+
+    #[test]
+    fn paint_has_contrast_and_bare_asphalt_none() {
+        let ev = Evidence::from_intensity(&raster(0..0));
+        let cfg = EvidenceConfig::default();
+        let on = ev.boundary(&line(5.0).to_boundaries()[0].polyline, &cfg);
+        let off = ev.boundary(&line(8.0).to_boundaries()[0].polyline, &cfg);
+        assert!(on.paint_contrast > 0.3, "{}", on.paint_contrast);
+        assert!(off.paint_contrast.abs() < 0.05, "{}", off.paint_contrast);
+        assert!((on.observed_share - 1.0).abs() < 1e-9);
+        assert_eq!(on.support.len(), 2);
+        assert!(on.support.iter().all(|&s| s > 0.99));
+    }
+}
