@@ -62,6 +62,14 @@ pub enum MapError {
         /// An element on the cycle.
         element: String,
     },
+    /// A file's format cannot be told, or a side file (exiD's `config.yaml`) is malformed.
+    #[error("{path}: {reason}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// Assembling boundaries into a lane graph failed.
     #[error("{}", with_context(context, source))]
     Graph {

@@ -5,6 +5,10 @@
 //! - CommonRoad XML 2020a lanelet networks ([`CommonRoadMap`]);
 //! - Argoverse 2 map JSON ([`Av2Map`]).
 //!
+//! [`read_any`] reads any of them (and GeoJSON, Lanelet2) by its name with its georeference
+//! ([`MapFormat::detect`], exiD's offsets from its `config.yaml`), and
+//! [`write_lanelet2_placed`] writes Lanelet2 at a given or the map's own origin.
+//!
 //! All of them produce *pieces* (one per lanelet side), and [`assemble`] turns pieces into
 //! maximal boundaries: shared bounds merged, pieces chained along the road, forks and merges
 //! found where boundaries split and join.
@@ -12,6 +16,7 @@
 //! This crate owns XML and JSON map parsing and nothing else; `dagmap-graph` stays free of
 //! parsers (see ARCHITECTURE.md for why this is a crate of its own).
 
+mod any;
 mod assemble;
 mod av2;
 mod commonroad;
@@ -20,6 +25,9 @@ mod geo;
 mod geojson_geo;
 mod lanelet2;
 
+pub use any::{
+    DEFAULT_ORIGIN, LoadedMap, MapFormat, exid_offsets, read_any, write_lanelet2_placed,
+};
 pub use assemble::{
     AssembleOptions, AssembleStats, JUNCTION_ALLOWANCE_M, Piece, assemble, overlapping_boundaries,
 };

@@ -23,6 +23,14 @@ pub enum NnError {
         /// What is wrong.
         reason: String,
     },
+    /// An input cannot be mapped (too coarse, empty, too small for the network).
+    #[error("{what}: {reason}")]
+    Input {
+        /// The input's name (a file).
+        what: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// Reading or writing a file failed.
     #[error("{path}: {source}")]
     Io {

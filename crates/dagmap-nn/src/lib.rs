@@ -14,6 +14,8 @@
 //!   ([`conv2d_im2col`]), conv + instance norm + ReLU ([`conv_in_relu`]), whole residual
 //!   blocks ([`res_block_fused`]), [`upsample2`], [`add_relu`], [`instance_norm`],
 //!   [`bilinear_sample_fused`]; [`set_fast_ops`] switches them off for comparison;
+//! - [`Model`] / [`DtModel`]: a model folder loaded for inference with its calibrated settings,
+//!   [`Model::map_raster`] mapping a BEV raster in one call;
 //! - [`in_rayon_pool`]: run the CPU work on a rayon worker (call the network from there);
 //! - losses ([`chamfer`], [`cosine`], [`focal`], [`l2`]), [`AmsGrad`], [`train_step`], and
 //!   atomic checkpoints ([`save_checkpoint`], [`load_checkpoint`]).
@@ -31,6 +33,7 @@ mod error;
 mod fused;
 mod heads;
 mod infer;
+mod loaded;
 mod loss;
 mod model;
 mod ops;
@@ -58,6 +61,7 @@ pub use infer::{
     MapConfig, MapOutput, NetPredictor, StageTimes, dt_baseline, evidence_filtered, image_features,
     map_features, map_image,
 };
+pub use loaded::{DtModel, MODEL_MAP_CONFIG, Model, downsample, parse_map_config, read_map_config};
 pub use loss::{chamfer, cosine, focal, l2, log_sigmoid};
 pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper};
 pub use ops::{

@@ -42,7 +42,7 @@ fn bench(c: &mut Criterion) {
     let img = crop();
     let cfg = model_map_config(None, &model).expect("the model's map.json");
     let what = Path::new("bench crop");
-    let out = in_rayon_pool(|| map_raster(&model, &img, &cfg, what, &dev)).expect("map");
+    let out = in_rayon_pool(|| map_raster(&model, &img, &cfg, what)).expect("map");
     let t = out.times;
     eprintln!(
         "{} x {} px: features {:.2} s, initial vertices {:.2} s, decoding {:.2} s, recovery {:.2} s; {} boundaries",
@@ -57,7 +57,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("map");
     g.sample_size(10);
     g.bench_function("400m_x_60m_crop_5cm", |b| {
-        b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &cfg, what, &dev)).expect("map"))
+        b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &cfg, what)).expect("map"))
     });
     g.finish();
 }

@@ -82,7 +82,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
             Evaluator::new(metrics.clone())?,
         ];
         for c in &crops {
-            bar.set_message(format!("{} {}", model.path.display(), c.id));
+            bar.set_message(format!("{} {}", model.origin(), c.id));
             let (img, gt) = read_crop(&args.set.data, c)?;
             let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
             let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
@@ -92,7 +92,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
                     ..base.clone()
                 };
                 let out = map_features(&model.net, &feats, dt.clone(), &grid, &cfg, None)
-                    .with_context(|| format!("{}: mapping {}", model.path.display(), c.id))?;
+                    .with_context(|| format!("{}: mapping {}", model.origin(), c.id))?;
                 ev.add(&out.graph, &gt)?;
             }
             bar.inc(1);
@@ -100,7 +100,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
         let net = &model.config.net;
         for (ev, r) in evs.iter().zip([false, true]) {
             rows.push(Row {
-                model: model.path.display().to_string(),
+                model: model.origin().to_string(),
                 g: net.global_features,
                 m: net.memory,
                 r,

@@ -13,7 +13,6 @@ use dagmap_geom::{BevGrid, CropConfig, Point2, Polyline, Raster, crops_along};
 use dagmap_graph::{AttachOptions, LaneGraph, StitchConfig};
 use dagmap_metrics::{Evaluator, MetricsConfig};
 use dagmap_nn::MapConfig;
-use dagmap_nn::candle_core::Device;
 use std::path::Path;
 
 /// Overlap of consecutive crops along the drive (metres): a boundary near a crop's end is traced
@@ -96,13 +95,7 @@ fn in_world(graph: &LaneGraph, grid: &BevGrid) -> Result<LaneGraph> {
 }
 
 /// Map a LAS/LAZ drive crop by crop along `traj_path`.
-pub fn run(
-    args: &Args,
-    traj_path: &Path,
-    model: &Model,
-    cfg: &MapConfig,
-    dev: &Device,
-) -> Result<()> {
+pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Result<()> {
     let traj = Trajectory::read_csv(traj_path)?;
     let paths = drive_paths(&traj, args.crop_width)?;
     // Every crop with its core: from the middle of its overlap with the previous crop of its
@@ -202,7 +195,7 @@ pub fn run(
                 tracing::warn!(crop = k, "no return in this crop: nothing mapped");
             } else {
                 let what = args.input.with_extension(format!("crop{k}"));
-                let out = map_raster(model, &img, cfg, &what, dev)?;
+                let out = map_raster(model, &img, cfg, &what)?;
                 report_times(&what, &out);
                 // Boundaries drawn where the cloud has no return within 2 m are dropped: the
                 // crop is centred on the drive, not on the road, and past the road's edge the
@@ -222,12 +215,12 @@ pub fn run(
     let graph = graph.stitched(&StitchConfig::default())?;
     // Every output lands together at the end, or none does.
     let stage = dagmap_geom::OutputStage::begin();
-    write_graph(
+    let lanelet2_note = write_graph(
         &graph,
         &args.output,
         args.lanelet2.as_deref(),
         crate::map::origin(args)?,
-        &model.provenance(),
+        &crate::map::provenance(model),
         None,
     )?;
     println!(
@@ -281,6 +274,9 @@ pub fn run(
         );
     }
     stage.commit().context("committing the outputs")?;
+    if let Some(note) = lanelet2_note {
+        println!("{note}");
+    }
     Ok(())
 }
 

@@ -88,16 +88,17 @@ pub fn run(args: &Args) -> Result<()> {
         img.height(),
         img.width() as f64 * crop.grid.metres_per_pixel,
         img.height() as f64 * crop.grid.metres_per_pixel,
-        model.path.display()
+        model.origin()
     );
     let cfg = model_map_config(None, &model)?;
-    let provenance = model.provenance();
-    let out = map_raster(&model, &img, &cfg, &input, &dev)?;
+    let provenance = crate::map::provenance(&model);
+    let out = map_raster(&model, &img, &cfg, &input)?;
     let geojson = args.out.join("prediction.geojson");
     let osm = args.out.join("prediction.osm");
     let evidence = dagmap_graph::Evidence::from_intensity(&img);
     let ec = cfg.evidence.unwrap_or_default();
-    write_graph(
+    // (The closing line lists prediction.osm; the Lanelet2 counts are not repeated.)
+    let _ = write_graph(
         &out.graph,
         &geojson,
         Some(&osm),

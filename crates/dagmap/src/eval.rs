@@ -383,7 +383,7 @@ fn score_crops(
     let made_by = args
         .predictions
         .as_ref()
-        .map(|_| model.provenance().json())
+        .map(|_| crate::map::provenance(model).json())
         .unwrap_or_default();
     let t0 = std::time::Instant::now();
     for c in crops {

@@ -6,14 +6,11 @@ use crate::overlay::{FORK_COLOUR, GROUND_TRUTH, GraphStyle, MERGE_COLOUR, Overla
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster, RasterSidecar};
 use dagmap_graph::{Evidence, EvidenceConfig, LaneGraph};
-use dagmap_maps::{GeoFrame, Lanelet2WriteOptions, write_lanelet2};
+use dagmap_maps::Lanelet2WriteOptions;
 use dagmap_metrics::{Evaluator, MetricsConfig, Report};
-use dagmap_nn::candle_core::{DType, Device};
-use dagmap_nn::candle_nn::{VarBuilder, VarMap};
-use dagmap_nn::{
-    Config, DagMapperNet, DtNet, MapConfig, MapOutput, ModelFiles, NetKind, dagmapper, dt_net,
-    load_model_weights, map_image,
-};
+use dagmap_nn::candle_core::Device;
+pub use dagmap_nn::{DtModel, MODEL_MAP_CONFIG, Model, downsample};
+use dagmap_nn::{MapConfig, MapOutput, ModelFiles};
 use std::path::{Path, PathBuf};
 
 /// Flags of `dagmap map`.
@@ -80,34 +77,14 @@ pub struct Args {
     pub device: String,
 }
 
-/// A loaded model.
-pub struct Model {
-    /// The network.
-    pub net: DagMapperNet,
-    /// Its configuration (the resolution it was trained at is `train.metres_per_pixel`).
-    pub config: Config,
-    /// Where it came from: its folder, or `embedded:<name>`.
-    pub path: PathBuf,
-    /// Its files (config, weights, `map.json`).
-    pub files: ModelFiles,
+/// What made outputs of a model (the tool's version, the model's name and hash).
+pub fn provenance(model: &Model) -> Provenance {
+    Provenance::of(&model.files)
 }
 
-impl Model {
-    /// What made outputs of this model.
-    pub fn provenance(&self) -> Provenance {
-        Provenance::of(&self.files)
-    }
-}
-
-/// Load a checkpoint directory for inference.
+/// Load a model folder for inference.
 pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
-    if !dir.exists() {
-        bail!(
-            "{}: no such model (a checkpoint directory holding weights.safetensors and config.toml, e.g. models/cpu-s0)",
-            dir.display()
-        );
-    }
-    load_model_files(ModelFiles::read_dir(dir)?, dev)
+    Ok(Model::load(dir, dev)?)
 }
 
 /// Load the model `--model` names, else `$DAGMAP_MODEL`'s, else the embedded default.
@@ -120,49 +97,7 @@ pub fn load_chosen_model(flag: Option<&Path>, dev: &Device) -> Result<Model> {
 
 /// Load a model's files (a folder read into memory, or the embedded model) for inference.
 pub fn load_model_files(files: ModelFiles, dev: &Device) -> Result<Model> {
-    let config = files.config()?;
-    if config.net.kind != NetKind::Dagmapper {
-        bail!(
-            "{}: a DT-baseline model (`kind = \"dt-baseline\"`), which draws no lane graph of its own: give it to `dagmap eval --dt-model`; mapping needs a DAGMapper model such as models/cpu-s0",
-            files.origin
-        );
-    }
-    let net = build_on_constants(&files, &config, dev, |c, vb| dagmapper(c, vb))?;
-    Ok(Model {
-        net,
-        config,
-        path: PathBuf::from(&files.origin),
-        files,
-    })
-}
-
-/// Build a network for `config` with `build`, load the checkpoint `dir`'s weights, and build
-/// it again on those weights as constants, for inference.
-///
-/// Built on the `VarMap`'s variables, every forward pass records its graph for a backward that
-/// never comes: each result holds its inputs, so all of a pass's activations live until its
-/// output is dropped (`eval` with the DT network peaked at 6.9 GB on two 400 m x 60 m crops). On constants the
-/// activations are freed as soon as the next layer has read them (docs/benchmarks.md).
-fn build_on_constants<N>(
-    files: &ModelFiles,
-    config: &Config,
-    dev: &Device,
-    build: impl Fn(&dagmap_nn::NetConfig, VarBuilder<'_>) -> dagmap_nn::candle_core::Result<N>,
-) -> Result<N> {
-    let vars = VarMap::new();
-    build(&config.net, VarBuilder::from_varmap(&vars, DType::F32, dev))?;
-    load_model_weights(files, &vars, config, dev)?;
-    let constants = vars
-        .data()
-        .lock()
-        .map_err(|_| anyhow::anyhow!("{}: the loaded weights' lock is poisoned", files.origin))?
-        .iter()
-        .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
-        .collect();
-    Ok(build(
-        &config.net,
-        VarBuilder::from_tensors(constants, DType::F32, dev),
-    )?)
+    Ok(Model::from_files(files, dev)?)
 }
 
 /// `--origin` as (lat, lon).
@@ -174,94 +109,19 @@ pub(crate) fn origin(args: &Args) -> Result<Option<(f64, f64)>> {
     })
 }
 
-/// A loaded DT-baseline model (`kind = "dt-baseline"`).
-pub struct DtModel {
-    /// The network.
-    pub net: DtNet,
-    /// Its configuration.
-    pub config: Config,
-    /// Where it came from.
-    pub path: PathBuf,
-}
-
-/// Load a DT-baseline checkpoint directory.
+/// Load a DT-baseline model folder.
 pub fn load_dt_model(dir: &Path, dev: &Device) -> Result<DtModel> {
-    if !dir.exists() {
-        bail!("{}: no such model", dir.display());
-    }
-    let files = ModelFiles::read_dir(dir)?;
-    let config = files.config()?;
-    if config.net.kind != NetKind::DtBaseline {
-        bail!(
-            "{}: not a DT-baseline model (its config has kind {:?}; train one with configs/dt-baseline.toml)",
-            dir.display(),
-            config.net.kind
-        );
-    }
-    let net = build_on_constants(&files, &config, dev, |c, vb| dt_net(c, vb))?;
-    Ok(DtModel {
-        net,
-        config,
-        path: dir.to_path_buf(),
-    })
+    Ok(DtModel::load(dir, dev)?)
 }
 
-/// An 8-bit BEV image averaged down to `mpp` (by a whole factor): the grid and intensities / 255.
-pub fn downsample(img: &Raster<u8>, mpp: f64) -> (BevGrid, Vec<f32>) {
-    let g = img.grid();
-    let factor = (mpp / g.metres_per_pixel).round().max(1.0) as usize;
-    let grid = g.downsampled(factor);
-    let mut pixels = vec![0f32; grid.num_cells()];
-    // u32: a cell of a very fine raster can average more than 65 535 pixels.
-    let mut counts = vec![0u32; grid.num_cells()];
-    for r in 0..g.height {
-        for col in 0..g.width {
-            let k = (r / factor) * grid.width + col / factor;
-            pixels[k] += f32::from(img.data()[r * g.width + col]) / 255.0;
-            counts[k] += 1;
-        }
-    }
-    for (p, n) in pixels.iter_mut().zip(&counts) {
-        *p /= (*n).max(1) as f32;
-    }
-    (grid, pixels)
-}
-
-/// Map an 8-bit BEV image with `model`: averaged to the model's resolution, then
-/// [`map_image`]. A raster without road (no bright pixel) is an error naming `what`.
+/// Map an 8-bit BEV image with `model` ([`Model::map_raster`]); errors name `what`.
 pub fn map_raster(
     model: &Model,
     img: &Raster<u8>,
     cfg: &MapConfig,
     what: &Path,
-    dev: &Device,
 ) -> Result<MapOutput> {
-    let mpp = model.config.train.metres_per_pixel;
-    if img.grid().metres_per_pixel > mpp * 1.01 {
-        bail!(
-            "{}: {} m/px is coarser than the model's {} m/px",
-            what.display(),
-            img.grid().metres_per_pixel,
-            mpp
-        );
-    }
-    if img.data().iter().all(|&v| v == 0) {
-        bail!(
-            "{}: the raster is empty (every pixel 0): no road to map",
-            what.display()
-        );
-    }
-    let (grid, pixels) = downsample(img, mpp);
-    let m = dagmap_nn::INPUT_MULTIPLE;
-    if grid.width < m || grid.height < m {
-        bail!(
-            "{}: {} x {} px at {mpp} m/px is smaller than the network's {m} x {m} minimum",
-            what.display(),
-            grid.width,
-            grid.height
-        );
-    }
-    Ok(map_image(&model.net, &pixels, &grid, cfg, None, dev)?)
+    Ok(model.map_raster(img, cfg, &what.display().to_string())?)
 }
 
 /// Read a BEV PNG with its sidecar.
@@ -354,7 +214,8 @@ pub fn score_one(pred: &LaneGraph, gt: &LaneGraph, mpp: f64) -> Result<Report> {
     Ok(ev.report())
 }
 
-/// Write GeoJSON and, when asked, Lanelet2, each naming what made it (`provenance`).
+/// Write GeoJSON and, when asked, Lanelet2, each naming what made it (`provenance`); returns
+/// the Lanelet2 line to print once the outputs are committed.
 pub fn write_graph(
     graph: &LaneGraph,
     geojson: &Path,
@@ -362,45 +223,34 @@ pub fn write_graph(
     origin: Option<(f64, f64)>,
     provenance: &Provenance,
     evidence: Option<(&Evidence, &EvidenceConfig)>,
-) -> Result<()> {
+) -> Result<Option<String>> {
     graph
         .write_geojson_annotated(geojson, &provenance.json(), evidence)
         .with_context(|| format!("writing {}", geojson.display()))?;
-    if let Some(path) = lanelet2 {
-        let (lat, lon) = origin.unwrap_or(crate::maps::DEFAULT_ORIGIN);
-        let stats = write_lanelet2(
-            graph,
-            &GeoFrame::at(lat, lon),
-            &Lanelet2WriteOptions {
-                generator: provenance.generator_attr(),
-                ..Lanelet2WriteOptions::default()
-            },
-            path,
-        )?;
-        println!(
-            "Lanelet2 {}: {} lanelets, {} line strings (local origin lat {lat}, lon {lon})",
-            path.display(),
-            stats.lanelets,
-            stats.linestrings
-        );
-    }
-    Ok(())
+    let Some(path) = lanelet2 else {
+        return Ok(None);
+    };
+    let (stats, at) = dagmap_maps::write_lanelet2_placed(
+        graph,
+        None,
+        origin,
+        &Lanelet2WriteOptions {
+            generator: provenance.generator_attr(),
+            ..Lanelet2WriteOptions::default()
+        },
+        path,
+    )?;
+    Ok(Some(crate::maps::lanelet2_written(path, &stats, at)))
 }
-
-/// Inference settings: `MapConfig` JSON at `path`, or the defaults.
-/// A model folder's own inference settings (a `MapConfig` as JSON, only the fields that differ
-/// from the defaults), written by `dagmap calibrate --write`.
-pub const MODEL_MAP_CONFIG: &str = "map.json";
 
 /// The inference settings for `model`: `--config`'s file when given, else the model's
 /// [`MODEL_MAP_CONFIG`] when it has one, else the defaults (said on stderr: an uncalibrated
 /// model maps with the default ridge setting).
 pub fn model_map_config(config: Option<&Path>, model: &Model) -> Result<MapConfig> {
-    match (config, &model.files.map_json) {
+    match (config, model.is_calibrated()) {
         (Some(p), _) => read_map_config(Some(p)),
-        (None, Some(text)) => serde_json::from_str(text)
-            .with_context(|| format!("{}/{MODEL_MAP_CONFIG}: not a MapConfig", model.files.origin)),
-        (None, None) => {
+        (None, true) => Ok(model.map_config()?),
+        (None, false) => {
             eprintln!(
                 "note: {} has no {MODEL_MAP_CONFIG} (not calibrated): mapping with the default inference settings",
                 model.files.origin
@@ -414,11 +264,7 @@ pub fn model_map_config(config: Option<&Path>, model: &Model) -> Result<MapConfi
 pub fn read_map_config(path: Option<&Path>) -> Result<MapConfig> {
     match path {
         None => Ok(MapConfig::default()),
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("{}: not a MapConfig", p.display()))
-        }
+        Some(p) => Ok(dagmap_nn::read_map_config(p)?),
     }
 }
 
@@ -457,10 +303,10 @@ pub fn run(args: &Args) -> Result<()> {
         if args.along.is_some() {
             bail!("--along applies to LAS/LAZ clouds; an Argoverse 2 log carries its own poses");
         }
-        return run_av2(args, &model, &cfg, &dev);
+        return run_av2(args, &model, &cfg);
     }
     if let Some(traj) = &args.along {
-        return crate::along::run(args, traj, &model, &cfg, &dev);
+        return crate::along::run(args, traj, &model, &cfg);
     }
     let is_png = args
         .input
@@ -488,13 +334,13 @@ pub fn run(args: &Args) -> Result<()> {
         Some(p) => Some(load_gt(p, img.grid())?),
         None => None,
     };
-    let out = map_raster(&model, &img, &cfg, &args.input, &dev)?;
+    let out = map_raster(&model, &img, &cfg, &args.input)?;
     report_times(&args.input, &out);
     write_outputs(
         args,
         &img,
         &out,
-        (cfg.dt_threshold, &model.provenance(), cfg.evidence),
+        (cfg.dt_threshold, &provenance(&model), cfg.evidence),
         gt,
     )
 }
@@ -517,7 +363,7 @@ pub(crate) fn write_outputs(
     };
     // Then every output together: one that fails leaves all the old ones as they were.
     let stage = dagmap_geom::OutputStage::begin();
-    write_graph(
+    let lanelet2_note = write_graph(
         &out.graph,
         &args.output,
         args.lanelet2.as_deref(),
@@ -537,7 +383,12 @@ pub(crate) fn write_outputs(
         write_dt_overlay(img, out, path, threshold)?;
     }
     for path in stage.commit().context("committing the outputs")? {
-        println!("wrote {}", path.display());
+        if Some(path.as_path()) != args.lanelet2.as_deref() {
+            println!("wrote {}", path.display());
+        }
+    }
+    if let Some(note) = lanelet2_note {
+        println!("{note}");
     }
     let far = out
         .graph
@@ -568,7 +419,7 @@ pub const AV2_CROP_WIDTH_M: f64 = 60.0;
 /// the vehicle's heading at the middle sweep (so +u is the direction of travel, as in the crops
 /// the model was trained on), with the sensor's own 0-255 intensity (not rescaled, as in
 /// training). The ground truth (`--gt`) is cut to the crop and to its scanned road.
-fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<()> {
+fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
     use dagmap_cloud::{Av2Log, LowestReturnRaster, PointBatch, RasterizeConfig};
     let log = Av2Log::open(&args.input)?;
     if log.sweeps.is_empty() {
@@ -617,13 +468,13 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig, dev: &Device) -> Result<
         }
         None => None,
     };
-    let out = map_raster(model, &img, cfg, &args.input, dev)?;
+    let out = map_raster(model, &img, cfg, &args.input)?;
     report_times(&args.input, &out);
     write_outputs(
         args,
         &img,
         &out,
-        (cfg.dt_threshold, &model.provenance(), cfg.evidence),
+        (cfg.dt_threshold, &provenance(model), cfg.evidence),
         gt,
     )
 }
@@ -660,37 +511,5 @@ pub(crate) fn report_times(input: &Path, out: &MapOutput) {
             },
             st.dropped_traces
         );
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use dagmap_nn::candle_core::Tensor;
-
-    /// A cell of a fine raster can average more pixels than a u16 counts (300 x 300 pixels of
-    /// 0.5 mm into one 10 cm cell... here 90 000 into one): the mean is still the pixels' mean.
-    #[test]
-    fn downsample_averages_more_pixels_per_cell_than_a_u16_counts() {
-        let g = BevGrid::new(dagmap_geom::Point2::new(0.0, 0.0), 1e-4, 300, 300).unwrap();
-        let img = Raster::from_vec(g, vec![200u8; 300 * 300]).unwrap();
-        let (grid, pixels) = downsample(&img, 0.1);
-        assert_eq!((grid.width, grid.height), (1, 1));
-        // (f32 sums of 90 000 values: a few parts in 10 000 off, not a wrapped count.)
-        assert!((pixels[0] - 200.0 / 255.0).abs() < 1e-3, "{}", pixels[0]);
-    }
-
-    /// Loaded for inference, a model's weights are constants: a forward pass records no graph,
-    /// so its activations are freed as it goes (the bundled models, committed in the repo).
-    #[test]
-    fn loaded_models_record_no_graph() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
-        let dev = Device::Cpu;
-        let image = Tensor::zeros((1, 1, 64, 64), DType::F32, &dev).unwrap();
-        let model = load_model(&root.join("cpu-s0"), &dev).unwrap();
-        let feats = model.net.features(&image).unwrap();
-        assert!(!feats.d.track_op(), "D of a loaded model tracks its graph");
-        let dt = load_dt_model(&root.join("dt-baseline/s0"), &dev).unwrap();
-        assert!(!dt.net.forward(&image).unwrap().track_op());
     }
 }

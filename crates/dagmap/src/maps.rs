@@ -2,60 +2,14 @@
 
 use crate::overlay::{FORK_COLOUR, GraphStyle, MERGE_COLOUR, Overlay};
 use anyhow::{Context, Result, bail};
-use dagmap_graph::{AttachOptions, LaneGraph, Marking};
+use dagmap_graph::{LaneGraph, Marking};
 use dagmap_maps::{
-    Av2Map, Av2Options, CommonRoadMap, CommonRoadOptions, GeoFrame, Lanelet2Map,
-    Lanelet2WriteOptions, read_geojson_any, write_lanelet2, write_wgs84_geojson,
+    Lanelet2Stats, Lanelet2WriteOptions, MapFormat, read_any, write_lanelet2_placed,
+    write_wgs84_geojson,
 };
 use std::path::{Path, PathBuf};
 
-/// Where a graph without a georeference is put on the globe for Lanelet2 output (lat, lon).
-pub const DEFAULT_ORIGIN: (f64, f64) = (0.0, 0.0);
-
-/// A lane graph and, when the source had one, its place on the globe.
-pub struct LoadedMap {
-    /// The lane-boundary DAG (metres, the map's local frame).
-    pub graph: LaneGraph,
-    /// The local frame's georeference.
-    pub frame: Option<GeoFrame>,
-}
-
-/// exiD's `config.yaml` beside a CommonRoad file gives the UTM offsets of each map's local
-/// frame (`x_offset_lanelets`, `y_offset_lanelets` under the map's name). A minimal reader for
-/// that one layout.
-pub fn exid_offsets(xml: &Path) -> Option<(f64, f64)> {
-    let name = xml.file_stem()?.to_str()?;
-    let text = std::fs::read_to_string(xml.with_file_name("config.yaml")).ok()?;
-    let mut in_offsets = false;
-    let mut in_map = false;
-    let (mut x, mut y) = (None, None);
-    for line in text.lines() {
-        let indent = line.len() - line.trim_start().len();
-        let t = line.trim();
-        if indent == 0 {
-            in_offsets = t.starts_with("offsets:");
-            in_map = false;
-            continue;
-        }
-        if !in_offsets {
-            continue;
-        }
-        if indent <= 2 && t.ends_with(':') {
-            in_map = t.trim_end_matches(':').trim() == name;
-            continue;
-        }
-        if in_map {
-            let mut kv = t.splitn(2, ':');
-            let (k, v) = (kv.next()?.trim(), kv.next().map(str::trim).unwrap_or(""));
-            match k {
-                "x_offset_lanelets" => x = v.parse().ok(),
-                "y_offset_lanelets" => y = v.parse().ok(),
-                _ => {}
-            }
-        }
-    }
-    Some((x?, y?))
-}
+pub use dagmap_maps::{DEFAULT_ORIGIN, LoadedMap};
 
 /// Map formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -71,51 +25,13 @@ pub enum Format {
 }
 
 impl Format {
-    /// Guess from a path: a directory is an Argoverse 2 log, `.xml` CommonRoad, `.geojson`
-    /// GeoJSON, other `.json` Argoverse 2.
-    pub fn guess(path: &Path) -> Result<Self> {
-        if path.is_dir() {
-            return Ok(Format::Av2);
-        }
-        match path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase)
-            .as_deref()
-        {
-            Some("xml") => Ok(Format::Commonroad),
-            Some("geojson") => Ok(Format::Geojson),
-            Some("json") => Ok(Format::Av2),
-            Some("osm") => Ok(Format::Lanelet2),
-            _ => bail!(
-                "{}: cannot tell the format from the name; pass --from",
-                path.display()
-            ),
-        }
-    }
-}
-
-impl Format {
-    /// Guess an output's format from its name: `.geojson` or `.osm`.
-    pub fn guess_output(path: &Path) -> Result<Self> {
-        if path.is_dir() {
-            bail!(
-                "{}: is a directory; give the output file's name (`.geojson` or `.osm`)",
-                path.display()
-            );
-        }
-        match path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase)
-            .as_deref()
-        {
-            Some("geojson") => Ok(Format::Geojson),
-            Some("osm") => Ok(Format::Lanelet2),
-            _ => bail!(
-                "{}: cannot tell the output format from the name (`.geojson` or `.osm`); pass --to",
-                path.display()
-            ),
+    /// The library's format.
+    pub fn library(self) -> MapFormat {
+        match self {
+            Format::Commonroad => MapFormat::CommonRoad,
+            Format::Av2 => MapFormat::Av2,
+            Format::Geojson => MapFormat::GeoJson,
+            Format::Lanelet2 => MapFormat::Lanelet2,
         }
     }
 }
@@ -125,51 +41,29 @@ pub fn load(path: &Path, from: Option<Format>) -> Result<LaneGraph> {
     Ok(load_map(path, from)?.graph)
 }
 
-/// Read any supported map with its georeference.
+/// Read any supported map with its georeference ([`dagmap_maps::read_any`]).
 pub fn load_map(path: &Path, from: Option<Format>) -> Result<LoadedMap> {
-    let format = match from {
-        Some(f) => f,
-        None => Format::guess(path)?,
-    };
-    let context = path.display().to_string();
-    let (graph, frame) = match format {
-        Format::Commonroad => {
-            let map = CommonRoadMap::read(path)?;
-            let (g, stats) = map.to_lane_graph(&CommonRoadOptions::default(), &context)?;
-            tracing::info!(lanelets = map.lanelets.len(), ?stats, "read CommonRoad");
-            let frame = match (&map.geo_reference, exid_offsets(path)) {
-                (Some(proj), Some((x, y))) => GeoFrame::from_proj_utm(proj, x, y),
-                _ => None,
-            };
-            (g, frame)
-        }
-        Format::Av2 => {
-            let map = Av2Map::read_log_or_file(path)?;
-            let (g, stats) = map.to_lane_graph(&Av2Options::default(), &context)?;
-            tracing::info!(
-                lane_segments = map.lane_segments.len(),
-                ?stats,
-                "read Argoverse 2 map"
-            );
-            (g, None)
-        }
-        Format::Geojson => read_geojson_any(path, None, &AttachOptions::default())?,
-        Format::Lanelet2 => {
-            let map = Lanelet2Map::read(path)?;
-            let (g, stats) =
-                map.to_lane_graph(&dagmap_maps::AssembleOptions::default(), &context)?;
-            tracing::info!(lanelets = map.lanelets.len(), ?stats, "read Lanelet2");
-            (g, Some(map.frame))
-        }
-    };
+    let map = read_any(path, from.map(Format::library))?;
     tracing::info!(
-        boundaries = graph.boundary_metas().len(),
-        forks = graph.forks().count(),
-        merges = graph.merges().count(),
-        georeferenced = frame.is_some(),
+        format = ?map.format,
+        boundaries = map.graph.boundary_metas().len(),
+        forks = map.graph.forks().count(),
+        merges = map.graph.merges().count(),
+        georeferenced = map.frame.is_some(),
         "lane graph"
     );
-    Ok(LoadedMap { graph, frame })
+    Ok(map)
+}
+
+/// The line every command prints after writing Lanelet2.
+pub fn lanelet2_written(path: &Path, stats: &Lanelet2Stats, (lat, lon): (f64, f64)) -> String {
+    format!(
+        "wrote {}: {} line strings, {} lanelets, {} nodes; local origin at lat {lat:.9}, lon {lon:.9} (load it in Lanelet2 with that origin)",
+        path.display(),
+        stats.linestrings,
+        stats.lanelets,
+        stats.nodes
+    )
 }
 
 /// Flags of `dagmap convert`.
@@ -200,12 +94,12 @@ pub struct ConvertArgs {
 pub fn convert(args: &ConvertArgs) -> Result<()> {
     crate::check_outputs([Some(args.output.as_path())])?;
     let to = match args.to {
-        Some(f) => f,
-        None => Format::guess_output(&args.output)?,
+        Some(f) => f.library(),
+        None => MapFormat::for_output(&args.output)?,
     };
     let map = load_map(&args.input, args.from)?;
     match to {
-        Format::Geojson => match (map.frame, args.local) {
+        MapFormat::GeoJson => match (map.frame, args.local) {
             (Some(frame), false) => {
                 write_wgs84_geojson(&map.graph, &frame, &args.output)?;
                 crate::say(
@@ -220,37 +114,27 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
             }
             _ => map.graph.write_geojson(&args.output)?,
         },
-        Format::Lanelet2 => {
-            let frame = match (map.frame, args.origin.as_deref()) {
-                (_, Some([lat, lon])) => GeoFrame::at(*lat, *lon),
-                (_, Some(other)) => bail!("--origin takes lat,lon; got {other:?}"),
-                (Some(f), None) => f,
-                (None, None) => {
-                    tracing::warn!(
-                        "{} has no georeference: placing its origin at lat/lon {:?} (use --origin)",
-                        args.input.display(),
-                        DEFAULT_ORIGIN
-                    );
-                    GeoFrame::at(DEFAULT_ORIGIN.0, DEFAULT_ORIGIN.1)
-                }
+        MapFormat::Lanelet2 => {
+            let origin = match args.origin.as_deref() {
+                Some([lat, lon]) => Some((*lat, *lon)),
+                Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
+                None => None,
             };
-            let stats = write_lanelet2(
+            if origin.is_none() && map.frame.is_none() {
+                tracing::warn!(
+                    "{} has no georeference: placing its origin at lat/lon {:?} (use --origin)",
+                    args.input.display(),
+                    DEFAULT_ORIGIN
+                );
+            }
+            let (stats, at) = write_lanelet2_placed(
                 &map.graph,
-                &frame,
+                map.frame,
+                origin,
                 &Lanelet2WriteOptions::default(),
                 &args.output,
             )?;
-            let (lat, lon) = frame.wgs84_from_local(dagmap_geom::Point2::origin());
-            crate::say(
-                &args.output,
-                &format!(
-                    "wrote {}: {} line strings, {} lanelets, {} nodes; local origin at lat {lat:.9}, lon {lon:.9}",
-                    args.output.display(),
-                    stats.linestrings,
-                    stats.lanelets,
-                    stats.nodes
-                ),
-            );
+            crate::say(&args.output, &lanelet2_written(&args.output, &stats, at));
             return Ok(());
         }
         other => bail!(
