@@ -126,6 +126,16 @@ fn nan_model(w: &Path) {
     std::fs::write(dst.join("weights.safetensors"), bytes).expect("write weights");
 }
 
+/// A one-area dataset and, in `run/checkpoint`, the bundled model with a NaN weight: what
+/// `train --resume` must refuse instead of training on NaN losses.
+fn nan_checkpoint(w: &Path) {
+    common::small_dataset(w, 3);
+    nan_model(w);
+    std::fs::create_dir_all(w.join("run")).expect("mkdir");
+    std::fs::rename(w.join("nan-model"), w.join("run/checkpoint")).expect("move");
+    std::fs::remove_file(w.join("small.json")).expect("rm");
+}
+
 /// `good.las` as LAZ, cut in the middle of its points.
 fn truncated_laz(w: &Path) {
     let mut src = dagmap::cloud::LasSource::open(&corpus().join("good.las")).expect("open");
@@ -375,6 +385,22 @@ fn cases() -> Vec<Case> {
             ..CASE
         },
         Case {
+            name: "7 train --resume from a checkpoint holding a NaN weight",
+            args: &[
+                "train",
+                "--config",
+                "{r}/models/cpu-roi/config.toml",
+                "--data",
+                "{w}/ds",
+                "--out",
+                "{w}/run",
+                "--resume",
+            ],
+            setup: nan_checkpoint,
+            expect: &["checkpoint", "holds NaN or infinite values"],
+            ..CASE
+        },
+        Case {
             name: "7 synth --areas 4294967295",
             args: &["synth", "--out", "{w}/big", "--areas", "4294967295"],
             expect: &["--areas", "4294967295"],
@@ -485,6 +511,13 @@ fn cases() -> Vec<Case> {
             name: "9 a header announcing 2^32 - 1 points",
             args: &["rasterize", "{c}/huge_count.las", "-o", "{w}/r.png"],
             expect: &["huge_count.las", "announces 4294967295 points"],
+            limit_memory: true,
+            ..CASE
+        },
+        Case {
+            name: "9 a LAS 1.4 header announcing 10^12 points",
+            args: &["rasterize", "{c}/huge_count_14.las", "-o", "{w}/r.png"],
+            expect: &["huge_count_14.las", "announces 1000000000000 points"],
             limit_memory: true,
             ..CASE
         },

@@ -25,6 +25,19 @@ def header(n_points, count_field=None, offset=227, bounds=(0, 40, 0, 20, 0, 1)):
     return h
 
 
+def header14(n_points):
+    """The LAS 1.4 form of `header` (375 bytes): the 64-bit point count is `n_points`."""
+    h = bytearray(header(0))
+    h[25] = 4
+    struct.pack_into("<H", h, 94, 375)
+    struct.pack_into("<I", h, 96, 375)
+    h += struct.pack("<Q", 0)  # start of waveform data
+    h += struct.pack("<QI", 0, 0)  # first EVLR, EVLR count
+    h += struct.pack("<Q", n_points) + struct.pack("<15Q", *([0] * 15))
+    assert len(h) == 375, len(h)
+    return bytes(h)
+
+
 def points():
     """A 40 m x 20 m road: asphalt (intensity 20) with two painted lines (200) at y = 5, 15."""
     out = []
@@ -58,6 +71,8 @@ def main():
     write("truncated_points.las", good[: 227 + 28 * 1000 + 11])
     small = header(100) + body[: 28 * 100]
     write("huge_count.las", header(100, count_field=0xFFFFFFFF) + body[: 28 * 100])
+    # LAS 1.4 announcing 10^12 points (the reader used to seek past the largest file: EINVAL).
+    write("huge_count_14.las", header14(10**12) + body[: 28 * 100])
     # NaN coordinates are impossible in LAS (integers); a scale of NaN is not.
     bad_scale = bytearray(small)
     struct.pack_into("<d", bad_scale, 131, float("nan"))

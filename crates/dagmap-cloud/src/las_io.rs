@@ -86,6 +86,40 @@ fn is_unexpected_eof(e: &las::Error) -> bool {
     }
 }
 
+/// Refuse an uncompressed LAS file shorter than its header announces, from the raw header
+/// alone, before the reader seeks or sizes anything from the count (a header announcing 10^12
+/// points made the reader seek past the largest file the system allows: "Invalid argument").
+fn check_point_bytes(path: &Path, file_len: u64) -> Result<()> {
+    let Ok(file) = std::fs::File::open(path) else {
+        return Ok(()); // the reader reports it
+    };
+    let Ok(raw) = las::raw::Header::read_from(std::io::BufReader::new(file)) else {
+        return Ok(()); // a header that does not parse: the reader's error says why
+    };
+    let compressed = raw.point_data_record_format & 0xC0 != 0;
+    if compressed {
+        return Ok(());
+    }
+    let total = raw
+        .large_file
+        .map(|l| l.number_of_point_records)
+        .filter(|&n| n > 0)
+        .unwrap_or(u64::from(raw.number_of_point_records));
+    let record = u64::from(raw.point_data_record_length);
+    let offset = u64::from(raw.offset_to_point_data);
+    let needed = total.saturating_mul(record).saturating_add(offset);
+    if needed > file_len {
+        return Err(CloudError::Format {
+            path: path.to_path_buf(),
+            what: "checking the header",
+            reason: format!(
+                "truncated: the header announces {total} points of {record} bytes from byte {offset} ({needed} bytes), the file holds {file_len}"
+            ),
+        });
+    }
+    Ok(())
+}
+
 impl LasSource {
     /// Open a LAS/LAZ file and read its header.
     ///
@@ -98,6 +132,7 @@ impl LasSource {
                 source,
             })?
             .len();
+        check_point_bytes(path, file_len)?;
         let reader = las::Reader::from_path(path).map_err(|source| match source {
             ref e if is_unexpected_eof(e) => CloudError::Format {
                 path: path.to_path_buf(),
@@ -114,25 +149,6 @@ impl LasSource {
             },
         })?;
         let total = reader.header().number_of_points();
-        if !reader.header().point_format().is_compressed {
-            let record = u64::from(reader.header().point_format().len());
-            let offset = reader
-                .header()
-                .clone()
-                .into_raw()
-                .map(|raw| u64::from(raw.offset_to_point_data))
-                .unwrap_or(0);
-            let needed = total.saturating_mul(record).saturating_add(offset);
-            if needed > file_len {
-                return Err(CloudError::Format {
-                    path: path.to_path_buf(),
-                    what: "checking the header",
-                    reason: format!(
-                        "truncated: the header announces {total} points of {record} bytes from byte {offset} ({needed} bytes), the file holds {file_len}"
-                    ),
-                });
-            }
-        }
         let buffer = las::PointDataBuilder::new()
             .for_header(reader.header())
             .build();

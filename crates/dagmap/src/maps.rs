@@ -58,7 +58,7 @@ pub fn load_map(path: &Path, from: Option<Format>) -> Result<LoadedMap> {
 /// The line every command prints after writing Lanelet2.
 pub fn lanelet2_written(path: &Path, stats: &Lanelet2Stats, (lat, lon): (f64, f64)) -> String {
     format!(
-        "wrote {}: {} line strings, {} lanelets, {} nodes; local origin at lat {lat:.9}, lon {lon:.9} (load it in Lanelet2 with that origin)",
+        "wrote {}: {} line strings, {} lanelets, {} nodes; local origin at lat {lat:.9}, lon {lon:.9}",
         path.display(),
         stats.linestrings,
         stats.lanelets,
