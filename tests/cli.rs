@@ -786,13 +786,13 @@ fn eval_never_replaces_a_results_file_it_cannot_read() {
     let results = dir.path().join("results.md");
     let bytes = b"# mine\n\xff\xfe not utf-8\n".to_vec();
     std::fs::write(&results, &bytes).unwrap();
-    let e = dagmap::eval::replace_section(&results, "x", "body").unwrap_err();
+    let e = dagmap::outputs::replace_section(&results, "x", "body").unwrap_err();
     assert!(format!("{e:#}").contains("not UTF-8"), "{e:#}");
     assert_eq!(std::fs::read(&results).unwrap(), bytes);
     // A readable file keeps everything outside the section.
     std::fs::write(&results, "# mine\n").unwrap();
-    dagmap::eval::replace_section(&results, "x", "body").unwrap();
-    dagmap::eval::replace_section(&results, "x", "new").unwrap();
+    dagmap::outputs::replace_section(&results, "x", "body").unwrap();
+    dagmap::outputs::replace_section(&results, "x", "new").unwrap();
     let t = std::fs::read_to_string(&results).unwrap();
     assert!(
         t.starts_with("# mine\n") && t.contains("new") && !t.contains("body"),

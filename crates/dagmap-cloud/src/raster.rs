@@ -329,4 +329,19 @@ impl BevImage {
             p,
         )
     }
+
+    /// The 8-bit image the models take, and the intensity scaled to 255 (`None`: kept as
+    /// recorded). Intensities all within 0-255 are the scale the models were trained on
+    /// (Argoverse 2, our simulator) and are kept, unless `rescale`; others (16-bit LAS) are
+    /// scaled so that the `percentile` of the covered pixels is 255 ([`intensity_u8`]).
+    ///
+    /// [`intensity_u8`]: Self::intensity_u8
+    pub fn to_u8(&self, percentile: f64, rescale: bool) -> (Raster<u8>, Option<u16>) {
+        if !rescale && self.intensity.data().iter().all(|&v| v <= 255) {
+            (self.intensity.map(|&v| v as u8), None)
+        } else {
+            let (img, p) = self.intensity_u8(percentile);
+            (img, Some(p))
+        }
+    }
 }

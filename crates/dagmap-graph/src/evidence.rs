@@ -296,6 +296,68 @@ impl LaneGraph {
     }
 }
 
+// The ground truth as evaluated: restricted to the road a scan observed (how `dagmap eval`,
+// `dagmap map --gt` and `map --along` cut a crop's ground truth).
+
+/// The 1 m cells of a BEV image holding scanned road: `min_share` of their pixels have a
+/// return, or a cell within `bridge` cells does (gaps are bridged). The ground truth is
+/// restricted to them (a synthetic crop's GT also holds the lines of road no pass scanned: the
+/// far carriageway, distant ramps). Aggregated drives: a tenth, one cell; a single sweep is far
+/// sparser.
+pub fn observed_cells(
+    img: &Raster<u8>,
+    min_share: f64,
+    bridge: i64,
+) -> impl Fn(Point2) -> bool + '_ {
+    let g = *img.grid();
+    let f = ((1.0 / g.metres_per_pixel).round() as usize).max(1);
+    let coarse = g.downsampled(f);
+    let mut hits = vec![0u32; coarse.num_cells()];
+    for r in 0..g.height {
+        for c in 0..g.width {
+            if img.data()[r * g.width + c] > 0 {
+                hits[(r / f) * coarse.width + c / f] += 1;
+            }
+        }
+    }
+    let need = ((f * f) as f64 * min_share).ceil().max(1.0) as u32;
+    let (cw, ch) = (coarse.width as i64, coarse.height as i64);
+    let hit = |c: i64, r: i64| {
+        c >= 0 && r >= 0 && c < cw && r < ch && hits[(r * cw + c) as usize] >= need
+    };
+    let seen: Vec<bool> = (0..ch * cw)
+        .map(|k| {
+            let (c, r) = (k % cw, k / cw);
+            (-bridge..=bridge).any(|dy| (-bridge..=bridge).any(|dx| hit(c + dx, r + dy)))
+        })
+        .collect();
+    move |p: Point2| {
+        coarse
+            .cell_of_pixel(coarse.pixel_from_world(p))
+            .is_some_and(|(c, r)| seen[r * coarse.width + c])
+    }
+}
+
+/// Observed pieces of ground truth shorter than this (metres) are dropped: slivers at the edge
+/// of the scan.
+pub const MIN_GT_PIECE_M: f64 = 20.0;
+
+/// The ground truth of a synthetic crop as evaluated: world frame, observed road only.
+pub fn observed_gt(gt_in_pixels: &LaneGraph, img: &Raster<u8>) -> Result<LaneGraph> {
+    observed_gt_with(gt_in_pixels, img, 0.1, 1)
+}
+
+/// [`observed_gt`] with the thresholds of [`observed_cells`].
+pub fn observed_gt_with(
+    gt_in_pixels: &LaneGraph,
+    img: &Raster<u8>,
+    min_share: f64,
+    bridge: i64,
+) -> Result<LaneGraph> {
+    let world = gt_in_pixels.world_from_grid_pixels(img.grid())?;
+    world.observed_only(observed_cells(img, min_share, bridge), 0.5, MIN_GT_PIECE_M)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

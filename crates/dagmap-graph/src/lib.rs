@@ -39,7 +39,10 @@ pub use decoder::{
 };
 pub use dedupe::DuplicateConfig;
 pub use error::{GraphError, Result};
-pub use evidence::{BoundaryEvidence, Evidence, EvidenceConfig};
+pub use evidence::{
+    BoundaryEvidence, Evidence, EvidenceConfig, MIN_GT_PIECE_M, observed_cells, observed_gt,
+    observed_gt_with,
+};
 pub use follow::{FollowError, GroundTruthPredictor};
 pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojson};
 pub use graph::{

@@ -7,7 +7,7 @@
 //! `cargo bench -p dagmap --bench map` (needs `models/cpu-s0`, the bundled model).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dagmap::map::{load_model, map_raster, model_map_config};
+use dagmap::models::{load_model, map_raster, model_map_config};
 use dagmap_geom::{BevGrid, Raster};
 use dagmap_nn::candle_core::Device;
 use dagmap_nn::in_rayon_pool;

@@ -4,8 +4,9 @@
 //! switched at inference, so every model gives two rows, without and with recovery. Scored with
 //! `dagmap eval`'s metrics on the same crops.
 
-use crate::eval::{CropSet, read_crop, replace_section, topology_markdown};
-use crate::map::{Model, downsample, load_model};
+use crate::datasets::{CropSet, read_crop};
+use crate::models::{Model, downsample, load_model};
+use crate::outputs::{replace_section, topology_markdown};
 use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, scores_markdown};
@@ -76,7 +77,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
     );
     let mut rows = Vec::new();
     for model in &models {
-        let base = crate::map::model_map_config(args.config.as_deref(), model)?;
+        let base = crate::models::model_map_config(args.config.as_deref(), model)?;
         let mut evs = [
             Evaluator::new(metrics.clone())?,
             Evaluator::new(metrics.clone())?,

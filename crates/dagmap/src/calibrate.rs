@@ -6,8 +6,8 @@
 //! in the model's folder as `map.json`, which `map`, `eval`, `ablation` and `demo` read when
 //! no `--config` is given.
 
-use crate::eval::{CropSet, read_crop};
-use crate::map::{MODEL_MAP_CONFIG, downsample, load_model, read_map_config};
+use crate::datasets::{CropSet, read_crop};
+use crate::models::{MODEL_MAP_CONFIG, downsample, load_model, read_map_config};
 use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
 use dagmap_graph::{RidgeConfig, RidgeFit};

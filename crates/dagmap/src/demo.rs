@@ -2,13 +2,11 @@
 //! mapped by the bundled model; every output lands in one folder.
 
 use crate::bundled::DEFAULT_MODEL;
-use crate::eval::observed_gt;
-use crate::map::{
-    load_chosen_model, map_raster, model_map_config, report_json, score_one, write_graph,
-    write_overlay,
-};
+use crate::models::{load_chosen_model, map_raster, model_map_config};
+use crate::outputs::{report_json, score_one, write_graph, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{Raster, RasterSidecar};
+use dagmap_graph::observed_gt;
 use dagmap_nn::candle_core::Device;
 use dagmap_synth::{SynthConfig, World, make_area};
 use std::path::PathBuf;
@@ -91,7 +89,7 @@ pub fn run(args: &Args) -> Result<()> {
         model.origin()
     );
     let cfg = model_map_config(None, &model)?;
-    let provenance = crate::map::provenance(&model);
+    let provenance = crate::models::provenance(&model);
     let out = map_raster(&model, &img, &cfg, &input)?;
     let geojson = args.out.join("prediction.geojson");
     let osm = args.out.join("prediction.osm");

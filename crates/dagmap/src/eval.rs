@@ -2,13 +2,13 @@
 //! ours, the ablation without recovery, the DT baseline and the HRAN-like baseline, scored
 //! with the same metrics on the same crops; a Markdown section for docs/results.md.
 
-use crate::map::{DtModel, Model, downsample, load_dt_model, load_model, write_overlay};
+use crate::datasets::{CropSet, read_crop, select_crops};
+use crate::models::{DtModel, Model, downsample, load_dt_model, load_model};
+use crate::outputs::{read_results, replace_section, topology_markdown, write_overlay};
 use anyhow::{Context, Result, bail};
-use dagmap_geom::{BevGrid, Point2, Raster, heading_of, write_atomically};
+use dagmap_geom::{BevGrid, Raster, heading_of, write_atomically};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
-use dagmap_metrics::{
-    Evaluator, EventScores, MetricsConfig, RadiusEventScores, Report, StateSignal, table1_markdown,
-};
+use dagmap_metrics::{Evaluator, MetricsConfig, Report, StateSignal, table1_markdown};
 use dagmap_nn::candle_core::Device;
 use dagmap_nn::{MapConfig, dt_baseline, image_features, map_features};
 use dagmap_synth::{Manifest, ManifestCrop};
@@ -58,24 +58,6 @@ pub struct Args {
     pub predictions: Option<PathBuf>,
 }
 
-/// Which crops of a synthetic dataset to score (`dagmap eval`, `dagmap ablation`).
-#[derive(Debug, Clone, clap::Args)]
-pub struct CropSet {
-    /// A dataset written by `dagmap synth`.
-    #[arg(long)]
-    pub data: PathBuf,
-    /// Which of the dataset's cross-validation splits.
-    #[arg(long, default_value_t = 0)]
-    pub split: usize,
-    /// Which part of the split: `test`, `val`, `train`, or `all` (every crop, for a dataset
-    /// the model never saw, such as worlds built from real maps).
-    #[arg(long, default_value = "test")]
-    pub part: String,
-    /// At most this many crops (0: all).
-    #[arg(long, default_value_t = 0)]
-    pub limit: usize,
-}
-
 impl CropSet {
     /// The crops of `manifest` (read from `self.data`) that these flags select
     /// ([`select_crops`]).
@@ -111,65 +93,6 @@ struct Output {
     seconds_per_crop: f64,
 }
 
-/// The 1 m cells of a BEV image holding scanned road: `min_share` of their pixels have a
-/// return, or a cell within `bridge` cells does (gaps are bridged). The ground truth is
-/// restricted to them (a synthetic crop's GT also holds the lines of road no pass scanned: the
-/// far carriageway, distant ramps). Aggregated drives: a tenth, one cell; a single sweep is far
-/// sparser.
-pub fn observed_cells(
-    img: &Raster<u8>,
-    min_share: f64,
-    bridge: i64,
-) -> impl Fn(Point2) -> bool + '_ {
-    let g = *img.grid();
-    let f = ((1.0 / g.metres_per_pixel).round() as usize).max(1);
-    let coarse = g.downsampled(f);
-    let mut hits = vec![0u32; coarse.num_cells()];
-    for r in 0..g.height {
-        for c in 0..g.width {
-            if img.data()[r * g.width + c] > 0 {
-                hits[(r / f) * coarse.width + c / f] += 1;
-            }
-        }
-    }
-    let need = ((f * f) as f64 * min_share).ceil().max(1.0) as u32;
-    let (cw, ch) = (coarse.width as i64, coarse.height as i64);
-    let hit = |c: i64, r: i64| {
-        c >= 0 && r >= 0 && c < cw && r < ch && hits[(r * cw + c) as usize] >= need
-    };
-    let seen: Vec<bool> = (0..ch * cw)
-        .map(|k| {
-            let (c, r) = (k % cw, k / cw);
-            (-bridge..=bridge).any(|dy| (-bridge..=bridge).any(|dx| hit(c + dx, r + dy)))
-        })
-        .collect();
-    move |p: Point2| {
-        coarse
-            .cell_of_pixel(coarse.pixel_from_world(p))
-            .is_some_and(|(c, r)| seen[r * coarse.width + c])
-    }
-}
-
-/// Observed pieces of ground truth shorter than this (metres) are dropped: slivers at the edge
-/// of the scan.
-pub const MIN_GT_PIECE_M: f64 = 20.0;
-
-/// The ground truth of a synthetic crop as evaluated: world frame, observed road only.
-pub fn observed_gt(gt_in_pixels: &LaneGraph, img: &Raster<u8>) -> Result<LaneGraph> {
-    observed_gt_with(gt_in_pixels, img, 0.1, 1)
-}
-
-/// [`observed_gt`] with the thresholds of [`observed_cells`].
-pub fn observed_gt_with(
-    gt_in_pixels: &LaneGraph,
-    img: &Raster<u8>,
-    min_share: f64,
-    bridge: i64,
-) -> Result<LaneGraph> {
-    let world = gt_in_pixels.world_from_grid_pixels(img.grid())?;
-    Ok(world.observed_only(observed_cells(img, min_share, bridge), 0.5, MIN_GT_PIECE_M)?)
-}
-
 /// The HRAN-like baseline's starts: the first vertex of every GT boundary, heading along it.
 fn gt_starts(gt: &LaneGraph) -> Vec<Vertex> {
     gt.to_boundaries()
@@ -179,48 +102,6 @@ fn gt_starts(gt: &LaneGraph) -> Vec<Vertex> {
             (p.len() >= 2).then(|| Vertex::new(p[0], heading_of(p[1] - p[0]), VertexState::Normal))
         })
         .collect()
-}
-
-/// The crops of `part` (`test`, `val`, `train` of `split`, or `all`) of the dataset `data`, at
-/// most `limit` (0: all); none is an error.
-pub fn select_crops<'a>(
-    manifest: &'a Manifest,
-    data: &Path,
-    split: usize,
-    part: &str,
-    limit: usize,
-) -> Result<Vec<&'a ManifestCrop>> {
-    let mut crops = match part {
-        "all" => manifest.crops.iter().collect::<Vec<_>>(),
-        "train" | "val" | "test" => manifest.crops_in(split, part),
-        other => bail!("--part {other}: expected test, val, train or all"),
-    };
-    if crops.is_empty() {
-        bail!(
-            "{}: split {split} part {part} holds no crops",
-            data.display()
-        );
-    }
-    if limit > 0 {
-        crops.truncate(limit);
-    }
-    Ok(crops)
-}
-
-/// One crop of the dataset `data`: its BEV image and its ground truth as evaluated
-/// ([`observed_gt`]).
-pub fn read_crop(data: &Path, c: &ManifestCrop) -> Result<(Raster<u8>, LaneGraph)> {
-    let png = data.join(&c.raster);
-    let img = Raster::<u8>::read_png(&png, c.grid)
-        .with_context(|| format!("reading {}", png.display()))?;
-    let gt_path = data.join(&c.ground_truth);
-    let gt: LaneGraph = serde_json::from_str(
-        &std::fs::read_to_string(&gt_path)
-            .with_context(|| format!("reading {}", gt_path.display()))?,
-    )
-    .with_context(|| format!("parsing {}", gt_path.display()))?;
-    let gt = observed_gt(&gt, &img)?;
-    Ok((img, gt))
 }
 
 /// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
@@ -263,7 +144,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         if let Some(note) = data_note(&model.config, &args.set.data, &manifest) {
             eprintln!("{}: {note}", path.display());
         }
-        let base = crate::map::model_map_config(args.config.as_deref(), &model)?;
+        let base = crate::models::model_map_config(args.config.as_deref(), &model)?;
         let crops = select_crops(
             &manifest,
             &args.set.data,
@@ -383,7 +264,7 @@ fn score_crops(
     let made_by = args
         .predictions
         .as_ref()
-        .map(|_| crate::map::provenance(model).json())
+        .map(|_| crate::models::provenance(model).json())
         .unwrap_or_default();
     let t0 = std::time::Instant::now();
     for c in crops {
@@ -445,7 +326,7 @@ fn score_crops(
 /// this one with the same content hash; a warning when the names agree and the content does
 /// not (its "test" areas may not be the ones held out), or when the model records nothing.
 pub fn data_note(config: &dagmap_nn::Config, data: &Path, manifest: &Manifest) -> Option<String> {
-    let name = crate::train::dataset_name(data);
+    let name = crate::datasets::dataset_name(data);
     match &config.train.trained_on {
         None => Some(format!(
             "the model records no training data (trained before dagmap recorded it), so whether {name} is held out cannot be checked"
@@ -570,93 +451,4 @@ fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, sec
         reports.iter().map(|(m, r)| (vec![m.clone()], r)).collect();
     md.push_str(&topology_markdown(&["Method"], &rows));
     md
-}
-
-/// The topology table: per row the share of GT boundaries with correct topology, and fork and
-/// merge event precision / recall, after `labels` columns.
-pub fn topology_markdown(labels: &[&str], rows: &[(Vec<String>, &Report)]) -> String {
-    let mut md = String::from("|");
-    for l in labels {
-        md.push_str(&format!(" {l} |"));
-    }
-    let radii: Vec<f64> = rows
-        .first()
-        .map(|(_, r)| r.events_by_radius.iter().map(|e| e.radius_m).collect())
-        .unwrap_or_default();
-    md.push_str(" Topology correct |");
-    for kind in ["Forks", "Merges"] {
-        for r in &radii {
-            md.push_str(&format!(" {kind} P / R, {r} m |"));
-        }
-    }
-    md.push_str(" Split detection (forks / merges, 5 m) |\n|");
-    md.push_str(&"---|".repeat(labels.len()));
-    md.push_str(&"---:|".repeat(2 + 2 * radii.len()));
-    md.push('\n');
-    let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v));
-    for (names, r) in rows {
-        md.push('|');
-        for n in names {
-            md.push_str(&format!(" {n} |"));
-        }
-        md.push_str(&format!(
-            " {} ({} of {}) |",
-            pct(r.topology.share_correct),
-            r.topology.correct,
-            r.topology.gt_boundaries,
-        ));
-        for pick in [
-            (|e: &RadiusEventScores| e.forks) as fn(&RadiusEventScores) -> EventScores,
-            |e: &RadiusEventScores| e.merges,
-        ] {
-            for e in &r.events_by_radius {
-                let x = pick(e);
-                md.push_str(&format!(
-                    " {} / {} |",
-                    pct(x.rates.precision),
-                    pct(x.rates.recall)
-                ));
-            }
-        }
-        let five = r.events_by_radius.iter().find(|e| e.radius_m == 5.0);
-        md.push_str(&format!(
-            " {} / {} |\n",
-            pct(five.and_then(|e| e.fork_split_detection)),
-            pct(five.and_then(|e| e.merge_split_detection)),
-        ));
-    }
-    md
-}
-
-/// Replace the text between `<!-- eval:NAME -->` and `<!-- /eval:NAME -->` in `path` (append
-/// the section when the markers are missing; create the file when it is).
-pub fn replace_section(path: &Path, name: &str, body: &str) -> Result<()> {
-    let (open, close) = (
-        format!("<!-- eval:{name} -->"),
-        format!("<!-- /eval:{name} -->"),
-    );
-    let old = read_results(path)?;
-    let block = format!("{open}\n{body}\n{close}");
-    let new = match (old.find(&open), old.find(&close)) {
-        (Some(a), Some(b)) if b > a => format!("{}{block}{}", &old[..a], &old[b + close.len()..]),
-        _ => format!("{old}{}{block}\n", if old.is_empty() { "" } else { "\n" }),
-    };
-    write_atomically(path, |w| std::io::Write::write_all(w, new.as_bytes()))
-        .with_context(|| format!("writing {}", path.display()))
-}
-
-/// A results file's text (empty when it does not exist yet). A file that exists must be read,
-/// never replaced by an empty one: one that is not UTF-8 is an error that leaves it as it was.
-fn read_results(path: &Path) -> Result<String> {
-    match std::fs::read(path) {
-        Ok(bytes) => String::from_utf8(bytes).map_err(|e| {
-            anyhow::anyhow!(
-                "{}: not UTF-8 text (byte {}), so its sections cannot be replaced; it is left as it was",
-                path.display(),
-                e.utf8_error().valid_up_to()
-            )
-        }),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(String::new()),
-        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-    }
 }

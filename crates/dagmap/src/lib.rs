@@ -16,16 +16,24 @@
 //! - `dagmap map`, `dagmap demo`: inference on one input ([`map`], [`demo`]);
 //! - `dagmap eval`, `dagmap ablation`: the paper's Tables 1 and 2 ([`eval`], [`ablation`]);
 //! - `dagmap calibrate`: a model's inference settings fitted on its training crops ([`calibrate`]).
+//!
+//! Shared modules, which no subcommand owns: [`models`] (model choice, loading, settings,
+//! provenance), [`outputs`] (maps in; graphs, Lanelet2, overlays, scores and results sections
+//! out), [`datasets`] (crops of a synthetic dataset), [`bundled`] (the embedded model),
+//! [`overlay`] (drawing), [`device`]. Subcommands import those, not each other (left: `map`
+//! runs `rasterize` for a LAS/LAZ input, `train` runs `calibrate` at its end).
 
 pub mod ablation;
-pub mod along;
 pub mod bundled;
 pub mod calibrate;
+pub mod datasets;
 pub mod demo;
 pub mod device;
 pub mod eval;
 pub mod map;
 pub mod maps;
+pub mod models;
+pub mod outputs;
 pub mod overlay;
 pub mod rasterize;
 pub mod score;

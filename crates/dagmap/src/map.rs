@@ -1,17 +1,20 @@
 //! `dagmap map`: a BEV raster or a point cloud to a lane graph with a trained model (DAGMapper,
 //! "Topology Extraction"), written as GeoJSON, optionally Lanelet2 and an overlay PNG.
 
-use crate::bundled::{ModelChoice, Provenance};
-use crate::overlay::{FORK_COLOUR, GROUND_TRUTH, GraphStyle, MERGE_COLOUR, Overlay, PREDICTION};
+use crate::bundled::Provenance;
+use crate::models::{Model, load_chosen_model, map_raster, model_map_config, provenance};
+use crate::outputs::{
+    load_gt, read_bev, report_json, report_times, score_one, write_dt_overlay, write_graph,
+    write_overlay,
+};
 use anyhow::{Context, Result, bail};
-use dagmap_geom::{BevGrid, Raster, RasterSidecar};
+use dagmap_geom::{BevGrid, Raster};
 use dagmap_graph::{Evidence, EvidenceConfig, LaneGraph};
-use dagmap_maps::Lanelet2WriteOptions;
-use dagmap_metrics::{Evaluator, MetricsConfig, Report};
-use dagmap_nn::candle_core::Device;
-pub use dagmap_nn::{DtModel, MODEL_MAP_CONFIG, Model, downsample};
-use dagmap_nn::{MapConfig, MapOutput, ModelFiles};
-use std::path::{Path, PathBuf};
+use dagmap_nn::{MapConfig, MapOutput};
+use std::path::PathBuf;
+
+// `--along`: a LAS/LAZ drive mapped crop by crop along its trajectory (part of this command).
+pub mod along;
 
 /// Flags of `dagmap map`.
 #[derive(Debug, Clone, clap::Args)]
@@ -77,29 +80,6 @@ pub struct Args {
     pub device: String,
 }
 
-/// What made outputs of a model (the tool's version, the model's name and hash).
-pub fn provenance(model: &Model) -> Provenance {
-    Provenance::of(&model.files)
-}
-
-/// Load a model folder for inference.
-pub fn load_model(dir: &Path, dev: &Device) -> Result<Model> {
-    Ok(Model::load(dir, dev)?)
-}
-
-/// Load the model `--model` names, else `$DAGMAP_MODEL`'s, else the embedded default.
-pub fn load_chosen_model(flag: Option<&Path>, dev: &Device) -> Result<Model> {
-    match ModelChoice::resolve(flag) {
-        ModelChoice::Flag(dir) => load_model(&dir, dev),
-        choice => load_model_files(choice.files()?, dev),
-    }
-}
-
-/// Load a model's files (a folder read into memory, or the embedded model) for inference.
-pub fn load_model_files(files: ModelFiles, dev: &Device) -> Result<Model> {
-    Ok(Model::from_files(files, dev)?)
-}
-
 /// `--origin` as (lat, lon).
 pub(crate) fn origin(args: &Args) -> Result<Option<(f64, f64)>> {
     Ok(match args.origin.as_deref() {
@@ -107,177 +87,6 @@ pub(crate) fn origin(args: &Args) -> Result<Option<(f64, f64)>> {
         Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
         None => None,
     })
-}
-
-/// Load a DT-baseline model folder.
-pub fn load_dt_model(dir: &Path, dev: &Device) -> Result<DtModel> {
-    Ok(DtModel::load(dir, dev)?)
-}
-
-/// Map an 8-bit BEV image with `model` ([`Model::map_raster`]); errors name `what`.
-pub fn map_raster(
-    model: &Model,
-    img: &Raster<u8>,
-    cfg: &MapConfig,
-    what: &Path,
-) -> Result<MapOutput> {
-    Ok(model.map_raster(img, cfg, &what.display().to_string())?)
-}
-
-/// Read a BEV PNG with its sidecar.
-pub fn read_bev(png: &Path) -> Result<Raster<u8>> {
-    let side = RasterSidecar::read_for(png)
-        .with_context(|| format!("{}: a BEV PNG needs its .json sidecar", png.display()))?;
-    Ok(Raster::<u8>::read_png(png, side.grid)?)
-}
-
-/// Draw the input, the ground truth (if any) and the prediction with its forks and merges.
-pub fn write_overlay(
-    img: &Raster<u8>,
-    pred: &LaneGraph,
-    gt: Option<&LaneGraph>,
-    path: &Path,
-) -> Result<()> {
-    let mut o = Overlay::on_gray(img);
-    if let Some(gt) = gt {
-        o.draw_graph(gt, GROUND_TRUTH);
-    }
-    o.draw_graph(
-        pred,
-        GraphStyle {
-            radius_px: 1.5,
-            ..PREDICTION
-        },
-    );
-    for v in pred.forks() {
-        o.draw_dot(pred.vertex(v).position, 6.0, FORK_COLOUR);
-    }
-    for v in pred.merges() {
-        o.draw_dot(pred.vertex(v).position, 6.0, MERGE_COLOUR);
-    }
-    o.write_png(path)
-}
-
-/// Colour of the first pass's initial vertices in the DT overlay.
-pub const INITIAL_COLOUR: [u8; 3] = [40, 230, 240];
-/// Colour of the recovery pass's initial vertices in the DT overlay.
-pub const RECOVERY_COLOUR: [u8; 3] = [255, 120, 20];
-
-/// Draw D over the input with the binarized mask, the initial vertices of both passes and the
-/// predicted boundaries (thin magenta): where the Topology Extraction started and why.
-pub fn write_dt_overlay(
-    img: &Raster<u8>,
-    out: &MapOutput,
-    path: &Path,
-    threshold: f32,
-) -> Result<()> {
-    let dt = if out.dt.grid() == img.grid() {
-        out.dt.clone()
-    } else {
-        out.dt.resample_to(img.grid())?
-    };
-    let mut o = Overlay::on_dt(img, &dt, threshold)?;
-    for b in out.graph.to_boundaries() {
-        o.draw_line(&b.polyline, PREDICTION);
-    }
-    for v in &out.initial {
-        o.draw_vertex(v, INITIAL_COLOUR);
-    }
-    for v in &out.recovery_starts {
-        o.draw_vertex(v, RECOVERY_COLOUR);
-    }
-    o.write_png(path)
-}
-
-/// A score report as JSON, with what made the prediction (`"provenance"`).
-pub fn report_json(report: &Report, provenance: &Provenance) -> Result<Vec<u8>> {
-    #[derive(serde::Serialize)]
-    struct WithProvenance<'a> {
-        #[serde(flatten)]
-        report: &'a Report,
-        provenance: &'a Provenance,
-    }
-    Ok(serde_json::to_vec_pretty(&WithProvenance {
-        report,
-        provenance,
-    })?)
-}
-
-/// The paper's metrics of one prediction at the raster's resolution (the pixel thresholds are
-/// pixels of `mpp`).
-pub fn score_one(pred: &LaneGraph, gt: &LaneGraph, mpp: f64) -> Result<Report> {
-    let mut ev = Evaluator::new(MetricsConfig {
-        metres_per_pixel: mpp,
-        ..MetricsConfig::default()
-    })?;
-    ev.add(pred, gt)?;
-    Ok(ev.report())
-}
-
-/// Write GeoJSON and, when asked, Lanelet2, each naming what made it (`provenance`); returns
-/// the Lanelet2 line to print once the outputs are committed.
-pub fn write_graph(
-    graph: &LaneGraph,
-    geojson: &Path,
-    lanelet2: Option<&Path>,
-    origin: Option<(f64, f64)>,
-    provenance: &Provenance,
-    evidence: Option<(&Evidence, &EvidenceConfig)>,
-) -> Result<Option<String>> {
-    graph
-        .write_geojson_annotated(geojson, &provenance.json(), evidence)
-        .with_context(|| format!("writing {}", geojson.display()))?;
-    let Some(path) = lanelet2 else {
-        return Ok(None);
-    };
-    let (stats, at) = dagmap_maps::write_lanelet2_placed(
-        graph,
-        None,
-        origin,
-        &Lanelet2WriteOptions {
-            generator: provenance.generator_attr(),
-            ..Lanelet2WriteOptions::default()
-        },
-        path,
-    )?;
-    Ok(Some(crate::maps::lanelet2_written(path, &stats, at)))
-}
-
-/// The inference settings for `model`: `--config`'s file when given, else the model's
-/// [`MODEL_MAP_CONFIG`] when it has one, else the defaults (said on stderr: an uncalibrated
-/// model maps with the default ridge setting).
-pub fn model_map_config(config: Option<&Path>, model: &Model) -> Result<MapConfig> {
-    match (config, model.is_calibrated()) {
-        (Some(p), _) => read_map_config(Some(p)),
-        (None, true) => Ok(model.map_config()?),
-        (None, false) => {
-            eprintln!(
-                "note: {} has no {MODEL_MAP_CONFIG} (not calibrated): mapping with the default inference settings",
-                model.files.origin
-            );
-            Ok(MapConfig::default())
-        }
-    }
-}
-
-/// Inference settings from a JSON file (missing fields take their defaults), or the defaults.
-pub fn read_map_config(path: Option<&Path>) -> Result<MapConfig> {
-    match path {
-        None => Ok(MapConfig::default()),
-        Some(p) => Ok(dagmap_nn::read_map_config(p)?),
-    }
-}
-
-/// A ground-truth map: a synthetic crop's `gt/*.json` (a lane graph in the crop's pixel frame,
-/// placed with `grid`), or any map `dagmap convert` reads (world frame).
-pub fn load_gt(path: &Path, grid: &BevGrid) -> Result<LaneGraph> {
-    if path.extension().is_some_and(|e| e == "json")
-        && let Ok(text) = std::fs::read_to_string(path)
-        && let Ok(g) = serde_json::from_str::<LaneGraph>(&text)
-    {
-        return Ok(g.world_from_grid_pixels(grid)?);
-    }
-    crate::maps::load(path, None)
 }
 
 /// Run `dagmap map`.
@@ -306,7 +115,7 @@ pub fn run(args: &Args) -> Result<()> {
         return run_av2(args, &model, &cfg);
     }
     if let Some(traj) = &args.along {
-        return crate::along::run(args, traj, &model, &cfg);
+        return along::run(args, traj, &model, &cfg);
     }
     let is_png = args
         .input
@@ -461,10 +270,10 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
     );
     let gt = match &args.gt {
         Some(p) => {
-            let world = crate::maps::load(p, None)?;
+            let world = crate::outputs::load(p, None)?;
             let in_crop = world.clipped_to_grid(&grid)?;
             // One or two sweeps: a cell is seen with a single return, gaps up to 2 m bridged.
-            Some(crate::eval::observed_gt_with(&in_crop, &img, 0.0, 2)?)
+            Some(dagmap_graph::observed_gt_with(&in_crop, &img, 0.0, 2)?)
         }
         None => None,
     };
@@ -477,39 +286,4 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
         (cfg.dt_threshold, &provenance(model), cfg.evidence),
         gt,
     )
-}
-
-/// Print the counts and the time per stage.
-pub(crate) fn report_times(input: &Path, out: &MapOutput) {
-    let t = out.times;
-    println!(
-        "{}: {} boundaries, {} forks, {} merges in {:.2} s (features {:.2} s, initial vertices {:.2} s, decoding {:.2} s, recovery {:.2} s)",
-        input.display(),
-        out.graph.boundary_metas().len(),
-        out.graph.forks().count(),
-        out.graph.merges().count(),
-        t.features_s + t.initial_s + t.decode_s + t.recovery_s,
-        t.features_s,
-        t.initial_s,
-        t.decode_s,
-        t.recovery_s
-    );
-    let passes = [
-        ("first pass", out.initial.len()),
-        ("recovery", out.recovery_starts.len()),
-    ];
-    for ((name, starts), st) in passes.iter().zip(&out.stats) {
-        let mut ends: Vec<String> = st.ends.iter().map(|(k, n)| format!("{k:?} {n}")).collect();
-        ends.sort();
-        println!(
-            "  {name}: {starts} initial vertices ({} skipped), traces ended by {}; {} dropped as too short",
-            st.skipped_initial,
-            if ends.is_empty() {
-                "-".to_string()
-            } else {
-                ends.join(", ")
-            },
-            st.dropped_traces
-        );
-    }
 }

@@ -2,12 +2,9 @@
 
 use crate::overlay::{FORK_COLOUR, GraphStyle, MERGE_COLOUR, Overlay};
 use anyhow::{Context, Result, bail};
-use dagmap_graph::{LaneGraph, Marking};
-use dagmap_maps::{
-    Lanelet2Stats, Lanelet2WriteOptions, MapFormat, read_any, write_lanelet2_placed,
-    write_wgs84_geojson,
-};
-use std::path::{Path, PathBuf};
+use dagmap_graph::Marking;
+use dagmap_maps::{Lanelet2WriteOptions, MapFormat, write_lanelet2_placed, write_wgs84_geojson};
+use std::path::PathBuf;
 
 pub use dagmap_maps::{DEFAULT_ORIGIN, LoadedMap};
 
@@ -34,36 +31,6 @@ impl Format {
             Format::Lanelet2 => MapFormat::Lanelet2,
         }
     }
-}
-
-/// Read any supported map as a lane graph.
-pub fn load(path: &Path, from: Option<Format>) -> Result<LaneGraph> {
-    Ok(load_map(path, from)?.graph)
-}
-
-/// Read any supported map with its georeference ([`dagmap_maps::read_any`]).
-pub fn load_map(path: &Path, from: Option<Format>) -> Result<LoadedMap> {
-    let map = read_any(path, from.map(Format::library))?;
-    tracing::info!(
-        format = ?map.format,
-        boundaries = map.graph.boundary_metas().len(),
-        forks = map.graph.forks().count(),
-        merges = map.graph.merges().count(),
-        georeferenced = map.frame.is_some(),
-        "lane graph"
-    );
-    Ok(map)
-}
-
-/// The line every command prints after writing Lanelet2.
-pub fn lanelet2_written(path: &Path, stats: &Lanelet2Stats, (lat, lon): (f64, f64)) -> String {
-    format!(
-        "wrote {}: {} line strings, {} lanelets, {} nodes; local origin at lat {lat:.9}, lon {lon:.9}",
-        path.display(),
-        stats.linestrings,
-        stats.lanelets,
-        stats.nodes
-    )
 }
 
 /// Flags of `dagmap convert`.
@@ -97,7 +64,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
         Some(f) => f.library(),
         None => MapFormat::for_output(&args.output)?,
     };
-    let map = load_map(&args.input, args.from)?;
+    let map = crate::outputs::load_map(&args.input, args.from.map(Format::library))?;
     match to {
         MapFormat::GeoJson => match (map.frame, args.local) {
             (Some(frame), false) => {
@@ -134,7 +101,10 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                 &Lanelet2WriteOptions::default(),
                 &args.output,
             )?;
-            crate::say(&args.output, &lanelet2_written(&args.output, &stats, at));
+            crate::say(
+                &args.output,
+                &crate::outputs::lanelet2_written(&args.output, &stats, at),
+            );
             return Ok(());
         }
         other => bail!(
@@ -183,7 +153,7 @@ pub fn marking_colour(m: Marking) -> [u8; 3] {
 /// unknown blue), forks blue dots, merges orange dots.
 pub fn render(args: &RenderArgs) -> Result<()> {
     crate::check_outputs([Some(args.output.as_path())])?;
-    let graph = load(&args.input, args.from)?;
+    let graph = crate::outputs::load(&args.input, args.from.map(Format::library))?;
     let mut o = Overlay::covering(&[&graph], args.res, 5.0).context("canvas")?;
     let radius = (0.15 / args.res).max(1.0);
     for b in graph.to_boundaries() {

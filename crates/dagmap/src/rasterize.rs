@@ -2,10 +2,10 @@
 
 use anyhow::{Context, Result, bail};
 use dagmap_cloud::{
-    Av2Log, BevImage, CloudError, GroundBand, GroundModel, LasSource, LowestReturnRaster,
-    PointBatch, RasterizeConfig, Trajectory,
+    Av2Log, CloudError, GroundBand, GroundModel, LasSource, LowestReturnRaster, PointBatch,
+    RasterizeConfig, Trajectory,
 };
-use dagmap_geom::{BevGrid, Point2, Raster, RasterSidecar};
+use dagmap_geom::{BevGrid, Point2, RasterSidecar};
 use std::path::PathBuf;
 
 /// Flags of `dagmap rasterize`.
@@ -127,7 +127,7 @@ pub fn run(args: &Args) -> Result<()> {
         args.overlay_out.as_deref(),
     ])?;
     let overlay_graph = match &args.overlay {
-        Some(map) => Some(crate::maps::load(map, None)?),
+        Some(map) => Some(crate::outputs::load(map, None)?),
         None => None,
     };
     let mut src = Source::open(&args.input)?;
@@ -292,7 +292,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         .into());
     }
-    let (u8img, scaled_by) = to_u8(&image, args.percentile, args.rescale);
+    let (u8img, scaled_by) = image.to_u8(args.percentile, args.rescale);
     // All outputs (image, sidecar, raw, coverage, overlay) land together or not at all.
     let stage = dagmap_geom::OutputStage::begin();
     u8img.write_png(&args.output)?;
@@ -354,17 +354,4 @@ pub fn run(args: &Args) -> Result<()> {
         image.covered()
     );
     Ok(())
-}
-
-/// The 8-bit image of a raster and the intensity scaled to 255 (`None`: kept as recorded).
-/// Intensities all within 0-255 are the scale the models were trained on (Argoverse 2, our
-/// simulator) and are kept, unless `rescale`; others (16-bit LAS) are scaled so that the
-/// `percentile` of the covered pixels is 255.
-pub fn to_u8(image: &BevImage, percentile: f64, rescale: bool) -> (Raster<u8>, Option<u16>) {
-    if !rescale && image.intensity.data().iter().all(|&v| v <= 255) {
-        (image.intensity.map(|&v| v as u8), None)
-    } else {
-        let (img, p) = image.intensity_u8(percentile);
-        (img, Some(p))
-    }
 }

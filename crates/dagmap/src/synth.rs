@@ -85,7 +85,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut maps = Vec::new();
     for m in &args.map {
         let graph =
-            crate::maps::load(m, None).with_context(|| format!("reading {}", m.display()))?;
+            crate::outputs::load(m, None).with_context(|| format!("reading {}", m.display()))?;
         let name = m
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())

@@ -46,14 +46,6 @@ pub struct Args {
     pub device: String,
 }
 
-/// A dataset folder's name (`datasets/synth-r0` -> `synth-r0`).
-pub fn dataset_name(dir: &std::path::Path) -> String {
-    std::fs::canonicalize(dir)
-        .ok()
-        .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
-        .unwrap_or_else(|| dir.display().to_string())
-}
-
 /// A training crop in memory, at the configured resolution.
 struct Crop {
     grid: BevGrid,
@@ -75,7 +67,7 @@ fn load_crops(data: &Path, manifest: &Manifest, split: usize, mpp: f64) -> Resul
         let png = data.join(&c.raster);
         let img = Raster::<u8>::read_png(&png, c.grid)
             .with_context(|| format!("reading {}", png.display()))?;
-        let (grid, pixels) = crate::map::downsample(&img, mpp);
+        let (grid, pixels) = crate::models::downsample(&img, mpp);
         let gt_path = data.join(&c.ground_truth);
         let text = std::fs::read_to_string(&gt_path)
             .with_context(|| format!("reading {}", gt_path.display()))?;
@@ -142,7 +134,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut cfg = Config::read(&args.config)?;
     let manifest = Manifest::read(&args.data)?;
     cfg.train.trained_on = Some(dagmap_nn::TrainedOn {
-        data: dataset_name(&args.data),
+        data: crate::datasets::dataset_name(&args.data),
         simulator: manifest.simulator.clone(),
         content_sha256: manifest.content_sha256.clone(),
         split: args.split,

@@ -6,7 +6,9 @@
 //! middles of its overlaps with its neighbours (its core), and the cores' pieces are stitched
 //! where a boundary crosses from one into the next.
 
-use crate::map::{Args, Model, map_raster, report_times, write_graph, write_overlay};
+use super::Args;
+use crate::models::{Model, map_raster, provenance};
+use crate::outputs::{report_times, write_graph, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_cloud::{LasSource, LowestReturnRaster, PointBatch, RasterizeConfig, Trajectory};
 use dagmap_geom::{BevGrid, CropConfig, Point2, Polyline, Raster, crops_along};
@@ -156,7 +158,7 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
         args.crop_width
     );
     let gt_world = match &args.gt {
-        Some(p) => Some(crate::maps::load(p, None)?),
+        Some(p) => Some(crate::outputs::load(p, None)?),
         None => None,
     };
     let config = RasterizeConfig {
@@ -190,7 +192,7 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
             let k = g * CROPS_PER_PASS + j;
             let core = crops[k].1;
             bar.set_message(format!("mapping crop {}", k + 1));
-            let (img, _) = crate::rasterize::to_u8(&r.finish()?, 99.5, false);
+            let (img, _) = r.finish()?.to_u8(99.5, false);
             if img.data().iter().all(|&v| v == 0) {
                 tracing::warn!(crop = k, "no return in this crop: nothing mapped");
             } else {
@@ -201,7 +203,7 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
                 // crop is centred on the drive, not on the road, and past the road's edge the
                 // network sees only darkness.
                 let seen = in_world(&out.graph, &core)?.observed_only(
-                    crate::eval::observed_cells(&img, 0.0, 2),
+                    dagmap_graph::observed_cells(&img, 0.0, 2),
                     0.5,
                     MIN_PIECE_M,
                 )?;
@@ -219,8 +221,8 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
         &graph,
         &args.output,
         args.lanelet2.as_deref(),
-        crate::map::origin(args)?,
-        &crate::map::provenance(model),
+        super::origin(args)?,
+        &provenance(model),
         None,
     )?;
     println!(
@@ -239,9 +241,9 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
         // returns cover, as `dagmap eval` restricts a synthetic crop's.
         for (img, core) in &kept {
             let gt_core = in_world(gt, core)?.observed_only(
-                crate::eval::observed_cells(img, 0.1, 1),
+                dagmap_graph::observed_cells(img, 0.1, 1),
                 0.5,
-                crate::eval::MIN_GT_PIECE_M,
+                dagmap_graph::MIN_GT_PIECE_M,
             )?;
             ev.add(&in_world(&graph, core)?, &gt_core)?;
         }
