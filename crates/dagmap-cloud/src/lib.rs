@@ -20,6 +20,10 @@
 //! - [`GroundModel`] and [`GroundBand`]: a local ground estimate from a first pass and the band
 //!   around it that returns must fall in (drops returns below the road).
 //!
+//! - [`PointSource`] ([`LasCloud`], [`SensorCloud`], [`Av2Cloud`], [`open_cloud`]),
+//!   [`cloud_bounds`], [`rasterize`] and [`rasterize_cloud`]: the one path from any cloud to
+//!   BEV images, in memory, that `dagmap rasterize`, `dagmap map` and the drive mapper share.
+//!
 //! It does not know about lane graphs or networks. Crops and tiles of grids live in
 //! `dagmap-geom` (`crops_along`, `tiles`), clipping lane graphs into them in `dagmap-graph`.
 
@@ -28,6 +32,7 @@ mod error;
 mod ground;
 mod las_io;
 mod raster;
+mod source;
 mod trajectory;
 
 pub use av2::{Av2Log, Av2Pose};
@@ -35,4 +40,8 @@ pub use error::{CloudError, Result};
 pub use ground::{GroundBand, GroundModel};
 pub use las_io::{LasSource, LasWriter, PointBatch, write_las};
 pub use raster::{BevImage, LowestReturnRaster, RasterizeConfig};
+pub use source::{
+    Av2Cloud, CloudBounds, LasCloud, PointSource, RasterizeOptions, SensorCloud, cloud_bounds,
+    open_cloud, rasterize, rasterize_cloud,
+};
 pub use trajectory::{TimedPose, Trajectory};

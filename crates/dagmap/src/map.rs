@@ -121,23 +121,28 @@ pub fn run(args: &Args) -> Result<()> {
         .input
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("png"));
-    let tmp;
-    let png = if is_png {
-        args.input.clone()
+    let img = if is_png {
+        read_bev(&args.input)?
     } else {
-        // A LAS/LAZ cloud: rasterize it first (north-up, so both ends of every skeleton path
-        // may start a trace).
-        tmp = tempfile::tempdir()?;
-        let png = tmp.path().join("bev.png");
-        crate::rasterize::run(&crate::rasterize::Args::for_map(
-            &args.input,
-            &png,
-            args.res,
-        ))?;
+        // A LAS/LAZ cloud: rasterized in memory, north-up (so both ends of every skeleton path
+        // may start a trace), its 0-255 intensity kept as the models were trained on.
+        let mut src = dagmap_cloud::open_cloud(&args.input, None)?;
+        let options = dagmap_cloud::RasterizeOptions {
+            config: dagmap_cloud::RasterizeConfig::default(),
+            batch: 1 << 20,
+            ground_band: None,
+        };
+        let (image, _, _) =
+            dagmap_cloud::rasterize_cloud(src.as_mut(), args.res, &options, &mut |_| {})?;
+        if image.intensity.data().iter().all(|&i| i == 0) {
+            return Err(dagmap_cloud::CloudError::NoIntensity {
+                path: args.input.clone(),
+            }
+            .into());
+        }
         cfg.forward_only = false;
-        png
+        image.to_u8(99.5, false).0
     };
-    let img = read_bev(&png)?;
     // The ground truth is read before mapping: a bad --gt fails before the work.
     let gt = match &args.gt {
         Some(p) => Some(load_gt(p, img.grid())?),
@@ -229,40 +234,36 @@ pub const AV2_CROP_WIDTH_M: f64 = 60.0;
 /// the model was trained on), with the sensor's own 0-255 intensity (not rescaled, as in
 /// training). The ground truth (`--gt`) is cut to the crop and to its scanned road.
 fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
-    use dagmap_cloud::{Av2Log, LowestReturnRaster, PointBatch, RasterizeConfig};
-    let log = Av2Log::open(&args.input)?;
+    use dagmap_cloud::{Av2Cloud, RasterizeConfig, RasterizeOptions};
+    let mut src = Av2Cloud::open(&args.input)?;
+    let log = src.log();
     if log.sweeps.is_empty() {
         bail!("{}: the log has no LiDAR sweeps", args.input.display());
     }
     let (t_mid, _) = log.sweeps[log.sweeps.len() / 2];
     let pose = log.pose_at(t_mid);
+    let sweeps = log.sweeps.len();
     let (_, _, yaw) = pose.rotation.euler_angles();
     let centre = dagmap_geom::Point2::new(pose.translation.x, pose.translation.y);
     let grid = BevGrid::oriented(centre, yaw, AV2_CROP_LENGTH_M, AV2_CROP_WIDTH_M, args.res)?;
-    let mut all = PointBatch::default();
-    let mut one = PointBatch::default();
-    for k in 0..log.sweeps.len() {
-        log.read_sweep(k, &mut one)?;
-        all.append(&one);
-    }
-    let zmin = all.z.iter().copied().fold(f64::INFINITY, f64::min);
-    if !zmin.is_finite() {
-        bail!("{}: the sweeps hold no points", args.input.display());
-    }
-    let mut raster = LowestReturnRaster::new(
-        grid,
-        RasterizeConfig {
-            z_floor_m: zmin - 1.0,
+    let bounds = dagmap_cloud::cloud_bounds(&mut src, 1 << 20)?;
+    let options = RasterizeOptions {
+        config: RasterizeConfig {
+            z_floor_m: bounds.min_z - 1.0,
             ..RasterizeConfig::default()
         },
-    )?;
-    raster.add(&all.x, &all.y, &all.z, &all.intensity);
-    let img = raster.finish()?.intensity.map(|&v| v.min(255) as u8);
+        batch: 1 << 20,
+        ground_band: None,
+    };
+    let (image, _) = dagmap_cloud::rasterize(&mut src, &[grid], &options, &mut |_| {})?
+        .pop()
+        .expect("one grid, one image");
+    let img = image.intensity.map(|&v| v.min(255) as u8);
     println!(
         "{}: {} sweeps, {} points into a {:.0} m x {:.0} m crop along the heading ({} x {} px)",
         args.input.display(),
-        log.sweeps.len(),
-        all.len(),
+        sweeps,
+        bounds.points,
         AV2_CROP_LENGTH_M,
         AV2_CROP_WIDTH_M,
         grid.width,

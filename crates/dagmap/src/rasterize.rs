@@ -2,10 +2,10 @@
 
 use anyhow::{Context, Result, bail};
 use dagmap_cloud::{
-    Av2Log, CloudError, GroundBand, GroundModel, LasSource, LowestReturnRaster, PointBatch,
-    RasterizeConfig, Trajectory,
+    CloudError, GroundBand, RasterizeConfig, RasterizeOptions, Trajectory, open_cloud,
+    rasterize_cloud,
 };
-use dagmap_geom::{BevGrid, Point2, RasterSidecar};
+use dagmap_geom::RasterSidecar;
 use std::path::PathBuf;
 
 /// Flags of `dagmap rasterize`.
@@ -56,61 +56,6 @@ pub struct Args {
     pub overlay_out: Option<PathBuf>,
 }
 
-impl Args {
-    /// The defaults of the command line for `input` -> `output` at `res` m/px (what `dagmap map`
-    /// runs on a point cloud).
-    pub fn for_map(input: &std::path::Path, output: &std::path::Path, res: f64) -> Self {
-        Self {
-            input: input.to_path_buf(),
-            output: output.to_path_buf(),
-            res,
-            percentile: 99.5,
-            rescale: false,
-            raw16: None,
-            coverage: None,
-            max_raster_bytes: dagmap_geom::DEFAULT_MAX_RASTER_BYTES,
-            batch: 1 << 20,
-            trajectory: None,
-            ground_band: None,
-            overlay: None,
-            overlay_out: None,
-        }
-    }
-}
-
-/// Where the points come from.
-enum Source {
-    Las(LasSource),
-    Av2 { log: Av2Log, next: usize },
-}
-
-impl Source {
-    fn open(path: &std::path::Path) -> Result<Self> {
-        if path.is_dir() {
-            Ok(Source::Av2 {
-                log: Av2Log::open(path)?,
-                next: 0,
-            })
-        } else {
-            Ok(Source::Las(LasSource::open(path)?))
-        }
-    }
-
-    fn next_batch(&mut self, max: usize, batch: &mut PointBatch) -> Result<bool> {
-        match self {
-            Source::Las(s) => Ok(s.next_batch(max, batch)?),
-            Source::Av2 { log, next } => {
-                if *next >= log.sweeps.len() {
-                    return Ok(false);
-                }
-                log.read_sweep(*next, batch)?;
-                *next += 1;
-                Ok(true)
-            }
-        }
-    }
-}
-
 /// Rasterize a cloud.
 pub fn run(args: &Args) -> Result<()> {
     if !(0.0..=100.0).contains(&args.percentile) {
@@ -130,162 +75,36 @@ pub fn run(args: &Args) -> Result<()> {
         Some(map) => Some(crate::outputs::load(map, None)?),
         None => None,
     };
-    let mut src = Source::open(&args.input)?;
     let trajectory = match &args.trajectory {
-        Some(t) if matches!(src, Source::Las(_)) => Some(Trajectory::read_csv(t)?),
-        Some(_) => {
-            bail!("--trajectory applies to LAS/LAZ clouds; Argoverse 2 logs carry their own poses")
-        }
+        Some(t) => Some(Trajectory::read_csv(t)?),
         None => None,
     };
-    // Bounds: the LAS header's, or for a sensor log the bounds of its points (read once).
-    let (lo, hi, zmin, total, first) = match &mut src {
-        Source::Las(s) if trajectory.is_none() => {
-            let b = s.header().bounds();
-            (
-                Point2::new(b.min.x, b.min.y),
-                Point2::new(b.max.x, b.max.y),
-                b.min.z,
-                s.total_points(),
-                None,
-            )
-        }
-        Source::Las(_) => {
-            // Sensor-frame cloud: a first pass through the trajectory finds the world bounds.
-            let traj = trajectory.as_ref().expect("checked above");
-            let mut pass = LasSource::open(&args.input)?;
-            let (mut lo, mut hi, mut zmin) = (
-                Point2::new(f64::INFINITY, f64::INFINITY),
-                Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
-                f64::INFINITY,
-            );
-            let mut one = PointBatch::default();
-            while pass.next_batch(args.batch, &mut one)? {
-                let first = pass.points_read() - one.len() as u64;
-                traj.apply(&mut one, &args.input, first)?;
-                for k in 0..one.len() {
-                    lo = Point2::new(lo.x.min(one.x[k]), lo.y.min(one.y[k]));
-                    hi = Point2::new(hi.x.max(one.x[k]), hi.y.max(one.y[k]));
-                    zmin = zmin.min(one.z[k]);
-                }
-            }
-            (lo, hi, zmin, pass.total_points(), None)
-        }
-        Source::Av2 { log, .. } => {
-            let mut all = PointBatch::default();
-            let mut one = PointBatch::default();
-            for k in 0..log.sweeps.len() {
-                log.read_sweep(k, &mut one)?;
-                all.append(&one);
-            }
-            let fold =
-                |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().copied().fold(init, f);
-            let lo = Point2::new(
-                fold(&all.x, f64::min, f64::INFINITY),
-                fold(&all.y, f64::min, f64::INFINITY),
-            );
-            let hi = Point2::new(
-                fold(&all.x, f64::max, f64::NEG_INFINITY),
-                fold(&all.y, f64::max, f64::NEG_INFINITY),
-            );
-            let zmin = fold(&all.z, f64::min, f64::INFINITY);
-            let n = all.len() as u64;
-            (lo, hi, zmin, n, Some(all))
-        }
-    };
-    if total == 0 {
-        return Err(CloudError::Empty {
-            path: args.input.clone(),
-            reason: "the header announces 0 points".into(),
-        }
-        .into());
-    }
-    if !(lo.x.is_finite() && lo.y.is_finite() && hi.x.is_finite() && hi.y.is_finite())
-        || lo.x > hi.x
-        || lo.y > hi.y
-    {
-        bail!(
-            "{}: the bounds ({}, {}) - ({}, {}) are not a finite box",
-            args.input.display(),
-            lo.x,
-            lo.y,
-            hi.x,
-            hi.y
-        );
-    }
-    let grid = BevGrid::covering_points(lo, hi, args.res)?;
-    // The georeference: what the LAS declares, or the Argoverse 2 city frame.
-    let crs = match &src {
-        Source::Las(s) => s.crs(),
-        Source::Av2 { .. } => Some(format!(
-            "Argoverse 2 city frame of log {}",
-            args.input
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default()
-        )),
-    };
-    tracing::info!(
-        points = total,
-        width = grid.width,
-        height = grid.height,
-        "rasterizing"
-    );
-    let config = RasterizeConfig {
-        max_raster_bytes: args.max_raster_bytes,
-        z_floor_m: zmin - 1.0,
-        ..RasterizeConfig::default()
-    };
-    let feed = |raster: &mut LowestReturnRaster, label: &str| -> Result<usize> {
-        let bar = indicatif::ProgressBar::new(total);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(&format!(
-                "{{spinner}} {label} {{bar:40}} {{pos}}/{{len}} points ({{per_sec}}, {{eta}})"
-            ))
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        let mut inside = 0usize;
-        if let Some(all) = &first {
-            inside += raster.add(&all.x, &all.y, &all.z, &all.intensity);
-            bar.set_position(total);
-        } else {
-            let mut src = Source::open(&args.input)?;
-            let mut batch = PointBatch::default();
-            let mut read = 0u64;
-            while src.next_batch(args.batch, &mut batch)? {
-                if let Some(t) = &trajectory {
-                    t.apply(&mut batch, &args.input, read)?;
-                }
-                inside += raster.add(&batch.x, &batch.y, &batch.z, &batch.intensity);
-                read += batch.len() as u64;
-                bar.set_position(read);
-            }
-        }
-        bar.finish_and_clear();
-        if inside == 0 {
-            return Err(CloudError::Empty {
-                path: args.input.clone(),
-                reason: "no point falls inside its own bounds".into(),
-            }
-            .into());
-        }
-        Ok(inside)
-    };
-    drop(src);
-    let mut raster = LowestReturnRaster::new(grid, config)?;
-    let mut inside = feed(&mut raster, "lowest return")?;
-    if let Some(width) = args.ground_band {
-        let band = GroundBand {
+    let mut src = open_cloud(&args.input, trajectory)?;
+    let options = RasterizeOptions {
+        config: RasterizeConfig {
+            max_raster_bytes: args.max_raster_bytes,
+            ..RasterizeConfig::default()
+        },
+        batch: args.batch,
+        ground_band: args.ground_band.map(|width| GroundBand {
             below_m: width,
             above_m: width,
             ..GroundBand::default()
-        };
-        let model = GroundModel::from_image(&raster.finish()?, &band)?;
-        raster = LowestReturnRaster::new(grid, config)?;
-        raster.set_ground(model, band)?;
-        inside = feed(&mut raster, "within the ground band")?;
-    }
-    let image = raster.finish()?;
+        }),
+    };
+    let crs = src.crs();
+    let bar = indicatif::ProgressBar::new(src.total_points().unwrap_or(0));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} rasterizing {bar:40} {pos}/{len} points ({per_sec}, {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let (image, inside, bounds) = rasterize_cloud(src.as_mut(), args.res, &options, &mut |n| {
+        bar.set_position(n)
+    })?;
+    bar.finish_and_clear();
+    let (total, grid) = (bounds.points, *image.intensity.grid());
     if image.intensity.data().iter().all(|&i| i == 0) {
         return Err(CloudError::NoIntensity {
             path: args.input.clone(),

@@ -10,7 +10,7 @@ use super::Args;
 use crate::models::{Model, map_raster, provenance};
 use crate::outputs::{report_times, write_graph, write_overlay};
 use anyhow::{Context, Result, bail};
-use dagmap_cloud::{LasSource, LowestReturnRaster, PointBatch, RasterizeConfig, Trajectory};
+use dagmap_cloud::{LasCloud, LasSource, RasterizeConfig, RasterizeOptions, Trajectory};
 use dagmap_geom::{BevGrid, CropConfig, Point2, Polyline, Raster, crops_along};
 use dagmap_graph::{AttachOptions, LaneGraph, StitchConfig};
 use dagmap_metrics::{Evaluator, MetricsConfig};
@@ -177,22 +177,22 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
     let mut kept: Vec<(Raster<u8>, BevGrid)> = Vec::new();
     for (g, group) in crops.chunks(CROPS_PER_PASS).enumerate() {
         bar.set_message("reading the cloud");
-        let mut rasters: Vec<LowestReturnRaster> = group
-            .iter()
-            .map(|(grid, _)| LowestReturnRaster::new(*grid, config))
-            .collect::<dagmap_cloud::Result<_>>()?;
-        let mut src = LasSource::open(&args.input)?;
-        let mut batch = PointBatch::default();
-        while src.next_batch(1 << 20, &mut batch)? {
-            for r in &mut rasters {
-                r.add(&batch.x, &batch.y, &batch.z, &batch.intensity);
-            }
-        }
-        for (j, r) in rasters.into_iter().enumerate() {
+        let grids: Vec<BevGrid> = group.iter().map(|(grid, _)| *grid).collect();
+        let images = dagmap_cloud::rasterize(
+            &mut LasCloud::open(&args.input)?,
+            &grids,
+            &RasterizeOptions {
+                config,
+                batch: 1 << 20,
+                ground_band: None,
+            },
+            &mut |_| {},
+        )?;
+        for (j, (image, _)) in images.into_iter().enumerate() {
             let k = g * CROPS_PER_PASS + j;
             let core = crops[k].1;
             bar.set_message(format!("mapping crop {}", k + 1));
-            let (img, _) = r.finish()?.to_u8(99.5, false);
+            let (img, _) = image.to_u8(99.5, false);
             if img.data().iter().all(|&v| v == 0) {
                 tracing::warn!(crop = k, "no return in this crop: nothing mapped");
             } else {
