@@ -20,8 +20,8 @@
 //! Shared modules, which no subcommand owns: [`models`] (model choice, loading, settings,
 //! provenance), [`outputs`] (maps in; graphs, Lanelet2, overlays, scores and results sections
 //! out), [`datasets`] (crops of a synthetic dataset), [`bundled`] (the embedded model),
-//! [`overlay`] (drawing), [`device`]. Subcommands import those, not each other (left: `map`
-//! runs `rasterize` for a LAS/LAZ input, `train` runs `calibrate` at its end).
+//! [`overlay`] (drawing), [`device`]. Subcommands import those and the library crates, never
+//! each other (`train` calibrates through [`models::calibrate`], as `calibrate` does).
 
 pub mod ablation;
 pub mod bundled;

@@ -3,11 +3,17 @@
 //! Shared by the subcommands; it is no subcommand's internals.
 
 use crate::bundled::{ModelChoice, Provenance};
-use anyhow::Result;
+use crate::datasets::{CropSet, read_crop};
+use anyhow::{Context, Result};
 use dagmap_geom::Raster;
+use dagmap_geom::write_atomically;
+use dagmap_graph::{RidgeConfig, RidgeFit};
 use dagmap_nn::candle_core::Device;
 pub use dagmap_nn::{DtModel, MODEL_MAP_CONFIG, Model, downsample};
 use dagmap_nn::{MapConfig, MapOutput, ModelFiles};
+use dagmap_nn::{image_features, map_features};
+use dagmap_synth::Manifest;
+use serde::Serialize;
 use std::path::Path;
 
 /// What made outputs of a model (the tool's version, the model's name and hash).
@@ -71,4 +77,106 @@ pub fn read_map_config(path: Option<&Path>) -> Result<MapConfig> {
         None => Ok(MapConfig::default()),
         Some(p) => Ok(dagmap_nn::read_map_config(p)?),
     }
+}
+
+/// What `dagmap calibrate --write` stores: the settings that differ from `MapConfig`'s
+/// defaults, and how they were found.
+#[derive(Debug, Serialize)]
+struct Stored {
+    ridge: RidgeConfig,
+    calibration: Summary,
+}
+
+/// The fit's evidence.
+#[derive(Debug, Serialize)]
+struct Summary {
+    data: String,
+    split: usize,
+    part: String,
+    crops: usize,
+    vertices: usize,
+    weight: f64,
+    median_error_m: [f64; 3],
+    share_within_2_3_px: [[f64; 2]; 3],
+}
+
+/// Fit a model's ridge weight on `set`'s crops (`dagmap calibrate`, and `dagmap train` at its
+/// end), print the fit, and with `write` store it in the model folder's `map.json`. `config`
+/// gives the decoding the fit starts from (default: the defaults, whatever `map.json` says).
+pub fn calibrate(
+    model_dir: &Path,
+    set: &CropSet,
+    config: Option<&Path>,
+    write: bool,
+) -> Result<()> {
+    let dev = Device::Cpu;
+    let model = load_model(model_dir, &dev)?;
+    let manifest = Manifest::read(&set.data)?;
+    let crops = set.select(&manifest)?;
+    let mut cfg: MapConfig = read_map_config(config)?;
+    let ridge = cfg.ridge.take().unwrap_or_default();
+    let mut fit = RidgeFit::default();
+    let bar = indicatif::ProgressBar::new(crops.len() as u64);
+    for c in &crops {
+        bar.set_message(c.id.clone());
+        let (img, gt) = read_crop(&set.data, c)?;
+        let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
+        let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
+        let out = map_features(&model.net, &feats, dt, &grid, &cfg, None)?;
+        fit.add(&out.graph, &out.dt, &gt, &ridge);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let mpp = crops[0].grid.metres_per_pixel;
+    let tols = [2.0 * mpp, 3.0 * mpp];
+    let weight = fit
+        .best_weight(&tols)
+        .context("no decoded vertex near the ground truth had a ridge to move to")?;
+    let ws = [0.0, weight, 1.0];
+    let summary = Summary {
+        data: set.data.display().to_string(),
+        split: set.split,
+        part: set.part.clone(),
+        crops: crops.len(),
+        vertices: fit.offsets.len(),
+        weight: (weight * 1000.0).round() / 1000.0,
+        median_error_m: ws.map(|w| fit.median_error(w).unwrap_or(f64::NAN)),
+        share_within_2_3_px: ws.map(|w| tols.map(|t| fit.share_within(w, t).unwrap_or(f64::NAN))),
+    };
+    println!(
+        "{}: ridge weight {:.3} from {} vertices on {} crops ({} split {} part {})",
+        model_dir.display(),
+        summary.weight,
+        summary.vertices,
+        summary.crops,
+        summary.data,
+        summary.split,
+        summary.part
+    );
+    for (k, label) in ["stay (0)", "fitted", "on the ridge (1)"]
+        .iter()
+        .enumerate()
+    {
+        println!(
+            "  {label:>16}: median lateral error {:.1} cm, {:.1}% / {:.1}% within 2 / 3 px",
+            100.0 * summary.median_error_m[k],
+            100.0 * summary.share_within_2_3_px[k][0],
+            100.0 * summary.share_within_2_3_px[k][1]
+        );
+    }
+    if write {
+        let path = model_dir.join(MODEL_MAP_CONFIG);
+        let stored = Stored {
+            ridge: RidgeConfig {
+                weight: summary.weight,
+                ..ridge
+            },
+            calibration: summary,
+        };
+        let json = serde_json::to_vec_pretty(&stored)?;
+        write_atomically(&path, |w| std::io::Write::write_all(w, &json))
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
 }

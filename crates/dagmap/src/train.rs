@@ -255,16 +255,13 @@ pub fn run(args: &Args) -> Result<()> {
     if matches!(net, Net::Dag(_)) && !args.no_calibrate {
         // The model's own inference settings, from the crops it was trained on. A model too
         // young to trace anything near the ground truth has none: the defaults apply.
-        let cal = crate::calibrate::Args {
-            model: ckpt.clone(),
+        let set = crate::datasets::CropSet {
             data: args.data.clone(),
             split: args.split,
             part: "train".into(),
             limit: 0,
-            config: None,
-            write: true,
         };
-        if let Err(e) = crate::calibrate::run(&cal) {
+        if let Err(e) = crate::models::calibrate(&ckpt, &set, None, true) {
             eprintln!("not calibrated (the defaults apply): {e:#}");
         }
     }
