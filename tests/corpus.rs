@@ -406,6 +406,35 @@ fn cases() -> Vec<Case> {
             expect: &["--areas", "4294967295"],
             ..CASE
         },
+        Case {
+            name: "7 convert --origin off the globe",
+            args: &[
+                "convert",
+                "{c}/line.geojson",
+                "-o",
+                "{w}/o.osm",
+                "--origin",
+                "1000,1000",
+            ],
+            expect: &["--origin", "not on the globe"],
+            ..CASE
+        },
+        Case {
+            name: "7 map --origin at latitude 95",
+            args: &[
+                "map",
+                "{c}/crop.png",
+                "-o",
+                "{w}/m.geojson",
+                "--lanelet2",
+                "{w}/m.osm",
+                "--origin",
+                "95,0",
+            ],
+            setup: |w| sentinel(w, "m.geojson"),
+            expect: &["--origin", "lat 95"],
+            ..CASE
+        },
         // 8. Validation of what the readers used to take on trust.
         Case {
             name: "8 a cycle through merges_into",

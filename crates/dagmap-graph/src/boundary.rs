@@ -124,28 +124,26 @@ impl LaneGraph {
                 });
             }
         }
-        // Parent links must not cycle.
-        for b in boundaries {
-            let mut cur = b.parent;
+        // Neither parent links nor merge links may cycle (a boundary its own ancestor, or one
+        // that ends on one that, through merges, ends on it).
+        let cycles_through = |b: &LaneBoundary, link: fn(&LaneBoundary) -> Option<BoundaryId>| {
+            let mut cur = link(b);
             let mut steps = 0;
-            while let Some(p) = cur {
+            while let Some(next) = cur {
                 steps += 1;
                 if steps > boundaries.len() {
-                    return Err(GraphError::ParentCycle { boundary: b.id });
+                    return true;
                 }
-                cur = boundaries[index[&p]].parent;
+                cur = link(&boundaries[index[&next]]);
             }
-        }
-        // Nor may merge links (a boundary that ends on one that, through merges, ends on it).
+            false
+        };
         for b in boundaries {
-            let mut cur = b.merges_into;
-            let mut steps = 0;
-            while let Some(t) = cur {
-                steps += 1;
-                if steps > boundaries.len() {
-                    return Err(GraphError::MergeCycle { boundary: b.id });
-                }
-                cur = boundaries[index[&t]].merges_into;
+            if cycles_through(b, |b| b.parent) {
+                return Err(GraphError::ParentCycle { boundary: b.id });
+            }
+            if cycles_through(b, |b| b.merges_into) {
+                return Err(GraphError::MergeCycle { boundary: b.id });
             }
         }
         // Fork requests on each parent: (arc, child index); merge checks.

@@ -165,6 +165,20 @@ pub fn exid_offsets(xml: &Path) -> Result<Option<(f64, f64)>> {
     )))
 }
 
+/// Refuse a Lanelet2 origin off the globe our UTM frames cover: latitude -80..84, longitude
+/// -180..180, both finite (an origin of 1000, 1000 used to write garbage coordinates).
+pub fn check_origin(lat: f64, lon: f64) -> Result<()> {
+    if lat.is_finite()
+        && lon.is_finite()
+        && (-80.0..=84.0).contains(&lat)
+        && (-180.0..=180.0).contains(&lon)
+    {
+        Ok(())
+    } else {
+        Err(MapError::Origin { lat, lon })
+    }
+}
+
 /// Write `graph` as Lanelet2, placed on the globe: at `origin` (lat, lon) when given, else
 /// with the map's own `frame`, else at [`DEFAULT_ORIGIN`]. Returns the statistics and the
 /// latitude / longitude of the local origin (load the file in Lanelet2 with that origin).
@@ -175,6 +189,9 @@ pub fn write_lanelet2_placed(
     options: &Lanelet2WriteOptions,
     path: &Path,
 ) -> Result<(Lanelet2Stats, (f64, f64))> {
+    if let Some((lat, lon)) = origin {
+        check_origin(lat, lon)?;
+    }
     let frame = match (origin, frame) {
         (Some((lat, lon)), _) => GeoFrame::at(lat, lon),
         (None, Some(f)) => f,

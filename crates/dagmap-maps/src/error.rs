@@ -70,6 +70,16 @@ pub enum MapError {
         /// What is wrong.
         reason: String,
     },
+    /// A Lanelet2 origin off the globe (see [`check_origin`](crate::check_origin)).
+    #[error(
+        "origin lat {lat}, lon {lon} is not on the globe UTM covers (latitude -80 to 84, longitude -180 to 180)"
+    )]
+    Origin {
+        /// Latitude (degrees).
+        lat: f64,
+        /// Longitude (degrees).
+        lon: f64,
+    },
     /// Assembling boundaries into a lane graph failed.
     #[error("{}", with_context(context, source))]
     Graph {

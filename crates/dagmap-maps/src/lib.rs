@@ -26,7 +26,8 @@ mod geojson_geo;
 mod lanelet2;
 
 pub use any::{
-    DEFAULT_ORIGIN, LoadedMap, MapFormat, exid_offsets, read_any, write_lanelet2_placed,
+    DEFAULT_ORIGIN, LoadedMap, MapFormat, check_origin, exid_offsets, read_any,
+    write_lanelet2_placed,
 };
 pub use assemble::{
     AssembleOptions, AssembleStats, JUNCTION_ALLOWANCE_M, Piece, assemble, overlapping_boundaries,

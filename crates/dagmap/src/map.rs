@@ -36,7 +36,7 @@ pub struct Args {
     #[arg(long)]
     pub lanelet2: Option<PathBuf>,
     /// Lat,lon of the local frame's origin for `--lanelet2`.
-    #[arg(long, value_delimiter = ',', num_args = 2)]
+    #[arg(long, value_delimiter = ',', num_args = 1)]
     pub origin: Option<Vec<f64>>,
     /// Write the input with the prediction (magenta; forks blue, merges orange) and, with
     /// `--gt`, the ground truth (green) here.
@@ -83,7 +83,10 @@ pub struct Args {
 /// `--origin` as (lat, lon).
 pub(crate) fn origin(args: &Args) -> Result<Option<(f64, f64)>> {
     Ok(match args.origin.as_deref() {
-        Some([lat, lon]) => Some((*lat, *lon)),
+        Some([lat, lon]) => {
+            dagmap_maps::check_origin(*lat, *lon).context("--origin")?;
+            Some((*lat, *lon))
+        }
         Some(other) => bail!("--origin takes lat,lon; got {other:?}"),
         None => None,
     })
@@ -100,7 +103,8 @@ pub fn run(args: &Args) -> Result<()> {
     if args.json.is_some() && args.gt.is_none() {
         bail!("--json writes the scores against --gt: give --gt too");
     }
-    // Every output must be writable before any work starts.
+    // Every output must be writable, and --origin on the globe, before any work starts.
+    origin(args)?;
     crate::check_outputs([
         Some(args.output.as_path()),
         args.lanelet2.as_deref(),

@@ -60,6 +60,9 @@ pub struct ConvertArgs {
 /// Convert a map.
 pub fn convert(args: &ConvertArgs) -> Result<()> {
     crate::check_outputs([Some(args.output.as_path())])?;
+    if let Some([lat, lon]) = args.origin.as_deref() {
+        dagmap_maps::check_origin(*lat, *lon).context("--origin")?;
+    }
     let to = match args.to {
         Some(f) => f.library(),
         None => MapFormat::for_output(&args.output)?,
