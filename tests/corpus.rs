@@ -407,6 +407,31 @@ fn cases() -> Vec<Case> {
             ..CASE
         },
         Case {
+            name: "7 map with inference settings that would loop (evidence spacing 0)",
+            args: &[
+                "map",
+                "{c}/crop.png",
+                "-o",
+                "{w}/m.geojson",
+                "--config",
+                "{w}/bad.json",
+            ],
+            setup: |w| {
+                sentinel(w, "m.geojson");
+                std::fs::write(w.join("bad.json"), r#"{"evidence": {"spacing_m": 0}}"#)
+                    .expect("write");
+            },
+            expect: &["bad.json", "evidence.spacing_m"],
+            ..CASE
+        },
+        Case {
+            name: "9 synth --out onto a file",
+            args: &["synth", "--out", "{w}/afile", "--areas", "1"],
+            setup: |w| sentinel(w, "afile"),
+            expect: &["afile", "not a folder"],
+            ..CASE
+        },
+        Case {
             name: "7 convert --origin off the globe",
             args: &[
                 "convert",

@@ -23,6 +23,14 @@ pub enum NnError {
         /// What is wrong.
         reason: String,
     },
+    /// Inference settings (a `map.json`, `--config`) that do not parse or are out of range.
+    #[error("{origin}: not valid inference settings (MapConfig): {reason}")]
+    MapConfig {
+        /// The file.
+        origin: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// An input cannot be mapped (too coarse, empty, too small for the network).
     #[error("{what}: {reason}")]
     Input {

@@ -132,6 +132,72 @@ impl Default for MapConfig {
     }
 }
 
+impl MapConfig {
+    /// Refuse settings that would map garbage or never finish: every distance and threshold a
+    /// finite number in its range, probabilities in `[0, 1]`, counts at least 1 where zero
+    /// would stop the work or loop (the evidence rule's sample spacing above all).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &'static str, reason: String| NnError::Config { field, reason };
+        let non_negative = |field: &'static str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(bad(field, format!("{v} must be a finite number >= 0")))
+            }
+        };
+        let positive = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(field, format!("{v} must be a finite number > 0")))
+            }
+        };
+        non_negative("dt_threshold", f64::from(self.dt_threshold))?;
+        non_negative("min_path_px", self.min_path_px)?;
+        non_negative("recovery_radius_px", self.recovery_radius_px)?;
+        non_negative("recovery_min_px", self.recovery_min_px)?;
+        non_negative("end_dt", f64::from(self.end_dt))?;
+        positive("max_turn_rad", self.max_turn_rad)?;
+        for (field, n) in [
+            ("endpoint_lookahead_px", self.endpoint_lookahead_px),
+            ("memory_steps", self.memory_steps),
+            ("end_after", self.end_after),
+            ("decoder.max_steps", self.decoder.max_steps),
+        ] {
+            if n == 0 {
+                return Err(bad(field, "must be at least 1".into()));
+            }
+        }
+        for (field, p) in [
+            ("fork_min_prob", self.fork_min_prob),
+            ("terminate_min_prob", self.terminate_min_prob),
+        ] {
+            if let Some(p) = p
+                && !(0.0..=1.0).contains(&p)
+            {
+                return Err(bad(field, format!("{p} must be a probability in [0, 1]")));
+            }
+        }
+        positive("decoder.coverage_cell_px", self.decoder.coverage_cell_px)?;
+        non_negative("decoder.merge_tolerance_m", self.decoder.merge_tolerance_m)?;
+        if let Some(e) = &self.evidence {
+            positive("evidence.max_gap_m", e.max_gap_m)?;
+            positive("evidence.spacing_m", e.spacing_m)?;
+            if e.spacing_m >= e.max_gap_m {
+                return Err(bad(
+                    "evidence.spacing_m",
+                    format!("{} must be below max_gap_m ({})", e.spacing_m, e.max_gap_m),
+                ));
+            }
+            non_negative("evidence.min_piece_m", e.min_piece_m)?;
+            non_negative("evidence.support_radius_m", e.support_radius_m)?;
+            non_negative("evidence.paint_band_m", e.paint_band_m)?;
+            non_negative("evidence.background_offset_m", e.background_offset_m)?;
+        }
+        Ok(())
+    }
+}
+
 /// Seconds spent in each stage of [`map_image`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimes {

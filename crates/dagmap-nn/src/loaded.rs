@@ -168,13 +168,18 @@ impl DtModel {
     }
 }
 
-/// Inference settings from JSON text (missing fields take their defaults); `origin` names the
-/// file in errors.
+/// Inference settings from JSON text (missing fields take their defaults), checked
+/// ([`MapConfig::validate`]); `origin` names the file in errors.
 pub fn parse_map_config(text: &str, origin: &str) -> Result<MapConfig> {
-    serde_json::from_str(text).map_err(|e| NnError::Config {
-        field: "map config",
-        reason: format!("{origin}: not a MapConfig: {e}"),
-    })
+    let cfg: MapConfig = serde_json::from_str(text).map_err(|e| NnError::MapConfig {
+        origin: origin.to_owned(),
+        reason: e.to_string(),
+    })?;
+    cfg.validate().map_err(|e| NnError::MapConfig {
+        origin: origin.to_owned(),
+        reason: e.to_string(),
+    })?;
+    Ok(cfg)
 }
 
 /// Inference settings from a JSON file (see [`parse_map_config`]).

@@ -130,6 +130,11 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         .map(|p| load_dt_model(p, &dev))
         .collect::<Result<_>>()?;
     let manifest = Manifest::read(&args.set.data)?;
+    for dir in [&args.overlays, &args.predictions].into_iter().flatten() {
+        if dir.exists() && !dir.is_dir() {
+            bail!("{}: exists and is not a folder", dir.display());
+        }
+    }
     if let Some(dir) = &args.overlays {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

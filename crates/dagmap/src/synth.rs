@@ -57,6 +57,12 @@ pub fn run(args: &Args) -> Result<()> {
             args.areas
         );
     }
+    if args.out.exists() && !args.out.is_dir() {
+        bail!(
+            "{}: exists and is not a folder; --out names the dataset's folder",
+            args.out.display()
+        );
+    }
     let occupied = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
     if occupied && !args.resume && !args.force {
         bail!(
