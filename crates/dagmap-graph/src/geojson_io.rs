@@ -317,21 +317,13 @@ fn annotate_evidence(
         let props = f.properties.get_or_insert_with(JsonObject::new);
         props.insert("observed_share".into(), round(e.observed_share).into());
         props.insert("paint_contrast".into(), round(e.paint_contrast).into());
-        props.insert(
-            "support".into(),
-            e.support
-                .iter()
-                .map(|&v| JsonValue::from(round(f64::from(v))))
+        let per_vertex = |v: &[f32]| -> JsonValue {
+            v.iter()
+                .map(|&x| JsonValue::from(round(f64::from(x))))
                 .collect::<Vec<_>>()
-                .into(),
-        );
-        props.insert(
-            "contrast".into(),
-            e.contrast
-                .iter()
-                .map(|&v| JsonValue::from(round(f64::from(v))))
-                .collect::<Vec<_>>()
-                .into(),
-        );
+                .into()
+        };
+        props.insert("support".into(), per_vertex(&e.support));
+        props.insert("contrast".into(), per_vertex(&e.contrast));
     }
 }
