@@ -24,10 +24,14 @@
 //!   [`cloud_bounds`], [`rasterize`] and [`rasterize_cloud`]: the one path from any cloud to
 //!   BEV images, in memory, that `dagmap rasterize`, `dagmap map` and the drive mapper share.
 //!
+//! - [`plan_drive`]: a trajectory cut into passes and the paper's crops along them, each with
+//!   its core ([`DrivePlan`]), for the drive mapper and the region planner.
+//!
 //! It does not know about lane graphs or networks. Crops and tiles of grids live in
 //! `dagmap-geom` (`crops_along`, `tiles`), clipping lane graphs into them in `dagmap-graph`.
 
 mod av2;
+mod drive;
 mod error;
 mod ground;
 mod las_io;
@@ -36,6 +40,7 @@ mod source;
 mod trajectory;
 
 pub use av2::{Av2Log, Av2Pose};
+pub use drive::{DriveConfig, DriveCrop, DrivePlan, drive_passes, plan_drive, plan_passes};
 pub use error::{CloudError, Result};
 pub use ground::{GroundBand, GroundModel};
 pub use las_io::{LasSource, LasWriter, PointBatch, write_las};

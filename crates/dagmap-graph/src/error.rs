@@ -178,6 +178,14 @@ pub enum GraphError {
         /// The predictor's message.
         message: String,
     },
+    /// An extraction or evidence setting was out of its range.
+    #[error("setting {field}: {reason}")]
+    Config {
+        /// The setting, as named in a `map.json`.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
     /// A decoder setting was invalid.
     #[error("invalid decoder setting {what} = {value}")]
     InvalidSetting {

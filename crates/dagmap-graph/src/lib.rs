@@ -12,7 +12,13 @@
 //!   [`LaneGraph::from_boundaries`], [`LaneGraph::to_boundaries`], [`infer_topology`]);
 //! - serde JSON of the graph, and GeoJSON FeatureCollection export and import;
 //! - [`decode`], Algorithm 1, generic over any [`VertexPredictor`], and
-//!   [`GroundTruthPredictor`], which follows a known graph.
+//!   [`GroundTruthPredictor`], which follows a known graph;
+//! - [`extract_topology`], the paper's topology extraction around Algorithm 1, also generic
+//!   over the predictor: initial vertices from D's skeleton, recovery rounds, and the clean-up
+//!   chain (dedupe, stitch, attach, ridge snapping), with its own [`ExtractConfig`]; and the DT
+//!   baseline ([`dt_baseline`]);
+//! - [`Evidence`]: "no evidence, no line", boundaries cut where the input has no return;
+//! - [`CoreJoin`]: crops' lane graphs (a drive, a region) joined into one by their cores.
 //!
 //! It does not own map formats beyond GeoJSON (CommonRoad, Argoverse 2, Lanelet2 have their own
 //! module tree, see ARCHITECTURE.md), metrics (`dagmap-metrics`) or networks (`dagmap-nn`).
@@ -25,9 +31,11 @@ mod decoder;
 mod dedupe;
 mod error;
 mod evidence;
+mod extract;
 mod follow;
 mod geojson_io;
 mod graph;
+mod join;
 mod ridge;
 mod stitch;
 
@@ -43,10 +51,15 @@ pub use evidence::{
     BoundaryEvidence, Evidence, EvidenceConfig, MIN_GT_PIECE_M, observed_cells, observed_gt,
     observed_gt_with,
 };
+pub use extract::{
+    ExtractConfig, ExtractTimes, Extracted, dt_band, dt_baseline, extract_topology,
+    initial_vertices,
+};
 pub use follow::{FollowError, GroundTruthPredictor};
 pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojson};
 pub use graph::{
     BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
 };
+pub use join::{CoreJoin, MIN_CORE_PIECE_M};
 pub use ridge::{RidgeConfig, RidgeFit, RidgeShift};
 pub use stitch::{AttachLooseConfig, MERGE_LANDED_M, StitchConfig};

@@ -2,7 +2,7 @@
 //! network's backbone with additional upsampling and residual layers predicting the inverse
 //! thresholded distance transform at the input's full resolution, thresholded at 32 px on each
 //! side of a boundary. The whole capacity goes to the DT; polylines come from binarizing and
-//! skeletonizing it ([`crate::dt_baseline`]).
+//! skeletonizing it (`dagmap_graph::dt_baseline`).
 
 use crate::amsgrad::AmsGrad;
 use crate::backbone::{Backbone, INPUT_MULTIPLE, ResBlock, backbone, res_block};

@@ -50,6 +50,9 @@ pub enum NnError {
     /// Geometry failed (a rasterized target, a polyline).
     #[error(transparent)]
     Geom(#[from] dagmap_geom::GeomError),
+    /// A point cloud could not be read or rasterized.
+    #[error(transparent)]
+    Cloud(#[from] dagmap_cloud::CloudError),
     /// A lane graph could not be built.
     #[error(transparent)]
     Graph(#[from] dagmap_graph::GraphError),

@@ -1,58 +1,32 @@
-//! Inference (DAGMapper, "Topology Extraction" and the DT header's three uses): the backbone and
-//! DT on the whole image, initial vertices from the DT's skeleton end points, the greedy
-//! discovery of Algorithm 1 driven by the learned headers ([`NetPredictor`]), and recovery: new
-//! traces from the DT regions the graph does not cover. Also the DT baseline of "Baselines"
-//! (threshold, binarize, skeletonize), from the same DT.
+//! Inference (DAGMapper, "Topology Extraction" and the DT header's uses): the backbone and DT
+//! on the whole image ([`image_features`]), then `dagmap_graph::extract_topology` driven by the
+//! learned headers ([`NetPredictor`]), then the evidence rule ([`evidence_filtered`]). The
+//! extraction itself (initial vertices, recovery, clean-up) and the DT baseline live in
+//! `dagmap-graph`: this module only owns what touches a tensor.
 
 use crate::config::StateLabels;
 use crate::model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden};
 use crate::train::grid_image_tensor;
 use crate::{NnError, Result};
 use candle_core::{D, Device, Tensor};
-use dagmap_geom::{
-    BevGrid, NodeKind, Point2, Raster, draw_polyline_with, heading_of, skeleton_endpoints,
-    skeletonize, trace_skeleton, wrap_angle,
-};
+use dagmap_geom::{BevGrid, Point2, Raster, heading_of, wrap_angle};
 use dagmap_graph::{
-    AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, DuplicateConfig, Evidence,
-    EvidenceConfig, LaneBoundary, LaneGraph, Prediction, RidgeConfig, Step, StitchConfig,
-    TraceStart, Vertex, VertexPredictor, VertexState, decode, infer_topology,
+    DecodeStats, Evidence, EvidenceConfig, ExtractConfig, GraphError, LaneGraph, Prediction, Step,
+    TraceStart, Vertex, VertexPredictor, VertexState, extract_topology,
 };
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-/// Settings of [`map_image`]. Distances in pixels are pixels of the input image unless named
-/// otherwise.
+/// Settings of [`map_image`]: the topology extraction's ([`ExtractConfig`], flattened: a
+/// `map.json` names its fields at the top level), the learned predictor's, and the evidence
+/// rule's. Distances in pixels are pixels of the input image unless named otherwise.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct MapConfig {
-    /// D above this counts as "on a lane boundary" when binarizing (D is `8 - d` at H/4, so 6
-    /// keeps a band of 2 feature pixels on either side).
-    pub dt_threshold: f32,
-    /// Skeleton paths shorter than this (input pixels) are dropped as spurs.
-    pub min_path_px: f64,
-    /// Pixels over which a skeleton end point's heading is measured.
-    pub endpoint_lookahead_px: usize,
-    /// Keep only initial vertices heading along the image's columns (+u, the direction of travel
-    /// in crops cut along a drive). Off, both ends of every skeleton path start a trace.
-    pub forward_only: bool,
-    /// The R of the ablation: trace the DT regions the first pass missed.
-    pub recovery: bool,
-    /// A DT pixel within this distance of a traced boundary counts as covered.
-    pub recovery_radius_px: f64,
-    /// Uncovered skeleton paths shorter than this are not traced.
-    pub recovery_min_px: f64,
-    /// Recovery repeats, on what the graph so far leaves uncovered, up to this many rounds
-    /// (ours; the paper describes one pass): a recovery trace that ends early leaves the rest of
-    /// its line for the next round.
-    pub recovery_rounds: usize,
-    /// Recovery also starts at skeleton ends that are junctions (ours): an uncovered branch
-    /// often still touches what is left of its parent's band, so its upstream end is a
-    /// junction, not a free end, and the paper's rule gives it no initial vertex.
-    pub recovery_from_junctions: bool,
-    /// After recovery, cut the leading and trailing stretches of boundaries that retrace
-    /// another (ours: a recovery trace often starts on a traced line and follows it).
-    pub dedupe: Option<DuplicateConfig>,
+    /// Initial vertices, recovery and the clean-up chain around Algorithm 1
+    /// (`dagmap_graph::extract_topology`).
+    #[serde(flatten)]
+    pub extract: ExtractConfig,
     /// The S of the ablation: when off, every vertex is Normal and the headers are fed Normal
     /// (no forks, no merges; traces end at the image border or where the DT ends).
     pub use_state: bool,
@@ -74,21 +48,6 @@ pub struct MapConfig {
     pub fork_min_prob: Option<f32>,
     /// The same for Terminate (checked after Fork).
     pub terminate_min_prob: Option<f32>,
-    /// Algorithm 1's settings.
-    pub decoder: DecoderConfig,
-    /// Join traces that continue one another and drop short stubs, after recovery (ours, not
-    /// the paper's: a false Terminate or a recovery trace otherwise cuts one boundary in two).
-    pub stitch: Option<StitchConfig>,
-    /// Then give loose ends their topology: a trace starting (ending) beside another's interior
-    /// forks from (merges into) it (ours: recovery traces a branch from the end of D's skeleton
-    /// left uncovered beside its parent).
-    pub attach: Option<AttachLooseConfig>,
-    /// Last, move every vertex across its boundary towards D's ridge (ours: D's level sets
-    /// locate a line to a fraction of its H/4 cell). Off by default: it helps a model whose
-    /// position header is less precise than its D and hurts one whose header is more precise,
-    /// so each model's weight is fitted on its training crops (`dagmap calibrate`,
-    /// `dagmap_graph::RidgeFit`, docs/inference.md).
-    pub ridge: Option<RidgeConfig>,
     /// "No evidence, no line" (issue 24, docs/inference.md): after everything else, cut every
     /// boundary where it runs more than `max_gap_m` from a LiDAR return of the input
     /// ([`evidence_filtered`]). `None`: keep lines across gaps.
@@ -98,16 +57,7 @@ pub struct MapConfig {
 impl Default for MapConfig {
     fn default() -> Self {
         Self {
-            dt_threshold: 6.0,
-            min_path_px: 40.0,
-            endpoint_lookahead_px: 12,
-            forward_only: true,
-            recovery: true,
-            recovery_radius_px: 15.0,
-            recovery_min_px: 150.0,
-            recovery_rounds: 3,
-            recovery_from_junctions: true,
-            dedupe: Some(DuplicateConfig::default()),
+            extract: ExtractConfig::default(),
             use_state: true,
             end_after: 2,
             end_dt: 2.0,
@@ -115,20 +65,16 @@ impl Default for MapConfig {
             max_turn_rad: 0.35,
             fork_min_prob: None,
             terminate_min_prob: None,
-            decoder: DecoderConfig {
-                max_steps: 400,
-                max_boundaries: 200,
-                coverage_cell_px: 8.0,
-                loop_patience_m: 6.0,
-                fork_grace_steps: 4,
-                merge_tolerance_m: 1.0,
-                one_branch_per_run: false,
-            },
-            stitch: Some(StitchConfig::default()),
-            attach: Some(AttachLooseConfig::default()),
-            ridge: None,
             evidence: Some(EvidenceConfig::default()),
         }
+    }
+}
+
+/// A setting out of range, as [`NnError::Config`] names it.
+fn setting_error(e: GraphError) -> NnError {
+    match e {
+        GraphError::Config { field, reason } => NnError::Config { field, reason },
+        other => other.into(),
     }
 }
 
@@ -137,32 +83,23 @@ impl MapConfig {
     /// finite number in its range, probabilities in `[0, 1]`, counts at least 1 where zero
     /// would stop the work or loop (the evidence rule's sample spacing above all).
     pub fn validate(&self) -> Result<()> {
+        self.extract.validate().map_err(setting_error)?;
         let bad = |field: &'static str, reason: String| NnError::Config { field, reason };
-        let non_negative = |field: &'static str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(bad(field, format!("{v} must be a finite number >= 0")))
-            }
-        };
-        let positive = |field: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(field, format!("{v} must be a finite number > 0")))
-            }
-        };
-        non_negative("dt_threshold", f64::from(self.dt_threshold))?;
-        non_negative("min_path_px", self.min_path_px)?;
-        non_negative("recovery_radius_px", self.recovery_radius_px)?;
-        non_negative("recovery_min_px", self.recovery_min_px)?;
-        non_negative("end_dt", f64::from(self.end_dt))?;
-        positive("max_turn_rad", self.max_turn_rad)?;
+        if !(self.end_dt.is_finite() && self.end_dt >= 0.0) {
+            return Err(bad(
+                "end_dt",
+                format!("{} must be a finite number >= 0", self.end_dt),
+            ));
+        }
+        if !(self.max_turn_rad.is_finite() && self.max_turn_rad > 0.0) {
+            return Err(bad(
+                "max_turn_rad",
+                format!("{} must be a finite number > 0", self.max_turn_rad),
+            ));
+        }
         for (field, n) in [
-            ("endpoint_lookahead_px", self.endpoint_lookahead_px),
             ("memory_steps", self.memory_steps),
             ("end_after", self.end_after),
-            ("decoder.max_steps", self.decoder.max_steps),
         ] {
             if n == 0 {
                 return Err(bad(field, "must be at least 1".into()));
@@ -178,21 +115,8 @@ impl MapConfig {
                 return Err(bad(field, format!("{p} must be a probability in [0, 1]")));
             }
         }
-        positive("decoder.coverage_cell_px", self.decoder.coverage_cell_px)?;
-        non_negative("decoder.merge_tolerance_m", self.decoder.merge_tolerance_m)?;
         if let Some(e) = &self.evidence {
-            positive("evidence.max_gap_m", e.max_gap_m)?;
-            positive("evidence.spacing_m", e.spacing_m)?;
-            if e.spacing_m >= e.max_gap_m {
-                return Err(bad(
-                    "evidence.spacing_m",
-                    format!("{} must be below max_gap_m ({})", e.spacing_m, e.max_gap_m),
-                ));
-            }
-            non_negative("evidence.min_piece_m", e.min_piece_m)?;
-            non_negative("evidence.support_radius_m", e.support_radius_m)?;
-            non_negative("evidence.paint_band_m", e.paint_band_m)?;
-            non_negative("evidence.background_offset_m", e.background_offset_m)?;
+            e.validate().map_err(setting_error)?;
         }
         Ok(())
     }
@@ -212,6 +136,7 @@ pub struct StageTimes {
 }
 
 /// What [`map_image`] returns.
+#[derive(Clone, Debug)]
 pub struct MapOutput {
     /// The lane graph in the world frame of the image's grid.
     pub graph: LaneGraph,
@@ -398,35 +323,6 @@ fn dt_on_input_grid(feats: &Features, grid: &BevGrid) -> Result<Raster<f32>> {
     Ok(coarse.resample_to(grid)?)
 }
 
-/// Skeleton paths of `mask`, in the world frame of its grid, longer than `min_px`.
-fn skeleton_paths(mask: &Raster<bool>, min_px: f64) -> Vec<dagmap_geom::SkeletonPath> {
-    trace_skeleton(&skeletonize(mask), min_px)
-}
-
-/// Initial vertices from the skeleton: the free ends of its paths with the heading into the path
-/// ("Distance Transform Network", use 2), forward-heading ones only when asked, upstream first.
-fn initial_from_paths(
-    paths: &[dagmap_geom::SkeletonPath],
-    grid: &BevGrid,
-    cfg: &MapConfig,
-) -> Vec<Vertex> {
-    let mut ends = skeleton_endpoints(paths, grid, cfg.endpoint_lookahead_px);
-    if cfg.forward_only {
-        ends.retain(|e| grid.heading_in_pixel_from_world(e.heading_in_world).cos() > 0.0);
-    }
-    ends.sort_by_key(|e| (e.pixel.0, e.pixel.1));
-    ends.iter()
-        .map(|e| Vertex {
-            confidence: 1.0,
-            ..Vertex::new(e.position_in_world, e.heading_in_world, VertexState::Normal)
-        })
-        .collect()
-}
-
-fn binarize(dt: &Raster<f32>, threshold: f32) -> Raster<bool> {
-    dt.map(|&v| v > threshold)
-}
-
 /// The global stage of [`map_image`]: F and D for `pixels` (`[height, width]` row-major,
 /// intensity / 255) on `grid`, and D upsampled to `grid`.
 pub fn image_features(
@@ -504,134 +400,30 @@ fn map_features_on_worker(
     cfg: &MapConfig,
     initial: Option<&[Vertex]>,
 ) -> Result<MapOutput> {
-    let mut times = StageTimes::default();
-    let t = Instant::now();
-    let mask = binarize(&dt, cfg.dt_threshold);
-    let starts = match initial {
-        Some(v) => v.to_vec(),
-        None => initial_from_paths(&skeleton_paths(&mask, cfg.min_path_px), grid, cfg),
-    };
-    times.initial_s = t.elapsed().as_secs_f64();
-
+    if dt.grid() != grid {
+        return Err(NnError::Input {
+            what: "map_features".into(),
+            reason: "D is not on the input grid".into(),
+        });
+    }
     // A header taught the paper's RoI labels says Fork for every step whose RoI holds the
     // fork: one branch per run (docs/inference.md).
-    let decoder = DecoderConfig {
-        one_branch_per_run: cfg.decoder.one_branch_per_run
-            || net.config.state_labels == StateLabels::Roi,
-        ..cfg.decoder
-    };
-    let t = Instant::now();
-    let mut predictor = NetPredictor::new(net, feats, *grid, &dt, cfg);
-    let first = decode(&mut predictor, grid, &starts, &decoder)?;
-    times.decode_s = t.elapsed().as_secs_f64();
-    let mut graph = first.graph;
-    let mut stats = vec![first.stats];
-    let mut recovery_starts = Vec::new();
-
-    if cfg.recovery {
-        let t = Instant::now();
-        let mut rest = mask;
-        // What the last pass or round drew, to clear from `rest` (earlier ones already are).
-        let mut fresh = graph.clone();
-        for _ in 0..cfg.recovery_rounds.max(1) {
-            for b in fresh.to_boundaries() {
-                draw_polyline_with(&mut rest, &b.polyline, cfg.recovery_radius_px, |v| {
-                    *v = false
-                });
-            }
-            let mut paths = skeleton_paths(&rest, cfg.recovery_min_px);
-            if cfg.recovery_from_junctions {
-                for p in &mut paths {
-                    for end in [&mut p.start, &mut p.end] {
-                        if *end == NodeKind::Junction {
-                            *end = NodeKind::End;
-                        }
-                    }
-                }
-            }
-            let more = initial_from_paths(&paths, grid, cfg);
-            if more.is_empty() {
-                break;
-            }
-            let mut predictor = NetPredictor::new(net, feats, *grid, &dt, cfg);
-            let next = decode(&mut predictor, grid, &more, &decoder)?;
-            let added = next.graph.num_vertices();
-            graph = graph.union(&next.graph)?;
-            fresh = next.graph;
-            recovery_starts.extend(more);
-            // All rounds' statistics in one: [first pass, recovery].
-            match stats.get_mut(1) {
-                Some(st) => st.merge(&next.stats),
-                None => stats.push(next.stats),
-            }
-            if added == 0 {
-                break;
-            }
-        }
-        times.recovery_s = t.elapsed().as_secs_f64();
-    }
-    if let Some(d) = &cfg.dedupe {
-        graph = graph.without_duplicate_runs(d)?;
-    }
-    if let Some(st) = &cfg.stitch {
-        graph = graph.stitched(st)?;
-    }
-    if let Some(at) = &cfg.attach {
-        graph = graph.attached(at)?;
-    }
-    // The decoder merges traces ending within `merge_tolerance_m` of another boundary; readers
-    // of the output want the end on it (the ridge step lands them itself).
-    graph = match &cfg.ridge {
-        Some(r) => graph.snapped_to_ridge(&dt, r)?,
-        None => graph.with_merges_on_target()?,
-    };
+    let mut extract = cfg.extract.clone();
+    extract.decoder.one_branch_per_run |= net.config.state_labels == StateLabels::Roi;
+    let out = extract_topology(&dt, &extract, initial, || {
+        NetPredictor::new(net, feats, *grid, &dt, cfg)
+    })?;
     Ok(MapOutput {
-        graph,
-        dt,
-        initial: starts,
-        recovery_starts,
-        stats,
-        times,
-    })
-}
-
-/// The DT baseline ("Baselines", after Bai et al. 2018): binarize D at `dt_threshold`,
-/// skeletonize, and turn each skeleton path of at least `min_path_px` into a boundary running
-/// along +u of the grid; forks and merges are read from the geometry (a path starting or ending
-/// on another's interior within `attach_m`).
-///
-/// Ours differs from the paper's in one way: D comes from the DT header of the same trained
-/// network (at H/4, upsampled bilinearly), not from a separately trained full-resolution DT
-/// network.
-pub fn dt_baseline(
-    dt: &Raster<f32>,
-    dt_threshold: f32,
-    min_path_px: f64,
-    attach_m: f64,
-) -> Result<LaneGraph> {
-    let grid = *dt.grid();
-    let paths = skeleton_paths(&binarize(dt, dt_threshold), min_path_px);
-    let mut boundaries = Vec::new();
-    for p in paths {
-        let mut line = match p.to_polyline(&grid) {
-            Ok(l) => l,
-            Err(_) => continue,
-        };
-        if p.start == NodeKind::Loop {
-            continue;
-        }
-        let along = |q: Point2| grid.pixel_from_world(q).x;
-        if along(line.end()) < along(line.start()) {
-            line = line.reversed();
-        }
-        let line = line.simplify(0.5 * grid.metres_per_pixel)?;
-        boundaries.push(LaneBoundary::new(boundaries.len() as u32, line));
-    }
-    infer_topology(&mut boundaries, attach_m);
-    Ok(LaneGraph::from_boundaries(
-        &boundaries,
-        &AttachOptions {
-            tolerance_m: attach_m,
+        graph: out.graph,
+        initial: out.initial,
+        recovery_starts: out.recovery_starts,
+        stats: out.stats,
+        times: StageTimes {
+            features_s: 0.0,
+            initial_s: out.times.initial_s,
+            decode_s: out.times.decode_s,
+            recovery_s: out.times.recovery_s,
         },
-    )?)
+        dt,
+    })
 }

@@ -15,7 +15,8 @@
 //!   blocks ([`res_block_fused`]), [`upsample2`], [`add_relu`], [`instance_norm`],
 //!   [`bilinear_sample_fused`]; [`set_fast_ops`] switches them off for comparison;
 //! - [`Model`] / [`DtModel`]: a model folder loaded for inference with its calibrated settings,
-//!   [`Model::map_raster`] mapping a BEV raster in one call;
+//!   [`Model::map_raster`] mapping a BEV raster in one call, [`Model::map_drive`] a point cloud
+//!   crop by crop along a [`dagmap_cloud::DrivePlan`];
 //! - [`in_rayon_pool`]: run the CPU work on a rayon worker (call the network from there);
 //! - losses ([`chamfer`], [`cosine`], [`focal`], [`l2`]), [`AmsGrad`], [`train_step`], and
 //!   atomic checkpoints ([`save_checkpoint`], [`load_checkpoint`]).
@@ -28,6 +29,7 @@ mod backbone;
 mod checkpoint;
 mod config;
 mod conv;
+mod drive;
 mod dtnet;
 mod error;
 mod fused;
@@ -48,6 +50,7 @@ pub use checkpoint::{
     save_checkpoint,
 };
 pub use config::{Config, NetConfig, NetKind, StateLabels, TrainConfig, TrainedOn};
+pub use drive::{DriveCropMap, DriveMap, DriveMapOptions, DriveProgress};
 pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,
 };
@@ -58,7 +61,7 @@ pub use heads::{
     dt_header, position_header, roi_input, state_header,
 };
 pub use infer::{
-    MapConfig, MapOutput, NetPredictor, StageTimes, dt_baseline, evidence_filtered, image_features,
+    MapConfig, MapOutput, NetPredictor, StageTimes, evidence_filtered, image_features,
     map_features, map_image,
 };
 pub use loaded::{DtModel, MODEL_MAP_CONFIG, Model, downsample, parse_map_config, read_map_config};

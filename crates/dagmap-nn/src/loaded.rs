@@ -249,6 +249,38 @@ mod tests {
     use candle_core::Tensor;
     use dagmap_geom::Point2;
 
+    /// A `map.json` names the extraction's settings at the top level (`ExtractConfig` is
+    /// flattened into `MapConfig`): the bundled model's ridge weight and an explicit `null`
+    /// land where they belong, and an unknown value is refused by field name.
+    #[test]
+    fn map_json_fields_reach_the_extraction_settings() {
+        let text = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-roi/map.json"),
+        )
+        .unwrap();
+        let cfg = parse_map_config(&text, "map.json").unwrap();
+        assert_eq!(cfg.extract.ridge.map(|r| r.weight), Some(0.9));
+        assert!(cfg.extract.recovery && cfg.evidence.is_some());
+        let cfg = parse_map_config(
+            r#"{"stitch": null, "recovery_rounds": 1, "end_after": 3}"#,
+            "m",
+        )
+        .unwrap();
+        assert_eq!(
+            (
+                cfg.extract.stitch,
+                cfg.extract.recovery_rounds,
+                cfg.end_after
+            ),
+            (None, 1, 3)
+        );
+        let e = parse_map_config(r#"{"min_path_px": -1}"#, "m.json").unwrap_err();
+        assert!(
+            e.to_string().contains("m.json") && e.to_string().contains("min_path_px"),
+            "{e}"
+        );
+    }
+
     /// A cell of a fine raster can average more pixels than a u16 counts (300 x 300 pixels of
     /// 0.5 mm into one 10 cm cell... here 90 000 into one): the mean is still the pixels' mean.
     #[test]

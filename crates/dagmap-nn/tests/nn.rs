@@ -449,7 +449,10 @@ fn ablated_networks_lack_their_parts_and_still_train_and_map() {
             &two_line_image(128, 64),
             &grid,
             &MapConfig {
-                recovery: false,
+                extract: dagmap_graph::ExtractConfig {
+                    recovery: false,
+                    ..Default::default()
+                },
                 ..MapConfig::default()
             },
             Some(&starts),
@@ -599,8 +602,11 @@ fn overfits_one_tiny_crop() {
         &two_line_image(256, 64),
         &grid,
         &MapConfig {
-            min_path_px: 16.0,
-            recovery_min_px: 16.0,
+            extract: dagmap_graph::ExtractConfig {
+                min_path_px: 16.0,
+                recovery_min_px: 16.0,
+                ..Default::default()
+            },
             ..MapConfig::default()
         },
         None,
@@ -621,7 +627,7 @@ fn overfits_one_tiny_crop() {
         (t.precision.unwrap_or(0.0), t.recall.unwrap_or(0.0))
     };
     let (p, r) = score(&out.graph);
-    let (dp, dr) = score(&dt_baseline(&out.dt, 6.0, 16.0, 2.0).unwrap());
+    let (dp, dr) = score(&dagmap_graph::dt_baseline(&out.dt, 6.0, 16.0, 2.0).unwrap());
     eprintln!(
         "overfit map: {} boundaries, P {p:.2} R {r:.2} at 3 px; DT baseline P {dp:.2} R {dr:.2}; {} initial vertices",
         out.graph.boundary_metas().len(),
@@ -653,7 +659,9 @@ fn a_network_that_sees_no_line_maps_an_empty_graph() {
     assert_eq!(out.graph.num_vertices(), 0);
     assert!(out.initial.is_empty());
     assert_eq!(
-        dt_baseline(&out.dt, 6.0, 4.0, 1.0).unwrap().num_vertices(),
+        dagmap_graph::dt_baseline(&out.dt, 6.0, 4.0, 1.0)
+            .unwrap()
+            .num_vertices(),
         0
     );
     // A wrong-sized image is an error, not a panic.

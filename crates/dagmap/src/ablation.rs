@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, scores_markdown};
 use dagmap_nn::candle_core::Device;
-use dagmap_nn::{MapConfig, image_features, map_features};
+use dagmap_nn::{image_features, map_features};
 use dagmap_synth::Manifest;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -88,10 +88,8 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
             let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
             let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
             for (ev, recovery) in evs.iter_mut().zip([false, true]) {
-                let cfg = MapConfig {
-                    recovery,
-                    ..base.clone()
-                };
+                let mut cfg = base.clone();
+                cfg.extract.recovery = recovery;
                 let out = map_features(&model.net, &feats, dt.clone(), &grid, &cfg, None)
                     .with_context(|| format!("{}: mapping {}", model.origin(), c.id))?;
                 ev.add(&out.graph, &gt)?;

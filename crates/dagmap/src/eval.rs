@@ -7,10 +7,11 @@ use crate::models::{DtModel, Model, downsample, load_dt_model, load_model};
 use crate::outputs::{read_results, replace_section, topology_markdown, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster, heading_of, write_atomically};
+use dagmap_graph::{ExtractConfig, dt_baseline};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, StateSignal, table1_markdown};
 use dagmap_nn::candle_core::Device;
-use dagmap_nn::{MapConfig, dt_baseline, image_features, map_features};
+use dagmap_nn::{MapConfig, image_features, map_features};
 use dagmap_synth::{Manifest, ManifestCrop};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -279,7 +280,12 @@ fn score_crops(
         if let Some(m) = dt_model {
             let (grid, pixels) = downsample(&img, m.config.train.metres_per_pixel);
             let dt = m.net.dt_on_grid(&pixels, &grid, dev)?;
-            preds.push(dt_baseline(&dt, base.dt_threshold, base.min_path_px, 1.0)?);
+            preds.push(dt_baseline(
+                &dt,
+                base.extract.dt_threshold,
+                base.extract.min_path_px,
+                1.0,
+            )?);
         }
         // The evidence rule, as `dagmap map` applies it, for every method alike.
         if let Some(ec) = &base.evidence {
@@ -397,14 +403,23 @@ fn predict_all(
 ) -> Result<Vec<LaneGraph>> {
     let (grid, pixels): (BevGrid, Vec<f32>) = downsample(img, model.config.train.metres_per_pixel);
     let (feats, dt) = image_features(&model.net, &pixels, &grid, dev)?;
-    let dt_graph = dt_baseline(&dt, base.dt_threshold, base.min_path_px, 1.0)?;
+    let dt_graph = dt_baseline(
+        &dt,
+        base.extract.dt_threshold,
+        base.extract.min_path_px,
+        1.0,
+    )?;
+    let no_recovery = ExtractConfig {
+        recovery: false,
+        ..base.extract.clone()
+    };
     let hran_cfg = MapConfig {
         use_state: false,
-        recovery: false,
+        extract: no_recovery.clone(),
         ..base.clone()
     };
     let no_r = MapConfig {
-        recovery: false,
+        extract: no_recovery,
         ..base.clone()
     };
     let starts = gt_starts(gt);

@@ -98,7 +98,7 @@ pub fn run(args: &Args) -> Result<()> {
     let model = load_chosen_model(args.model.as_deref(), &dev)?;
     let mut cfg = model_map_config(args.config.as_deref(), &model)?;
     if args.no_recovery {
-        cfg.recovery = false;
+        cfg.extract.recovery = false;
     }
     if args.json.is_some() && args.gt.is_none() {
         bail!("--json writes the scores against --gt: give --gt too");
@@ -144,7 +144,7 @@ pub fn run(args: &Args) -> Result<()> {
             }
             .into());
         }
-        cfg.forward_only = false;
+        cfg.extract.forward_only = false;
         image.to_u8(99.5, false).0
     };
     // The ground truth is read before mapping: a bad --gt fails before the work.
@@ -158,7 +158,7 @@ pub fn run(args: &Args) -> Result<()> {
         args,
         &img,
         &out,
-        (cfg.dt_threshold, &provenance(&model), cfg.evidence),
+        (cfg.extract.dt_threshold, &provenance(&model), cfg.evidence),
         gt,
     )
 }
@@ -288,7 +288,7 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
         args,
         &img,
         &out,
-        (cfg.dt_threshold, &provenance(model), cfg.evidence),
+        (cfg.extract.dt_threshold, &provenance(model), cfg.evidence),
         gt,
     )
 }

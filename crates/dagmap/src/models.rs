@@ -114,7 +114,7 @@ pub fn calibrate(
     let manifest = Manifest::read(&set.data)?;
     let crops = set.select(&manifest)?;
     let mut cfg: MapConfig = read_map_config(config)?;
-    let ridge = cfg.ridge.take().unwrap_or_default();
+    let ridge = cfg.extract.ridge.take().unwrap_or_default();
     let mut fit = RidgeFit::default();
     let bar = indicatif::ProgressBar::new(crops.len() as u64);
     for c in &crops {

@@ -1,0 +1,115 @@
+//! Crops' lane graphs joined into one (a drive mapped crop by crop, a region's crops): each
+//! crop contributes what it mapped inside its *core* (the part of the crop whose context is
+//! best: the crops overlap, the cores tile), and the pieces are stitched where a boundary
+//! crosses from one core into the next.
+
+use crate::{LaneGraph, Result, StitchConfig};
+use dagmap_geom::{BevGrid, Point2};
+
+/// Pieces of a crop's prediction shorter than this (metres), after clipping to its core and to
+/// the observed road, are dropped: slivers at a core's edge.
+pub const MIN_CORE_PIECE_M: f64 = 5.0;
+
+impl LaneGraph {
+    /// This graph (world frame) clipped to `grid`, still in the world frame (boundaries cut at
+    /// the grid's edges; pieces keep their ids' order).
+    pub fn clipped_in_world(&self, grid: &BevGrid) -> Result<LaneGraph> {
+        self.clipped_to_grid(grid)?.world_from_grid_pixels(grid)
+    }
+}
+
+/// The join of crops' lane graphs: [`CoreJoin::add`] each crop's, then [`CoreJoin::finish`].
+#[derive(Clone, Debug)]
+pub struct CoreJoin {
+    graph: LaneGraph,
+    crops: usize,
+}
+
+impl Default for CoreJoin {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl CoreJoin {
+    /// Nothing joined yet.
+    pub fn new() -> Self {
+        Self {
+            graph: LaneGraph::empty(),
+            crops: 0,
+        }
+    }
+
+    /// Add one crop's lane graph (world frame): the part inside `core`, where `observed` holds
+    /// (the crop is centred on the drive, not on the road: past the road's edge the network
+    /// sees only darkness), without pieces shorter than [`MIN_CORE_PIECE_M`].
+    pub fn add(
+        &mut self,
+        graph_in_world: &LaneGraph,
+        core: &BevGrid,
+        observed: impl Fn(Point2) -> bool,
+    ) -> Result<()> {
+        let kept = graph_in_world.clipped_in_world(core)?.observed_only(
+            observed,
+            0.5,
+            MIN_CORE_PIECE_M,
+        )?;
+        self.graph = self.graph.union(&kept)?;
+        self.crops += 1;
+        Ok(())
+    }
+
+    /// How many crops were added.
+    pub fn crops(&self) -> usize {
+        self.crops
+    }
+
+    /// The joined graph, its pieces stitched across the cores' seams.
+    pub fn finish(self, stitch: &StitchConfig) -> Result<LaneGraph> {
+        self.graph.stitched(stitch)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{AttachOptions, LaneBoundary};
+    use dagmap_geom::Polyline;
+
+    /// One straight boundary mapped by two overlapping crops comes out as one boundary: each
+    /// crop keeps its core's half and the stitch joins them at the seam.
+    #[test]
+    fn a_boundary_across_a_seam_is_one_boundary() {
+        let line = |x0: f64, x1: f64| {
+            LaneGraph::from_boundaries(
+                &[LaneBoundary::new(
+                    0,
+                    Polyline::from_xy(&[(x0, 1.0), (x1, 1.0)]).unwrap(),
+                )],
+                &AttachOptions::default(),
+            )
+            .unwrap()
+        };
+        let core = |x0: f64, x1: f64| {
+            BevGrid::oriented(Point2::new((x0 + x1) / 2.0, 0.0), 0.0, x1 - x0, 20.0, 0.1).unwrap()
+        };
+        let mut join = CoreJoin::new();
+        // Crop A spans x in [0, 120], its core [0, 100]; crop B [80, 200], its core [100, 200].
+        join.add(&line(0.5, 119.0), &core(0.0, 100.0), |_| true)
+            .unwrap();
+        join.add(&line(81.0, 199.5), &core(100.0, 200.0), |_| true)
+            .unwrap();
+        assert_eq!(join.crops(), 2);
+        let g = join.finish(&StitchConfig::default()).unwrap();
+        let b = g.to_boundaries();
+        assert_eq!(b.len(), 1, "{b:?}");
+        assert!(b[0].polyline.length() > 195.0, "{}", b[0].polyline.length());
+        // What is not observed is not kept.
+        let mut join = CoreJoin::new();
+        join.add(&line(0.5, 99.0), &core(0.0, 100.0), |p| p.x < 50.0)
+            .unwrap();
+        let g = join.finish(&StitchConfig::default()).unwrap();
+        let len: f64 = g.to_boundaries().iter().map(|b| b.polyline.length()).sum();
+        assert!((45.0..51.0).contains(&len), "{len}");
+    }
+}
