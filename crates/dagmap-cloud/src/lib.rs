@@ -29,6 +29,22 @@
 //!
 //! It does not know about lane graphs or networks. Crops and tiles of grids live in
 //! `dagmap-geom` (`crops_along`, `tiles`), clipping lane graphs into them in `dagmap-graph`.
+//!
+//! ```
+//! use dagmap_cloud::{DriveConfig, Trajectory, plan_drive};
+//! // A 1 km drive along +x, a pose every 10 m.
+//! let mut csv = String::from("t,x,y,z,qw,qx,qy,qz\n");
+//! for k in 0..=100 {
+//!     csv.push_str(&format!("{k},{},0,0,1,0,0,0\n", 10 * k));
+//! }
+//! let drive = Trajectory::parse_csv(&csv, "drive.csv".as_ref())?;
+//! // The paper's 400 m x 60 m crops at 5 cm/px, overlapping by 50 m; their cores tile the drive.
+//! let plan = plan_drive(&drive, &DriveConfig::default())?;
+//! assert_eq!((plan.passes.len(), plan.crops.len()), (1, 3));
+//! let core_px: usize = plan.crops.iter().map(|c| c.core.width).sum();
+//! assert!(core_px.abs_diff(20_000) <= 3);
+//! # Ok::<(), dagmap_cloud::CloudError>(())
+//! ```
 
 mod av2;
 mod drive;

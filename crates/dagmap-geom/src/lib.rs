@@ -22,6 +22,20 @@
 //!
 //! Frames are named in identifiers: `*_in_world` are metres in the map's metric frame, `*_in_pixel`
 //! are continuous pixel coordinates `(column, row)` where pixel `(c, r)` covers `[c, c+1) x [r, r+1)`.
+//!
+//! ```
+//! use dagmap_geom::{BevGrid, Point2, Polyline, Raster, draw_polyline};
+//! // A 20 m x 10 m north-up grid at 5 cm/px; world (0, 0) is its top-left corner.
+//! let grid = BevGrid::new(Point2::new(0.0, 0.0), 0.05, 400, 200)?;
+//! let line_in_world = Polyline::from_xy(&[(1.0, -5.0), (19.0, -5.0)])?;
+//! let p = grid.pixel_from_world(line_in_world.point_at(9.0));
+//! assert_eq!((p.x, p.y), (200.0, 100.0));
+//! // Drawn into a raster on that grid.
+//! let mut paint = Raster::new(grid, 0u8)?;
+//! draw_polyline(&mut paint, &line_in_world, 255);
+//! assert_eq!(paint.get(200, 100), Some(&255));
+//! # Ok::<(), dagmap_geom::GeomError>(())
+//! ```
 
 mod angle;
 mod atomic;

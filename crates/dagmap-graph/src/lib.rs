@@ -24,6 +24,22 @@
 //! module tree, see ARCHITECTURE.md), metrics (`dagmap-metrics`) or networks (`dagmap-nn`).
 //! Coordinates are metres in a world frame; images enter only through a
 //! [`dagmap_geom::BevGrid`] that bounds decoding.
+//!
+//! ```
+//! use dagmap_geom::Polyline;
+//! use dagmap_graph::{AttachOptions, LaneBoundary, LaneGraph, infer_topology};
+//! // A boundary, and a branch leaving it 50 m along: the geometry says it forks.
+//! let mut boundaries = vec![
+//!     LaneBoundary::new(0, Polyline::from_xy(&[(0.0, 0.0), (100.0, 0.0)])?),
+//!     LaneBoundary::new(1, Polyline::from_xy(&[(50.0, 0.0), (100.0, -8.0)])?),
+//! ];
+//! infer_topology(&mut boundaries, 0.5);
+//! let graph = LaneGraph::from_boundaries(&boundaries, &AttachOptions::default())?;
+//! assert_eq!((graph.boundary_metas().len(), graph.forks().count()), (2, 1));
+//! let geojson = graph.to_geojson().to_string();
+//! assert!(geojson.contains("fork"));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod boundary;
 mod clip;

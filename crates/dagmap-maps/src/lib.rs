@@ -15,6 +15,20 @@
 //!
 //! This crate owns XML and JSON map parsing and nothing else; `dagmap-graph` stays free of
 //! parsers (see ARCHITECTURE.md for why this is a crate of its own).
+//!
+//! ```
+//! use dagmap_maps::{Lanelet2WriteOptions, MapFormat, read_any, write_lanelet2_placed};
+//! let a9 = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+//!     .join("../../tests/fixtures/commonroad/DEU_A9-3_1_T-1.xml");
+//! let map = read_any(&a9, None)?;
+//! assert_eq!(map.format, MapFormat::CommonRoad);
+//! let dir = tempfile::tempdir()?;
+//! let osm = dir.path().join("a9.osm");
+//! let (stats, _origin) =
+//!     write_lanelet2_placed(&map.graph, map.frame, None, &Lanelet2WriteOptions::default(), &osm)?;
+//! assert!(stats.lanelets > 0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod any;
 mod assemble;

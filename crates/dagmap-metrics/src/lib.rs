@@ -17,13 +17,32 @@
 //! markdown, or serializes to JSON.
 //!
 //! This crate reads [`dagmap_graph::LaneGraph`]s and nothing else: no images, no networks.
+//!
+//! ```
+//! use dagmap_geom::Polyline;
+//! use dagmap_graph::{AttachOptions, LaneBoundary, LaneGraph};
+//! use dagmap_metrics::{Evaluator, MetricsConfig};
+//! let line = |y: f64| {
+//!     let b = LaneBoundary::new(0, Polyline::from_xy(&[(0.0, y), (40.0, y)]).unwrap());
+//!     LaneGraph::from_boundaries(&[b], &AttachOptions::default())
+//! };
+//! // At 5 cm/px a prediction 12 cm off is within 3 px (15 cm) and not within 2 px (10 cm).
+//! let mut ev = Evaluator::new(MetricsConfig::default())?;
+//! ev.add(&line(0.12)?, &line(0.0)?)?;
+//! let report = ev.report();
+//! assert_eq!(report.at(3.0).and_then(|r| r.precision), Some(1.0));
+//! assert_eq!(report.at(2.0).and_then(|r| r.precision), Some(0.0));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
+mod counts;
 mod error;
 mod events;
 mod index;
 mod report;
 mod score;
 
+pub use counts::{Counts, ThresholdCounts};
 pub use error::{MetricsError, Result};
 pub use events::{
     EventCounts, RadiusEvents, SIGNAL_BINS, StateSignal, events_at_radii, match_events,
@@ -33,6 +52,6 @@ pub use report::{
     scores_markdown, table1_markdown,
 };
 pub use score::{
-    Counts, Evaluator, MAX_SCORE_COORDINATE_M, MAX_SCORE_INDEX_SEGMENTS, MAX_SCORE_PIECES,
-    MetricsConfig, ThresholdCounts, score_pair, score_polylines,
+    Evaluator, MAX_SCORE_COORDINATE_M, MAX_SCORE_INDEX_SEGMENTS, MAX_SCORE_PIECES, MetricsConfig,
+    score_pair, score_polylines,
 };

@@ -1,4 +1,4 @@
-use crate::score::Counts;
+use crate::counts::Counts;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 

@@ -2,6 +2,20 @@
 //! [`dagmap_cloud::DrivePlan`] rasterized from one point source a few at a time, each mapped
 //! with [`Model::map_raster`], and their cores joined into one lane graph
 //! ([`dagmap_graph::CoreJoin`]).
+//!
+//! ```no_run
+//! use dagmap_cloud::{DriveConfig, LasCloud, Trajectory, plan_drive};
+//! use dagmap_nn::{DriveMapOptions, Model, candle_core::Device};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let model = Model::load("models/cpu-roi".as_ref(), &Device::Cpu)?;
+//! let drive = Trajectory::read_csv("drive.csv".as_ref())?;
+//! let plan = plan_drive(&drive, &DriveConfig::default())?;
+//! let mut cloud = LasCloud::open("drive.laz".as_ref())?;
+//! let cfg = model.map_config()?;
+//! let mapped = model.map_drive(&mut cloud, &plan, &cfg, &DriveMapOptions::default(), &mut |_| {})?;
+//! mapped.graph.write_geojson("drive.geojson".as_ref())?;
+//! # Ok(()) }
+//! ```
 
 use crate::{MapConfig, MapOutput, Model, NnError, Result};
 use dagmap_cloud::{DrivePlan, PointSource, RasterizeConfig, RasterizeOptions};
@@ -11,8 +25,9 @@ use dagmap_graph::{CoreJoin, LaneGraph, StitchConfig, observed_cells};
 /// Settings of [`Model::map_drive`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DriveMapOptions {
-    /// How the crops are rasterized. The default's elevation floor is `f64::MIN`: give the
-    /// cloud's lowest elevation less a metre, as `dagmap map --along` does.
+    /// How the crops are rasterized. The default's elevation floor is -1000 m, which covers
+    /// any terrestrial cloud; `dagmap map --along` sets the cloud's lowest elevation less a
+    /// metre.
     pub rasterize: RasterizeOptions,
     /// Crops rasterized per pass over the cloud (each 400 m x 60 m crop at 5 cm/px holds 9.6 M
     /// cells, about 80 MB while rasterizing): the cloud is read once per this many crops.

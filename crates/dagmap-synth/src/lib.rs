@@ -18,6 +18,27 @@
 //!
 //! Everything is deterministic in the seed: the same seed gives the same bytes. It does not
 //! read map files (the driver does) and knows nothing of networks.
+//!
+//! ```
+//! use dagmap_synth::{SynthConfig, World};
+//! // A procedural highway: its ground-truth lane boundaries, with a fork and a merge.
+//! let config = SynthConfig::default();
+//! let world = World::procedural(&config, 7)?;
+//! assert!(world.boundaries.len() >= 4);
+//! assert!(world.boundaries.iter().any(|b| b.parent.is_some()));
+//! # Ok::<(), dagmap_synth::SynthError>(())
+//! ```
+//!
+//! Scanning it into crops takes a few seconds (`make_area`; `dagmap synth` for datasets):
+//!
+//! ```no_run
+//! # use dagmap_synth::{SynthConfig, World, make_area};
+//! # let config = SynthConfig::default();
+//! # let world = World::procedural(&config, 7)?;
+//! let area = make_area(&world, &config, 7, None)?;
+//! println!("{} crops, the first {} px wide", area.crops.len(), area.crops[0].grid.width);
+//! # Ok::<(), dagmap_synth::SynthError>(())
+//! ```
 
 mod area;
 mod config;

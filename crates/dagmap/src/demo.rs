@@ -1,15 +1,16 @@
 //! `dagmap demo`: the whole pipeline on one synthetic highway crop with a fork and a merge,
 //! mapped by the bundled model; every output lands in one folder.
 
-use crate::bundled::DEFAULT_MODEL;
+use crate::bundled::{DEFAULT_MODEL, Provenance};
 use crate::models::{load_chosen_model, map_raster, model_map_config};
 use crate::outputs::{report_json, score_one, write_graph, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{Raster, RasterSidecar};
 use dagmap_graph::observed_gt;
+use dagmap_metrics::Report;
 use dagmap_nn::candle_core::Device;
-use dagmap_synth::{SynthConfig, World, make_area};
-use std::path::PathBuf;
+use dagmap_synth::{CropSample, SynthConfig, World, make_area};
+use std::path::{Path, PathBuf};
 
 /// Flags of `dagmap demo`.
 #[derive(Debug, Clone, clap::Args)]
@@ -27,6 +28,47 @@ pub struct Args {
     pub seed: u64,
 }
 
+/// The first world from `seed` whose first crop's ground truth forks and merges (of 8 tried).
+fn demo_crop(seed: u64) -> Result<(u64, CropSample)> {
+    let mut config = SynthConfig::default();
+    config.drive.min_passes = 2;
+    config.drive.max_passes = 2;
+    for k in 0..8u64 {
+        let seed = seed.wrapping_add(k);
+        let world = World::procedural(&config, seed)?;
+        println!(
+            "synthesizing a highway (seed {seed}): two LiDAR passes, rasterized at 5 cm/px ..."
+        );
+        let area = make_area(&world, &config, seed, None)?;
+        if let Some(c) = area.crops.into_iter().next()
+            && c.ground_truth.forks().count() > 0
+            && c.ground_truth.merges().count() > 0
+        {
+            return Ok((seed, c));
+        }
+    }
+    bail!("no world with a fork and a merge among 8 seeds from {seed}");
+}
+
+/// The scores as Markdown with what made them, in `scores.md`, and as JSON in `scores.json`.
+fn write_scores(dir: &Path, report: &Report, provenance: &Provenance) -> Result<String> {
+    let md = format!(
+        "{}\nMade by {}, model {} (sha256 {}).\n",
+        report.to_markdown("dagmap (bundled model, synthetic crop)"),
+        provenance.generator,
+        provenance.model,
+        provenance.model_sha256
+    );
+    let scores = dir.join("scores.md");
+    dagmap_geom::write_atomically(&scores, |w| std::io::Write::write_all(w, md.as_bytes()))
+        .with_context(|| format!("writing {}", scores.display()))?;
+    let json = report_json(report, provenance)?;
+    dagmap_geom::write_atomically(&dir.join("scores.json"), |w| {
+        std::io::Write::write_all(w, &json)
+    })?;
+    Ok(md)
+}
+
 /// Run the demo.
 pub fn run(args: &Args) -> Result<()> {
     let t0 = std::time::Instant::now();
@@ -37,32 +79,7 @@ pub fn run(args: &Args) -> Result<()> {
             crate::bundled::MODEL_ENV
         )
     })?;
-    let mut config = SynthConfig::default();
-    config.drive.min_passes = 2;
-    config.drive.max_passes = 2;
-    // The first world from the seed on whose first crop the ground truth forks and merges.
-    let mut found = None;
-    for k in 0..8u64 {
-        let seed = args.seed.wrapping_add(k);
-        let world = World::procedural(&config, seed)?;
-        println!(
-            "synthesizing a highway (seed {seed}): two LiDAR passes, rasterized at 5 cm/px ..."
-        );
-        let area = make_area(&world, &config, seed, None)?;
-        if let Some(c) = area.crops.into_iter().next()
-            && c.ground_truth.forks().count() > 0
-            && c.ground_truth.merges().count() > 0
-        {
-            found = Some((seed, c));
-            break;
-        }
-    }
-    let Some((seed, crop)) = found else {
-        bail!(
-            "no world with a fork and a merge among 8 seeds from {}",
-            args.seed
-        );
-    };
+    let (seed, crop) = demo_crop(args.seed)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let img: Raster<u8> = crop.image.intensity.map(|&v| v.min(255) as u8);
@@ -91,36 +108,20 @@ pub fn run(args: &Args) -> Result<()> {
     let cfg = model_map_config(None, &model)?;
     let provenance = crate::models::provenance(&model);
     let out = map_raster(&model, &img, &cfg, &input)?;
-    let geojson = args.out.join("prediction.geojson");
-    let osm = args.out.join("prediction.osm");
     let evidence = dagmap_graph::Evidence::from_intensity(&img);
     let ec = cfg.evidence.unwrap_or_default();
     // (The closing line lists prediction.osm; the Lanelet2 counts are not repeated.)
     let _ = write_graph(
         &out.graph,
-        &geojson,
-        Some(&osm),
+        &args.out.join("prediction.geojson"),
+        Some(&args.out.join("prediction.osm")),
         None,
         &provenance,
         Some((&evidence, &ec)),
     )?;
-    let overlay = args.out.join("overlay.png");
-    write_overlay(&img, &out.graph, Some(&gt), &overlay)?;
+    write_overlay(&img, &out.graph, Some(&gt), &args.out.join("overlay.png"))?;
     let report = score_one(&out.graph, &gt, crop.grid.metres_per_pixel)?;
-    let md = format!(
-        "{}\nMade by {}, model {} (sha256 {}).\n",
-        report.to_markdown("dagmap (bundled model, synthetic crop)"),
-        provenance.generator,
-        provenance.model,
-        provenance.model_sha256
-    );
-    let scores = args.out.join("scores.md");
-    dagmap_geom::write_atomically(&scores, |w| std::io::Write::write_all(w, md.as_bytes()))
-        .with_context(|| format!("writing {}", scores.display()))?;
-    let json = report_json(&report, &provenance)?;
-    dagmap_geom::write_atomically(&args.out.join("scores.json"), |w| {
-        std::io::Write::write_all(w, &json)
-    })?;
+    let md = write_scores(&args.out, &report, &provenance)?;
     stage.commit().context("committing the outputs")?;
     println!("{md}");
     let t = out.times;

@@ -105,9 +105,8 @@ fn gt_starts(gt: &LaneGraph) -> Vec<Vertex> {
         .collect()
 }
 
-/// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
-pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
-    let dev = Device::Cpu;
+/// Check the flags and the outputs before any work: the DT-baseline models, one per split.
+fn check_args(args: &Args, dev: &Device) -> Result<Vec<DtModel>> {
     // Outputs first: a results file that cannot be updated fails now, not after the evaluation.
     crate::check_outputs([args.json.as_deref(), args.results.as_deref()])?;
     if let Some(path) = &args.results {
@@ -125,104 +124,153 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
             args.dt_model.len()
         );
     }
-    let dt_models: Vec<DtModel> = args
-        .dt_model
-        .iter()
-        .map(|p| load_dt_model(p, &dev))
-        .collect::<Result<_>>()?;
-    let manifest = Manifest::read(&args.set.data)?;
     for dir in [&args.overlays, &args.predictions].into_iter().flatten() {
         if dir.exists() && !dir.is_dir() {
             bail!("{}: exists and is not a folder", dir.display());
         }
     }
+    args.dt_model
+        .iter()
+        .map(|p| load_dt_model(p, dev))
+        .collect::<Result<_>>()
+}
+
+/// Every split's scores, the crops scored, the mean seconds per crop, and the state signal.
+struct Scores {
+    per_split: Vec<Vec<(String, Report)>>,
+    crops: usize,
+    secs_per_crop: f64,
+    signal: StateSignal,
+}
+
+/// Score each (split, model) of `models` on its split's crops.
+fn score_splits(
+    args: &Args,
+    models: &[(usize, &PathBuf)],
+    dt_models: &[DtModel],
+    manifest: &Manifest,
+    dev: &Device,
+) -> Result<Scores> {
+    let mut out = Scores {
+        per_split: Vec::new(),
+        crops: 0,
+        secs_per_crop: 0.0,
+        signal: StateSignal::default(),
+    };
+    let mut secs_total = 0.0;
+    for (k, (split, path)) in models.iter().enumerate() {
+        let model = load_model(path, dev)?;
+        if let Some(note) = data_note(&model.config, &args.set.data, manifest) {
+            eprintln!("{}: {note}", path.display());
+        }
+        let base = crate::models::model_map_config(args.config.as_deref(), &model)?;
+        let crops = select_crops(
+            manifest,
+            &args.set.data,
+            *split,
+            &args.set.part,
+            args.set.limit,
+        )?;
+        let (reports, secs, sig) = score_crops(args, &model, dt_models.get(k), &crops, &base, dev)?;
+        out.signal.merge(&sig);
+        out.crops += crops.len();
+        secs_total += secs * crops.len() as f64;
+        out.per_split.push(reports);
+    }
+    out.secs_per_crop = secs_total / out.crops as f64;
+    Ok(out)
+}
+
+/// One split's reports as they are, several splits' as their means.
+fn mean_over_splits(per_split: &[Vec<(String, Report)>]) -> Result<Vec<(String, Report)>> {
+    if per_split.len() == 1 {
+        return Ok(per_split[0].clone());
+    }
+    (0..per_split[0].len())
+        .map(|k| {
+            let sets: Vec<Report> = per_split.iter().map(|r| r[k].1.clone()).collect();
+            let mean = Report::mean_over_sets(&sets).context("splits with other thresholds")?;
+            Ok((per_split[0][k].0.clone(), mean))
+        })
+        .collect()
+}
+
+/// The per-split F1 lines under a cross-validation table.
+fn per_split_markdown(reports: &[(String, Report)], per_split: &[Vec<(String, Report)>]) -> String {
+    let mut md = format!(
+        "\nMeans over {} splits; F1 at 2 / 3 px per split:\n\n",
+        per_split.len()
+    );
+    for (k, (m, _)) in reports.iter().enumerate() {
+        let f = |r: &Report, px: f64| {
+            r.at(px)
+                .and_then(|t| t.f1)
+                .map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v))
+        };
+        let cells: Vec<String> = per_split
+            .iter()
+            .enumerate()
+            .map(|(s, r)| format!("split {s}: {} / {}", f(&r[k].1, 2.0), f(&r[k].1, 3.0)))
+            .collect();
+        md.push_str(&format!("- {m}: {}\n", cells.join("; ")));
+    }
+    md
+}
+
+/// `--json`: the reports with what made them.
+fn write_json(
+    path: &Path,
+    args: &Args,
+    models: &[(usize, &PathBuf)],
+    reports: &[(String, Report)],
+    scores: &Scores,
+) -> Result<()> {
+    let out = Output {
+        model: models
+            .iter()
+            .map(|(_, m)| m.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" "),
+        model_sha256: models
+            .iter()
+            .map(|(_, m)| dagmap_nn::ModelFiles::read_dir(m).map(|f| f.sha256()))
+            .collect::<std::result::Result<_, _>>()?,
+        data: args.set.data.display().to_string(),
+        split: args.set.split,
+        part: args.set.part.clone(),
+        crops: scores.crops,
+        reports: reports.to_vec(),
+        seconds_per_crop: scores.secs_per_crop,
+    };
+    let json = serde_json::to_vec_pretty(&out)?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    write_atomically(path, |w| std::io::Write::write_all(w, &json))
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Evaluate; returns the reports in table order (DT baseline, HRAN-like, ours without recovery, ours).
+pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
+    let dev = Device::Cpu;
+    let dt_models = check_args(args, &dev)?;
+    let manifest = Manifest::read(&args.set.data)?;
     if let Some(dir) = &args.overlays {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let models: Vec<(usize, &PathBuf)> = std::iter::once((args.set.split, &args.model))
         .chain(args.cv.iter().enumerate().map(|(i, m)| (i + 1, m)))
         .collect();
-    let mut per_split: Vec<Vec<(String, Report)>> = Vec::new();
-    let (mut crops_total, mut secs_total) = (0usize, 0.0);
-    let mut signal = StateSignal::default();
-    for (k, (split, path)) in models.iter().enumerate() {
-        let model = load_model(path, &dev)?;
-        if let Some(note) = data_note(&model.config, &args.set.data, &manifest) {
-            eprintln!("{}: {note}", path.display());
-        }
-        let base = crate::models::model_map_config(args.config.as_deref(), &model)?;
-        let crops = select_crops(
-            &manifest,
-            &args.set.data,
-            *split,
-            &args.set.part,
-            args.set.limit,
-        )?;
-        let (reports, secs, sig) =
-            score_crops(args, &model, dt_models.get(k), &crops, &base, &dev)?;
-        signal.merge(&sig);
-        crops_total += crops.len();
-        secs_total += secs * crops.len() as f64;
-        per_split.push(reports);
-    }
-    let secs = secs_total / crops_total as f64;
-    let reports: Vec<(String, Report)> = if per_split.len() == 1 {
-        per_split[0].clone()
-    } else {
-        (0..per_split[0].len())
-            .map(|k| {
-                let sets: Vec<Report> = per_split.iter().map(|r| r[k].1.clone()).collect();
-                let mean = Report::mean_over_sets(&sets).context("splits with other thresholds")?;
-                Ok((per_split[0][k].0.clone(), mean))
-            })
-            .collect::<Result<_>>()?
-    };
-    let mut md = section_markdown(args, &reports, crops_total, secs);
-    md.push_str(&state_signal_markdown(&signal));
-    if per_split.len() > 1 {
-        md.push_str(&format!(
-            "\nMeans over {} splits; F1 at 2 / 3 px per split:\n\n",
-            per_split.len()
-        ));
-        for (k, (m, _)) in reports.iter().enumerate() {
-            let f = |r: &Report, px: f64| {
-                r.at(px)
-                    .and_then(|t| t.f1)
-                    .map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v))
-            };
-            let cells: Vec<String> = per_split
-                .iter()
-                .enumerate()
-                .map(|(s, r)| format!("split {s}: {} / {}", f(&r[k].1, 2.0), f(&r[k].1, 3.0)))
-                .collect();
-            md.push_str(&format!("- {m}: {}\n", cells.join("; ")));
-        }
+    let scores = score_splits(args, &models, &dt_models, &manifest, &dev)?;
+    let reports = mean_over_splits(&scores.per_split)?;
+    let mut md = section_markdown(args, &reports, scores.crops, scores.secs_per_crop);
+    md.push_str(&state_signal_markdown(&scores.signal));
+    if scores.per_split.len() > 1 {
+        md.push_str(&per_split_markdown(&reports, &scores.per_split));
     }
     println!("{md}");
     if let Some(path) = &args.json {
-        let out = Output {
-            model: models
-                .iter()
-                .map(|(_, m)| m.display().to_string())
-                .collect::<Vec<_>>()
-                .join(" "),
-            model_sha256: models
-                .iter()
-                .map(|(_, m)| dagmap_nn::ModelFiles::read_dir(m).map(|f| f.sha256()))
-                .collect::<std::result::Result<_, _>>()?,
-            data: args.set.data.display().to_string(),
-            split: args.set.split,
-            part: args.set.part.clone(),
-            crops: crops_total,
-            reports: reports.clone(),
-            seconds_per_crop: secs,
-        };
-        let json = serde_json::to_vec_pretty(&out)?;
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        write_atomically(path, |w| std::io::Write::write_all(w, &json))
-            .with_context(|| format!("writing {}", path.display()))?;
+        write_json(path, args, &models, &reports, &scores)?;
     }
     if let Some(path) = &args.results {
         replace_section(path, &args.section, &md)?;
@@ -234,6 +282,59 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
 /// What [`score_crops`] returns: the reports in table order, the seconds per crop and the
 /// state signal of "Ours".
 type Scored = (Vec<(String, Report)>, f64, StateSignal);
+
+/// Every method's prediction for one crop, in table order, the evidence rule applied.
+fn crop_predictions(
+    model: &Model,
+    dt_model: Option<&DtModel>,
+    img: &Raster<u8>,
+    gt: &LaneGraph,
+    base: &MapConfig,
+    dev: &Device,
+) -> Result<Vec<LaneGraph>> {
+    let mut preds = predict_all(model, img, gt, base, dev)?;
+    if let Some(m) = dt_model {
+        let (grid, pixels) = downsample(img, m.config.train.metres_per_pixel);
+        let dt = m.net.dt_on_grid(&pixels, &grid, dev)?;
+        preds.push(dt_baseline(
+            &dt,
+            base.extract.dt_threshold,
+            base.extract.min_path_px,
+            1.0,
+        )?);
+    }
+    // The evidence rule, as `dagmap map` applies it, for every method alike.
+    if let Some(ec) = &base.evidence {
+        let evidence = dagmap_graph::Evidence::from_intensity(img);
+        preds = preds
+            .iter()
+            .map(|p| p.evidence_only(&evidence, ec))
+            .collect::<std::result::Result<_, _>>()?;
+    }
+    Ok(preds)
+}
+
+/// `--predictions`: one crop's ground truth and predictions as GeoJSON. The first four come
+/// from `model`'s network and carry `made_by`; the DT network's row is another model.
+fn write_predictions(
+    dir: &Path,
+    id: &str,
+    gt: &LaneGraph,
+    preds: &[LaneGraph],
+    made_by: &serde_json::Map<String, serde_json::Value>,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    gt.write_geojson(&dir.join(format!("{id}_gt.geojson")))?;
+    for (k, (tag, p)) in TAGS.iter().zip(preds).enumerate() {
+        let path = dir.join(format!("{id}_{tag}.geojson"));
+        if k < 4 {
+            p.write_geojson_with(&path, made_by)?;
+        } else {
+            p.write_geojson(&path)?;
+        }
+    }
+    Ok(())
+}
 
 /// Score `model` (and `dt_model`'s row) on `crops`; the reports in table order, the seconds
 /// per crop and the state signal of "Ours". Writes the per-crop overlays and predictions
@@ -259,13 +360,7 @@ fn score_crops(
         .iter()
         .map(|_| Evaluator::new(metrics.clone()))
         .collect::<std::result::Result<_, _>>()?;
-    let bar = indicatif::ProgressBar::new(crops.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} {bar:40} {pos}/{len} crops ({eta}) {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = crate::progress_bar(crops.len(), "crops");
     // Hashed once, when predictions are written: the provenance in every prediction file.
     let made_by = args
         .predictions
@@ -276,41 +371,13 @@ fn score_crops(
     for c in crops {
         bar.set_message(c.id.clone());
         let (img, gt) = read_crop(&args.set.data, c)?;
-        let mut preds = predict_all(model, &img, &gt, base, dev)?;
-        if let Some(m) = dt_model {
-            let (grid, pixels) = downsample(&img, m.config.train.metres_per_pixel);
-            let dt = m.net.dt_on_grid(&pixels, &grid, dev)?;
-            preds.push(dt_baseline(
-                &dt,
-                base.extract.dt_threshold,
-                base.extract.min_path_px,
-                1.0,
-            )?);
-        }
-        // The evidence rule, as `dagmap map` applies it, for every method alike.
-        if let Some(ec) = &base.evidence {
-            let evidence = dagmap_graph::Evidence::from_intensity(&img);
-            preds = preds
-                .iter()
-                .map(|p| p.evidence_only(&evidence, ec))
-                .collect::<std::result::Result<_, _>>()?;
-        }
+        let preds = crop_predictions(model, dt_model, &img, &gt, base, dev)?;
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
         }
         signal.add(&preds[3], &gt);
         if let Some(dir) = &args.predictions {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-            gt.write_geojson(&dir.join(format!("{}_gt.geojson", c.id)))?;
-            // The first four come from `model`'s network; the DT network's row is another model.
-            for (k, (tag, p)) in TAGS.iter().zip(&preds).enumerate() {
-                let path = dir.join(format!("{}_{tag}.geojson", c.id));
-                if k < 4 {
-                    p.write_geojson_with(&path, &made_by)?;
-                } else {
-                    p.write_geojson(&path)?;
-                }
-            }
+            write_predictions(dir, &c.id, &gt, &preds, &made_by)?;
         }
         if let Some(dir) = &args.overlays {
             write_overlay(

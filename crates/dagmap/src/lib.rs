@@ -60,6 +60,16 @@ pub fn say(output: &std::path::Path, line: &str) {
 
 /// Check every output a command will write before it starts
 /// ([`dagmap_geom::check_output_path`]): the error names the path.
+///
+/// ```
+/// let dir = tempfile::tempdir()?;
+/// let fresh = dir.path().join("map.geojson");
+/// assert!(dagmap::check_outputs([Some(fresh.as_path()), None]).is_ok());
+/// // A folder is not a file to replace: refused, naming it.
+/// let e = dagmap::check_outputs([Some(dir.path())]).unwrap_err();
+/// assert!(e.to_string().contains(&dir.path().display().to_string()));
+/// # Ok::<(), std::io::Error>(())
+/// ```
 pub fn check_outputs<'a>(
     paths: impl IntoIterator<Item = Option<&'a std::path::Path>>,
 ) -> anyhow::Result<()> {
@@ -68,4 +78,16 @@ pub fn check_outputs<'a>(
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }
     Ok(())
+}
+
+/// A progress bar over `len` items named `unit` ("crops", "areas"), with an ETA and a message.
+pub fn progress_bar(len: usize, unit: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{spinner}} {{bar:40}} {{pos}}/{{len}} {unit} ({{eta}}) {{msg}}"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
 }

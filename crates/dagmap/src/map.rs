@@ -14,7 +14,7 @@ use dagmap_nn::{MapConfig, MapOutput};
 use std::path::PathBuf;
 
 // `--along`: a LAS/LAZ drive mapped crop by crop along its trajectory (part of this command).
-pub mod along;
+pub mod drive;
 
 /// Flags of `dagmap map`.
 #[derive(Debug, Clone, clap::Args)]
@@ -118,8 +118,21 @@ pub fn run(args: &Args) -> Result<()> {
         }
         return run_av2(args, &model, &cfg);
     }
-    if let Some(traj) = &args.along {
-        return along::run(args, traj, &model, &cfg);
+    if let Some(trajectory) = &args.along {
+        let drive = drive::Drive {
+            cloud: &args.input,
+            trajectory,
+            output: &args.output,
+            lanelet2: args.lanelet2.as_deref(),
+            origin: origin(args)?,
+            overlay: args.overlay.as_deref(),
+            gt: args.gt.as_deref(),
+            json: args.json.as_deref(),
+            res: args.res,
+            crop_length: args.crop_length,
+            crop_width: args.crop_width,
+        };
+        return drive::run(&drive, &model, &cfg);
     }
     let is_png = args
         .input

@@ -2,10 +2,11 @@
 
 use anyhow::{Context, Result, bail};
 use dagmap_cloud::{
-    CloudError, GroundBand, RasterizeConfig, RasterizeOptions, Trajectory, open_cloud,
+    BevImage, CloudError, GroundBand, RasterizeConfig, RasterizeOptions, Trajectory, open_cloud,
     rasterize_cloud,
 };
-use dagmap_geom::RasterSidecar;
+use dagmap_geom::{Raster, RasterSidecar};
+use dagmap_graph::LaneGraph;
 use std::path::PathBuf;
 
 /// Flags of `dagmap rasterize`.
@@ -56,6 +57,75 @@ pub struct Args {
     pub overlay_out: Option<PathBuf>,
 }
 
+/// The rasterizer's settings from the flags.
+fn options(args: &Args) -> RasterizeOptions {
+    RasterizeOptions {
+        config: RasterizeConfig {
+            max_raster_bytes: args.max_raster_bytes,
+            ..RasterizeConfig::default()
+        },
+        batch: args.batch,
+        ground_band: args.ground_band.map(|width| GroundBand {
+            below_m: width,
+            above_m: width,
+            ..GroundBand::default()
+        }),
+    }
+}
+
+/// The cloud rasterized north-up with a progress bar over its points: the image, the points
+/// inside it, the points read, and the cloud's CRS.
+fn rasterize_with_progress(args: &Args) -> Result<(BevImage, usize, u64, Option<String>)> {
+    let trajectory = match &args.trajectory {
+        Some(t) => Some(Trajectory::read_csv(t)?),
+        None => None,
+    };
+    let mut src = open_cloud(&args.input, trajectory)?;
+    let crs = src.crs();
+    let bar = indicatif::ProgressBar::new(src.total_points().unwrap_or(0));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} rasterizing {bar:40} {pos}/{len} points ({per_sec}, {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let (image, inside, bounds) =
+        rasterize_cloud(src.as_mut(), args.res, &options(args), &mut |n| {
+            bar.set_position(n)
+        })?;
+    bar.finish_and_clear();
+    if image.intensity.data().iter().all(|&i| i == 0) {
+        return Err(CloudError::NoIntensity {
+            path: args.input.clone(),
+        }
+        .into());
+    }
+    Ok((image, inside, bounds.points, crs))
+}
+
+/// `--overlay`: the map over the image, at `--overlay-out` or `STEM-overlay.png`; returns
+/// where.
+fn write_map_overlay(args: &Args, u8img: &Raster<u8>, graph: &LaneGraph) -> Result<PathBuf> {
+    let out = args.overlay_out.clone().unwrap_or_else(|| {
+        let stem = args
+            .output
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("bev");
+        args.output.with_file_name(format!("{stem}-overlay.png"))
+    });
+    let mut o = crate::overlay::Overlay::on_gray(u8img);
+    o.draw_graph(
+        graph,
+        crate::overlay::GraphStyle {
+            colour: [40, 220, 90],
+            radius_px: 0.5,
+        },
+    );
+    o.write_png(&out)?;
+    Ok(out)
+}
+
 /// Rasterize a cloud.
 pub fn run(args: &Args) -> Result<()> {
     if !(0.0..=100.0).contains(&args.percentile) {
@@ -75,49 +145,15 @@ pub fn run(args: &Args) -> Result<()> {
         Some(map) => Some(crate::outputs::load(map, None)?),
         None => None,
     };
-    let trajectory = match &args.trajectory {
-        Some(t) => Some(Trajectory::read_csv(t)?),
-        None => None,
-    };
-    let mut src = open_cloud(&args.input, trajectory)?;
-    let options = RasterizeOptions {
-        config: RasterizeConfig {
-            max_raster_bytes: args.max_raster_bytes,
-            ..RasterizeConfig::default()
-        },
-        batch: args.batch,
-        ground_band: args.ground_band.map(|width| GroundBand {
-            below_m: width,
-            above_m: width,
-            ..GroundBand::default()
-        }),
-    };
-    let crs = src.crs();
-    let bar = indicatif::ProgressBar::new(src.total_points().unwrap_or(0));
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} rasterizing {bar:40} {pos}/{len} points ({per_sec}, {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let (image, inside, bounds) = rasterize_cloud(src.as_mut(), args.res, &options, &mut |n| {
-        bar.set_position(n)
-    })?;
-    bar.finish_and_clear();
-    let (total, grid) = (bounds.points, *image.intensity.grid());
-    if image.intensity.data().iter().all(|&i| i == 0) {
-        return Err(CloudError::NoIntensity {
-            path: args.input.clone(),
-        }
-        .into());
-    }
+    let (image, inside, total, crs) = rasterize_with_progress(args)?;
+    let grid = *image.intensity.grid();
     let (u8img, scaled_by) = image.to_u8(args.percentile, args.rescale);
     // All outputs (image, sidecar, raw, coverage, overlay) land together or not at all.
     let stage = dagmap_geom::OutputStage::begin();
     u8img.write_png(&args.output)?;
     RasterSidecar {
         grid,
-        crs: crs.clone(),
+        crs,
         values: Some(match scaled_by {
             Some(p) => format!(
                 "intensity of the lowest return per pixel, linearly scaled so that {p} (the {} percentile) is 255",
@@ -139,27 +175,10 @@ pub fn run(args: &Args) -> Result<()> {
             .map(|&c| c.min(u32::from(u16::MAX)) as u16)
             .write_png(path)?;
     }
-    let mut overlay_written = None;
-    if let Some(graph) = &overlay_graph {
-        let out = args.overlay_out.clone().unwrap_or_else(|| {
-            let stem = args
-                .output
-                .file_stem()
-                .and_then(|s| s.to_str())
-                .unwrap_or("bev");
-            args.output.with_file_name(format!("{stem}-overlay.png"))
-        });
-        let mut o = crate::overlay::Overlay::on_gray(&u8img);
-        o.draw_graph(
-            graph,
-            crate::overlay::GraphStyle {
-                colour: [40, 220, 90],
-                radius_px: 0.5,
-            },
-        );
-        o.write_png(&out)?;
-        overlay_written = Some(out);
-    }
+    let overlay_written = match &overlay_graph {
+        Some(graph) => Some(write_map_overlay(args, &u8img, graph)?),
+        None => None,
+    };
     stage.commit().context("committing the outputs")?;
     if let Some(out) = overlay_written {
         println!("wrote {} (the map over the image)", out.display());

@@ -129,6 +129,89 @@ enum Net {
     Dt(Box<DtNet>),
 }
 
+/// The network `[net] kind` names, its variables initialised from the seed, and the optimizer.
+fn build(cfg: &Config, dev: &Device) -> Result<(VarMap, Net, AmsGrad)> {
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, dev);
+    let net = match cfg.net.kind {
+        NetKind::Dagmapper => Net::Dag(Box::new(dagmapper(&cfg.net, vb)?)),
+        NetKind::DtBaseline => Net::Dt(Box::new(dt_net(&cfg.net, vb)?)),
+    };
+    let mut init = Rng::new(cfg.train.seed).derive(62, 0);
+    reinit(&varmap, || init.f64())?;
+    let opt = AmsGrad::new(
+        sorted_vars(&varmap),
+        AmsGradConfig {
+            lr: cfg.train.lr,
+            ..AmsGradConfig::default()
+        },
+    )?;
+    Ok((varmap, net, opt))
+}
+
+/// With `--resume`: the checkpoint's step, the variables and optimizer restored, and the loss
+/// rows before it. Without: step 0, refusing to overwrite a checkpoint.
+fn resume(
+    args: &Args,
+    ckpt: &Path,
+    csv_path: &Path,
+    varmap: &VarMap,
+    cfg: &Config,
+    opt: &mut AmsGrad,
+    dev: &Device,
+) -> Result<(usize, Vec<String>)> {
+    if !args.resume {
+        if ckpt.exists() {
+            bail!(
+                "{} already holds a checkpoint: pass --resume to continue it, or choose another --out",
+                ckpt.display()
+            );
+        }
+        return Ok((0, Vec::new()));
+    }
+    let st = load_checkpoint(ckpt, varmap, cfg, Some(opt), dev)?;
+    let start = st.step as usize;
+    // Keep the CSV rows up to the checkpoint.
+    let rows = std::fs::read_to_string(csv_path)
+        .map(|text| {
+            text.lines()
+                .skip(1)
+                .filter(|l| {
+                    l.split(',')
+                        .next()
+                        .and_then(|s| s.parse::<usize>().ok())
+                        .is_some_and(|s| s < start)
+                })
+                .map(String::from)
+                .collect()
+        })
+        .unwrap_or_default();
+    println!("resuming at step {start} from {}", ckpt.display());
+    Ok((start, rows))
+}
+
+/// One row of `losses.csv`.
+fn loss_row(step: usize, l: &Losses, seconds: f64) -> String {
+    format!(
+        "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{seconds:.3}",
+        l.total, l.chamfer, l.direction, l.state, l.dt, l.roi, l.steps
+    )
+}
+
+/// The model's own inference settings, from the crops it was trained on. A model too young
+/// to trace anything near the ground truth has none: the defaults apply.
+fn calibrate_trained(args: &Args, ckpt: &Path) {
+    let set = crate::datasets::CropSet {
+        data: args.data.clone(),
+        split: args.split,
+        part: "train".into(),
+        limit: 0,
+    };
+    if let Err(e) = crate::models::calibrate(ckpt, &set, None, true) {
+        eprintln!("not calibrated (the defaults apply): {e:#}");
+    }
+}
+
 /// Train.
 pub fn run(args: &Args) -> Result<()> {
     let mut cfg = Config::read(&args.config)?;
@@ -146,59 +229,14 @@ pub fn run(args: &Args) -> Result<()> {
         cfg.train.metres_per_pixel,
     )?;
     let dev = crate::device::open(&args.device)?;
-    let varmap = VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
-    let net = match cfg.net.kind {
-        NetKind::Dagmapper => Net::Dag(Box::new(dagmapper(&cfg.net, vb)?)),
-        NetKind::DtBaseline => Net::Dt(Box::new(dt_net(&cfg.net, vb)?)),
-    };
-    let mut init = Rng::new(cfg.train.seed).derive(62, 0);
-    reinit(&varmap, || init.f64())?;
-    let mut opt = AmsGrad::new(
-        sorted_vars(&varmap),
-        AmsGradConfig {
-            lr: cfg.train.lr,
-            ..AmsGradConfig::default()
-        },
-    )?;
+    let (varmap, net, mut opt) = build(&cfg, &dev)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let ckpt = args.out.join("checkpoint");
     let csv_path = args.out.join("losses.csv");
-    let mut start = 0usize;
-    let mut rows: Vec<String> = Vec::new();
-    if args.resume {
-        let st = load_checkpoint(&ckpt, &varmap, &cfg, Some(&mut opt), &dev)?;
-        start = st.step as usize;
-        // Keep the CSV rows up to the checkpoint.
-        if let Ok(text) = std::fs::read_to_string(&csv_path) {
-            rows = text
-                .lines()
-                .skip(1)
-                .filter(|l| {
-                    l.split(',')
-                        .next()
-                        .and_then(|s| s.parse::<usize>().ok())
-                        .is_some_and(|s| s < start)
-                })
-                .map(String::from)
-                .collect();
-        }
-        println!("resuming at step {start} from {}", ckpt.display());
-    } else if ckpt.exists() {
-        bail!(
-            "{} already holds a checkpoint: pass --resume to continue it, or choose another --out",
-            ckpt.display()
-        );
-    }
+    let (start, mut rows) = resume(args, &ckpt, &csv_path, &varmap, &cfg, &mut opt, &dev)?;
     let total = args.steps.unwrap_or(cfg.train.steps);
-    let bar = indicatif::ProgressBar::new(total as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} {bar:40} {pos}/{len} steps ({per_sec}, {eta}) {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = crate::progress_bar(total, "steps");
     bar.set_position(start as u64);
     // Seconds continue from the last kept row on resume.
     let offset_s = rows
@@ -224,17 +262,7 @@ pub fn run(args: &Args) -> Result<()> {
                 ckpt.display()
             );
         }
-        rows.push(format!(
-            "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.3}",
-            l.total,
-            l.chamfer,
-            l.direction,
-            l.state,
-            l.dt,
-            l.roi,
-            l.steps,
-            offset_s + t0.elapsed().as_secs_f64()
-        ));
+        rows.push(loss_row(step, &l, offset_s + t0.elapsed().as_secs_f64()));
         bar.set_position(step as u64 + 1);
         bar.set_message(format!("loss {:.3}", l.total));
         let done = step + 1;
@@ -253,17 +281,7 @@ pub fn run(args: &Args) -> Result<()> {
         csv_path.display()
     );
     if matches!(net, Net::Dag(_)) && !args.no_calibrate {
-        // The model's own inference settings, from the crops it was trained on. A model too
-        // young to trace anything near the ground truth has none: the defaults apply.
-        let set = crate::datasets::CropSet {
-            data: args.data.clone(),
-            split: args.split,
-            part: "train".into(),
-            limit: 0,
-        };
-        if let Err(e) = crate::models::calibrate(&ckpt, &set, None, true) {
-            eprintln!("not calibrated (the defaults apply): {e:#}");
-        }
+        calibrate_trained(args, &ckpt);
     }
     Ok(())
 }

@@ -3,7 +3,6 @@
 //! (`dagmap_nn::Model::map_drive`). This file only turns the flags into those calls, shows
 //! progress, scores and writes.
 
-use super::Args;
 use crate::models::{Model, provenance};
 use crate::outputs::{report_times, write_graph, write_overlay};
 use anyhow::{Context, Result, bail};
@@ -13,8 +12,37 @@ use dagmap_metrics::{Evaluator, MetricsConfig};
 use dagmap_nn::{DriveMap, DriveMapOptions, DriveProgress, MapConfig};
 use std::path::Path;
 
-/// Map a LAS/LAZ drive crop by crop along `traj_path`.
-pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Result<()> {
+/// What `dagmap map --along` was asked for (from `map`'s flags; this module does not know
+/// them).
+#[derive(Clone, Copy, Debug)]
+pub struct Drive<'a> {
+    /// The LAS/LAZ cloud.
+    pub cloud: &'a Path,
+    /// The drive's trajectory CSV.
+    pub trajectory: &'a Path,
+    /// The GeoJSON to write.
+    pub output: &'a Path,
+    /// Lanelet2 OSM to write too.
+    pub lanelet2: Option<&'a Path>,
+    /// Lat, lon of the local frame's origin for Lanelet2.
+    pub origin: Option<(f64, f64)>,
+    /// Per-crop overlays, `STEM_NN.png` beside this path.
+    pub overlay: Option<&'a Path>,
+    /// A ground-truth map to score against.
+    pub gt: Option<&'a Path>,
+    /// The scores as JSON.
+    pub json: Option<&'a Path>,
+    /// Metres per pixel of the crops.
+    pub res: f64,
+    /// Crop length along the drive (metres).
+    pub crop_length: f64,
+    /// Crop width across it (metres).
+    pub crop_width: f64,
+}
+
+/// Map a LAS/LAZ drive crop by crop along its trajectory.
+pub fn run(args: &Drive<'_>, model: &Model, cfg: &MapConfig) -> Result<()> {
+    let traj_path = args.trajectory;
     let plan = dagmap_cloud::plan_drive(
         &Trajectory::read_csv(traj_path)?,
         &DriveConfig {
@@ -24,15 +52,15 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
             ..DriveConfig::default()
         },
     )?;
-    let header = LasSource::open(&args.input)?;
+    let header = LasSource::open(args.cloud)?;
     let (total, zmin) = (header.total_points(), header.header().bounds().min.z);
     drop(header);
     if total == 0 {
-        bail!("{}: the header announces 0 points", args.input.display());
+        bail!("{}: the header announces 0 points", args.cloud.display());
     }
     println!(
         "{}: {total} points; {} ({} pass(es) kept, {:.0} m) in {} crops of {:.0} m x {:.0} m",
-        args.input.display(),
+        args.cloud.display(),
         traj_path.display(),
         plan.passes.len(),
         plan.length_m(),
@@ -58,9 +86,9 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
     let stage = dagmap_geom::OutputStage::begin();
     let lanelet2_note = write_graph(
         graph,
-        &args.output,
-        args.lanelet2.as_deref(),
-        super::origin(args)?,
+        args.output,
+        args.lanelet2,
+        args.origin,
         &provenance(model),
         None,
     )?;
@@ -74,7 +102,7 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
     if let Some(gt) = &gt_world {
         score_drive(args, &drive, gt)?;
     }
-    if let Some(path) = &args.overlay {
+    if let Some(path) = args.overlay {
         write_drive_overlays(path, &drive, gt_world.as_ref())?;
     }
     stage.commit().context("committing the outputs")?;
@@ -87,7 +115,7 @@ pub fn run(args: &Args, traj_path: &Path, model: &Model, cfg: &MapConfig) -> Res
 /// [`dagmap_nn::Model::map_drive`] with a progress bar and each crop's counts and times.
 fn map_with_progress(
     model: &Model,
-    args: &Args,
+    args: &Drive<'_>,
     plan: &DrivePlan,
     cfg: &MapConfig,
     options: &DriveMapOptions,
@@ -99,13 +127,13 @@ fn map_with_progress(
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut cloud = LasCloud::open(&args.input)?;
+    let mut cloud = LasCloud::open(args.cloud)?;
     let drive = model.map_drive(&mut cloud, plan, cfg, options, &mut |p| match p {
         DriveProgress::Reading { .. } => bar.set_message("reading the cloud"),
         DriveProgress::Mapping { crop } => bar.set_message(format!("mapping crop {}", crop + 1)),
         DriveProgress::Mapped { crop, output } => {
             match output {
-                Some(out) => report_times(&args.input.with_extension(format!("crop{crop}")), out),
+                Some(out) => report_times(&args.cloud.with_extension(format!("crop{crop}")), out),
                 None => tracing::warn!(crop, "no return in this crop: nothing mapped"),
             }
             bar.inc(1);
@@ -117,7 +145,7 @@ fn map_with_progress(
 
 /// Each crop's core scored on its own, pooled: the ground truth on the road its returns
 /// cover, as `dagmap eval` restricts a synthetic crop's.
-fn score_drive(args: &Args, drive: &DriveMap, gt: &LaneGraph) -> Result<()> {
+fn score_drive(args: &Drive<'_>, drive: &DriveMap, gt: &LaneGraph) -> Result<()> {
     let mut ev = Evaluator::new(MetricsConfig {
         metres_per_pixel: args.res,
         ..MetricsConfig::default()
@@ -136,7 +164,7 @@ fn score_drive(args: &Args, drive: &DriveMap, gt: &LaneGraph) -> Result<()> {
     }
     let r = ev.report();
     println!("{}", r.to_markdown("dagmap map --along"));
-    if let Some(path) = &args.json {
+    if let Some(path) = args.json {
         let json = serde_json::to_vec_pretty(&r)?;
         dagmap_geom::write_atomically(path, |w| std::io::Write::write_all(w, &json))
             .with_context(|| format!("writing {}", path.display()))?;
