@@ -111,9 +111,9 @@ impl DrivePlan {
     }
 }
 
-/// The drive's passes: the trajectory's positions in the plane, split where it jumps, without
-/// passes that repeat an earlier one. A trajectory that never moves is an error naming it.
-pub fn drive_passes(traj: &Trajectory, cfg: &DriveConfig) -> Result<Vec<Polyline>> {
+/// A trajectory's positions in the plane split into passes where it jumps more than
+/// [`DriveConfig::pass_jump_m`], standing still skipped; passes of fewer than two points go.
+pub fn split_passes(traj: &Trajectory, cfg: &DriveConfig) -> Result<Vec<Polyline>> {
     cfg.validate()?;
     let mut passes: Vec<Vec<Point2>> = vec![Vec::new()];
     for p in &traj.poses {
@@ -125,21 +125,39 @@ pub fn drive_passes(traj: &Trajectory, cfg: &DriveConfig) -> Result<Vec<Polyline
             _ => cur.push(q),
         }
     }
-    let mut kept: Vec<Polyline> = Vec::new();
-    for pts in passes.into_iter().filter(|p| p.len() >= 2) {
-        let line = Polyline::new(pts)?;
+    passes
+        .into_iter()
+        .filter(|p| p.len() >= 2)
+        .map(|p| Ok(Polyline::new(p)?))
+        .collect()
+}
+
+/// `passes` without those that repeat an earlier kept one (at least
+/// [`DriveConfig::repeat_share`] of its points within a third of the crop width of it), each
+/// kept one with its index in `passes`.
+pub fn drop_repeats(passes: Vec<Polyline>, cfg: &DriveConfig) -> Result<Vec<(usize, Polyline)>> {
+    cfg.validate()?;
+    let mut kept: Vec<(usize, Polyline)> = Vec::new();
+    for (k, line) in passes.into_iter().enumerate() {
         let near = line
             .points()
             .iter()
             .filter(|&&q| {
                 kept.iter()
-                    .any(|k| k.nearest(q).distance <= cfg.crop_width_m / 3.0)
+                    .any(|(_, l)| l.nearest(q).distance <= cfg.crop_width_m / 3.0)
             })
             .count();
         if (near as f64) < cfg.repeat_share * line.num_points() as f64 {
-            kept.push(line);
+            kept.push((k, line));
         }
     }
+    Ok(kept)
+}
+
+/// The drive's passes: [`split_passes`], then [`drop_repeats`]. A trajectory that never moves
+/// is an error naming it.
+pub fn drive_passes(traj: &Trajectory, cfg: &DriveConfig) -> Result<Vec<Polyline>> {
+    let kept = drop_repeats(split_passes(traj, cfg)?, cfg)?;
     if kept.is_empty() {
         return Err(CloudError::Empty {
             path: traj.path.clone(),
@@ -149,7 +167,7 @@ pub fn drive_passes(traj: &Trajectory, cfg: &DriveConfig) -> Result<Vec<Polyline
             ),
         });
     }
-    Ok(kept)
+    Ok(kept.into_iter().map(|(_, l)| l).collect())
 }
 
 /// Columns `[lo, hi)` of `grid` between the points of `path` at arc lengths `a` and `b`.

@@ -57,7 +57,7 @@ impl PointBatch {
         self.gps_time = times;
     }
 
-    fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         self.x.clear();
         self.y.clear();
         self.z.clear();

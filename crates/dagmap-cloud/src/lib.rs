@@ -25,7 +25,10 @@
 //!   BEV images, in memory, that `dagmap rasterize`, `dagmap map` and the drive mapper share.
 //!
 //! - [`plan_drive`]: a trajectory cut into passes and the paper's crops along them, each with
-//!   its core ([`DrivePlan`]), for the drive mapper and the region planner.
+//!   its core ([`DrivePlan`]), for the drive mapper;
+//! - [`plan_region`]: a survey's tiles (indexed by their headers, [`CloudTile`]) and drives
+//!   planned into crops, each with the tiles it needs ([`RegionPlan`], [`TileSource`]);
+//!   [`write_tiles`] cuts one cloud into the square tiles surveys are delivered in.
 //!
 //! It does not know about lane graphs or networks. Crops and tiles of grids live in
 //! `dagmap-geom` (`crops_along`, `tiles`), clipping lane graphs into them in `dagmap-graph`.
@@ -52,17 +55,24 @@ mod error;
 mod ground;
 mod las_io;
 mod raster;
+mod region;
 mod source;
+mod tiles;
 mod trajectory;
 
 pub use av2::{Av2Log, Av2Pose};
-pub use drive::{DriveConfig, DriveCrop, DrivePlan, drive_passes, plan_drive, plan_passes};
+pub use drive::{
+    DriveConfig, DriveCrop, DrivePlan, drive_passes, drop_repeats, plan_drive, plan_passes,
+    split_passes,
+};
 pub use error::{CloudError, Result};
 pub use ground::{GroundBand, GroundModel};
 pub use las_io::{LasSource, LasWriter, PointBatch, write_las};
 pub use raster::{BevImage, LowestReturnRaster, RasterizeConfig};
+pub use region::{CloudTile, PLAN_FORMAT, PlannedCrop, RegionPlan, TileSource, plan_region};
 pub use source::{
     Av2Cloud, CloudBounds, LasCloud, PointSource, RasterizeOptions, SensorCloud, cloud_bounds,
     open_cloud, rasterize, rasterize_cloud,
 };
+pub use tiles::write_tiles;
 pub use trajectory::{TimedPose, Trajectory};

@@ -173,11 +173,93 @@ impl GeoFrame {
             origin_northing,
         })
     }
+
+    /// This frame's UTM system as OGC WKT 1 (WGS 84 / UTM zone ZZN|S, with its EPSG code), for
+    /// the LAS 1.4 WKT record and `.prj` files. [`GeoFrame::from_crs`] reads it back.
+    pub fn utm_wkt(&self) -> String {
+        let (hemi, false_northing, code) = if self.north {
+            ('N', 0, 32600 + u32::from(self.zone))
+        } else {
+            ('S', 10_000_000, 32700 + u32::from(self.zone))
+        };
+        let central = -183 + 6 * i32::from(self.zone);
+        format!(
+            "PROJCS[\"WGS 84 / UTM zone {zone}{hemi}\",GEOGCS[\"WGS 84\",DATUM[\"WGS_1984\",SPHEROID[\"WGS 84\",6378137,298.257223563,AUTHORITY[\"EPSG\",\"7030\"]],AUTHORITY[\"EPSG\",\"6326\"]],PRIMEM[\"Greenwich\",0],UNIT[\"degree\",0.0174532925199433],AUTHORITY[\"EPSG\",\"4326\"]],PROJECTION[\"Transverse_Mercator\"],PARAMETER[\"latitude_of_origin\",0],PARAMETER[\"central_meridian\",{central}],PARAMETER[\"scale_factor\",0.9996],PARAMETER[\"false_easting\",500000],PARAMETER[\"false_northing\",{false_northing}],UNIT[\"metre\",1,AUTHORITY[\"EPSG\",\"9001\"]],AXIS[\"Easting\",EAST],AXIS[\"Northing\",NORTH],AUTHORITY[\"EPSG\",\"{code}\"]]",
+            zone = self.zone
+        )
+    }
+
+    /// The UTM frame a point cloud's CRS names, the local frame being UTM itself (origin 0,
+    /// 0): `EPSG:326ZZ` / `EPSG:327ZZ` (WGS 84 / UTM zone ZZ N / S), `EPSG:258ZZ` (ETRS89 /
+    /// UTM zone ZZ N), a proj string, or a WKT naming "UTM zone ZZN" / "ZZS". `None` for
+    /// anything else (the caller says the outputs stay in the local frame).
+    pub fn from_crs(crs: &str) -> Option<Self> {
+        let utm = |zone: u32, north: bool| {
+            (1..=60).contains(&zone).then_some(Self {
+                zone: zone as u8,
+                north,
+                origin_easting: 0.0,
+                origin_northing: 0.0,
+            })
+        };
+        let t = crs.trim();
+        if let Some(code) = t
+            .strip_prefix("EPSG:")
+            .or_else(|| t.strip_prefix("epsg:"))
+            .and_then(|c| c.trim().parse::<u32>().ok())
+        {
+            return match code {
+                32601..=32660 => utm(code - 32600, true),
+                32701..=32760 => utm(code - 32700, false),
+                25828..=25838 => utm(code - 25800, true),
+                _ => None,
+            };
+        }
+        if t.contains("+proj=utm") {
+            return Self::from_proj_utm(t, 0.0, 0.0);
+        }
+        // WKT: the projected CRS's name, "... / UTM zone 32N".
+        let i = t.find("UTM zone ")? + "UTM zone ".len();
+        let rest = &t[i..];
+        let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        let hemi = rest[digits.len()..].chars().next()?;
+        utm(digits.parse().ok()?, hemi.eq_ignore_ascii_case(&'N'))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn utm_frames_from_point_cloud_crs() {
+        let f = GeoFrame::from_crs("EPSG:25832").unwrap();
+        assert_eq!((f.zone, f.north, f.origin_easting), (32, true, 0.0));
+        assert_eq!(
+            GeoFrame::from_crs("EPSG:32710").map(|f| (f.zone, f.north)),
+            Some((10, false))
+        );
+        let wkt = r#"PROJCS["WGS 84 / UTM zone 17N",GEOGCS["WGS 84"]]"#;
+        assert_eq!(
+            GeoFrame::from_crs(wkt).map(|f| (f.zone, f.north)),
+            Some((17, true))
+        );
+        assert_eq!(
+            GeoFrame::from_crs("+proj=utm +zone=33 +south").map(|f| f.zone),
+            Some(33)
+        );
+        let f = GeoFrame::from_crs("EPSG:32733").unwrap();
+        let back = GeoFrame::from_crs(&f.utm_wkt()).unwrap();
+        assert_eq!((back.zone, back.north), (33, false));
+        assert!(
+            f.utm_wkt().contains("\"central_meridian\",15"),
+            "{}",
+            f.utm_wkt()
+        );
+        for other in ["EPSG:4326", "EPSG:3857", "local", "UTM zone 99N"] {
+            assert!(GeoFrame::from_crs(other).is_none(), "{other}");
+        }
+    }
 
     #[test]
     fn central_meridian_and_equator() {

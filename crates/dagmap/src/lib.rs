@@ -15,11 +15,16 @@
 //! - `dagmap synth`, `dagmap train`: datasets and training ([`synth`], [`train`]);
 //! - `dagmap map`, `dagmap demo`: inference on one input ([`map`], [`demo`]);
 //! - `dagmap eval`, `dagmap ablation`: the paper's Tables 1 and 2 ([`eval`], [`ablation`]);
-//! - `dagmap calibrate`: a model's inference settings fitted on its training crops ([`calibrate`]).
+//! - `dagmap calibrate`: a model's inference settings fitted on its training crops ([`calibrate`]);
+//! - `dagmap tile`: one cloud cut into a survey's square LAZ tiles ([`tile`]);
+//! - `dagmap plan`, `map-crop`, `map-region`, `merge`: a survey planned into crops, mapped
+//!   crop by crop (on a batch scheduler or locally) and joined ([`plan`], [`map_crop`],
+//!   [`map_region`], [`merge`]).
 //!
 //! Shared modules, which no subcommand owns: [`models`] (model choice, loading, settings,
 //! provenance), [`outputs`] (maps in; graphs, Lanelet2, overlays, scores and results sections
-//! out), [`datasets`] (crops of a synthetic dataset), [`bundled`] (the embedded model),
+//! out), [`datasets`] (crops of a synthetic dataset), [`region`] (the region folder the survey
+//! commands share), [`bundled`] (the embedded model),
 //! [`overlay`] (drawing), [`device`]. Subcommands import those and the library crates, never
 //! each other (`train` calibrates through [`models::calibrate`], as `calibrate` does).
 
@@ -31,13 +36,19 @@ pub mod demo;
 pub mod device;
 pub mod eval;
 pub mod map;
+pub mod map_crop;
+pub mod map_region;
 pub mod maps;
+pub mod merge;
 pub mod models;
 pub mod outputs;
 pub mod overlay;
+pub mod plan;
 pub mod rasterize;
+pub mod region;
 pub mod score;
 pub mod synth;
+pub mod tile;
 pub mod train;
 
 pub use dagmap_cloud as cloud;

@@ -43,6 +43,16 @@ enum Command {
     /// Synthesize one highway crop with a fork and a merge, map it with the bundled model, and
     /// write the overlay, GeoJSON, Lanelet2 and scores to ./dagmap-demo/.
     Demo(dagmap::demo::Args),
+    /// Cut a point cloud into square LAZ tiles, as surveys are delivered.
+    Tile(dagmap::tile::Args),
+    /// Plan a survey (LAS/LAZ tiles and trajectories) into crops: REGION/plan.json.
+    Plan(dagmap::plan::Args),
+    /// Map one crop of a planned region (a job array task).
+    MapCrop(dagmap::map_crop::Args),
+    /// Map every crop of a planned region not done yet, in parallel worker processes.
+    MapRegion(dagmap::map_region::Args),
+    /// Join a region's mapped crops into one lane graph.
+    Merge(dagmap::merge::Args),
     /// Print a shell completion script (bash, zsh, fish, elvish, powershell) to stdout.
     Completions {
         /// The shell.
@@ -154,6 +164,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Ablation(args) => dagmap::ablation::run(&args).map(|_| ()),
         Command::Calibrate(args) => dagmap::calibrate::run(&args),
         Command::Demo(args) => dagmap::demo::run(&args),
+        Command::Tile(args) => dagmap::tile::run(&args),
+        Command::Plan(args) => dagmap::plan::run(&args),
+        Command::MapCrop(args) => dagmap::map_crop::run(&args),
+        Command::MapRegion(args) => dagmap::map_region::run(&args),
+        Command::Merge(args) => dagmap::merge::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut command(), "dagmap", &mut std::io::stdout());
             Ok(())
