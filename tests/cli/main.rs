@@ -14,6 +14,7 @@ mod convert;
 mod eval;
 mod map;
 mod rasterize;
+mod region;
 mod score;
 mod synth;
 mod train;
