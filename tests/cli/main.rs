@@ -11,6 +11,7 @@ mod support;
 
 mod calibrate;
 mod convert;
+mod deploy;
 mod eval;
 mod map;
 mod rasterize;

@@ -60,6 +60,9 @@ fn a_tiled_survey_is_planned_mapped_crop_by_crop_and_merged() {
         serde_json::from_str(&std::fs::read_to_string(region.join("plan.json")).unwrap()).unwrap();
     let crops = plan_json["crops"].as_array().unwrap().len();
     assert!(crops >= 3, "{crops} crops");
+    // deploy/slurm/submit.sh sizes its job array by the plan's `"index":` lines.
+    let plan_text = std::fs::read_to_string(region.join("plan.json")).unwrap();
+    assert_eq!(plan_text.matches("\"index\":").count(), crops);
     // Every crop names only tiles it meets, not all of them.
     assert!(
         plan_json["crops"]

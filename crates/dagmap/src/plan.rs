@@ -59,6 +59,13 @@ fn expand(patterns: &[String]) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// A CRS as people name it: a WKT's own name (`WGS 84 / UTM zone 32N`), else the text.
+fn crs_name(crs: &str) -> &str {
+    crs.split_once('"')
+        .and_then(|(_, rest)| rest.split_once('"'))
+        .map_or(crs, |(name, _)| name)
+}
+
 /// Run `dagmap plan`.
 pub fn run(args: &Args) -> Result<()> {
     let region = Region::new(&args.out);
@@ -112,7 +119,7 @@ pub fn run(args: &Args) -> Result<()> {
         plan.crops.len(),
         args.crop_length,
         args.crop_width,
-        plan.crs.as_deref().unwrap_or("none (a local frame)")
+        plan.crs.as_deref().map_or("none (a local frame)", crs_name)
     );
     Ok(())
 }
