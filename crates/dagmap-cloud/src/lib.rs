@@ -74,5 +74,5 @@ pub use source::{
     Av2Cloud, CloudBounds, LasCloud, PointSource, RasterizeOptions, SensorCloud, cloud_bounds,
     open_cloud, rasterize, rasterize_cloud,
 };
-pub use tiles::write_tiles;
+pub use tiles::{TileWriter, write_tiles};
 pub use trajectory::{TimedPose, Trajectory};

@@ -260,6 +260,57 @@ impl RasterSidecar {
         write_atomically(&path, |f| std::io::Write::write_all(f, &json)).map_err(io_err(&path))
     }
 
+    /// The affine map from `(column, row)` of pixel corners to the world, GDAL's order:
+    /// `[x0, dx/dcol, dx/drow, y0, dy/dcol, dy/drow]` (pixel `(0, 0)`'s outer corner at
+    /// `(x0, y0)`; rotated for oriented grids).
+    pub fn geo_transform(&self) -> [f64; 6] {
+        let g = &self.grid;
+        let o = g.world_from_pixel(Point2::new(0.0, 0.0));
+        let c = g.world_from_pixel(Point2::new(1.0, 0.0)) - o;
+        let r = g.world_from_pixel(Point2::new(0.0, 1.0)) - o;
+        [o.x, c.x, r.x, o.y, c.y, r.y]
+    }
+
+    /// Write the georeference of `png` for GIS tools, beside it: an ESRI world file
+    /// (`.pgw`, read by GDAL and QGIS for any PNG), and, when [`RasterSidecar::crs`] is a WKT,
+    /// the CRS as `.prj` and a GDAL `.png.aux.xml` holding both (so GDAL and QGIS open the
+    /// image in place, aligned with GeoJSON in the same CRS). Returns the files written.
+    pub fn write_georeference(&self, png: &Path) -> Result<Vec<PathBuf>> {
+        let [x0, a, b, y0, d, e] = self.geo_transform();
+        // The world file names the centre of the first pixel.
+        let (cx, cy) = (x0 + 0.5 * (a + b), y0 + 0.5 * (d + e));
+        let pgw = png.with_extension("pgw");
+        let text = format!("{a:.12}\n{d:.12}\n{b:.12}\n{e:.12}\n{cx:.6}\n{cy:.6}\n");
+        write_atomically(&pgw, |f| std::io::Write::write_all(f, text.as_bytes()))
+            .map_err(io_err(&pgw))?;
+        let mut out = vec![pgw];
+        let wkt = self.crs.as_deref().filter(|c| {
+            ["PROJCS[", "GEOGCS[", "PROJCRS[", "GEOGCRS["]
+                .iter()
+                .any(|k| c.trim_start().starts_with(k))
+        });
+        if let Some(wkt) = wkt {
+            let prj = png.with_extension("prj");
+            write_atomically(&prj, |f| std::io::Write::write_all(f, wkt.as_bytes()))
+                .map_err(io_err(&prj))?;
+            let mut aux = png.as_os_str().to_owned();
+            aux.push(".aux.xml");
+            let aux = PathBuf::from(aux);
+            let escaped = wkt
+                .replace('&', "&amp;")
+                .replace('<', "&lt;")
+                .replace('>', "&gt;")
+                .replace('"', "&quot;");
+            let xml = format!(
+                "<PAMDataset>\n  <SRS>{escaped}</SRS>\n  <GeoTransform>{x0:.6}, {a:.12}, {b:.12}, {y0:.6}, {d:.12}, {e:.12}</GeoTransform>\n</PAMDataset>\n"
+            );
+            write_atomically(&aux, |f| std::io::Write::write_all(f, xml.as_bytes()))
+                .map_err(io_err(&aux))?;
+            out.extend([prj, aux]);
+        }
+        Ok(out)
+    }
+
     /// Read the sidecar of `png`. A grid whose resolution lies outside [`MIN_SIDECAR_MPP`,
     /// `MAX_SIDECAR_MPP`] or without pixels is refused
     /// with the field named ([`GeomError::SidecarValue`]).
@@ -406,6 +457,59 @@ mod tests {
 
     fn grid(w: usize, h: usize) -> BevGrid {
         BevGrid::new(Point2::new(5.0, 7.0), 0.05, w, h).expect("grid")
+    }
+
+    /// A north-up grid's transform is the plain one; a grid turned 90 degrees swaps the axes;
+    /// the world file names the first pixel's centre, the GDAL file its corner and the CRS.
+    #[test]
+    fn georeference_files_place_the_image() {
+        let g = RasterSidecar {
+            grid: BevGrid::new(Point2::new(10.0, 20.0), 0.5, 4, 2).unwrap(),
+            crs: Some("PROJCS[\"WGS 84 / UTM zone 32N\"]".into()),
+            values: None,
+        };
+        let t = g.geo_transform();
+        for (v, w) in t.iter().zip([10.0, 0.5, 0.0, 20.0, 0.0, -0.5]) {
+            assert!((v - w).abs() < 1e-9, "{t:?}");
+        }
+        let turned = BevGrid::oriented(
+            Point2::new(0.0, 0.0),
+            std::f64::consts::FRAC_PI_2,
+            2.0,
+            1.0,
+            0.5,
+        )
+        .unwrap();
+        let t = RasterSidecar {
+            grid: turned,
+            crs: None,
+            values: None,
+        }
+        .geo_transform();
+        // Columns run north (+y), rows east (+x).
+        assert!(t[1].abs() < 1e-9 && (t[4] - 0.5).abs() < 1e-9, "{t:?}");
+        assert!((t[2] - 0.5).abs() < 1e-9 && t[5].abs() < 1e-9, "{t:?}");
+        let dir = tempfile::tempdir().unwrap();
+        let png = dir.path().join("crop.png");
+        let files = g.write_georeference(&png).unwrap();
+        assert_eq!(files.len(), 3);
+        let pgw = std::fs::read_to_string(dir.path().join("crop.pgw")).unwrap();
+        let lines: Vec<f64> = pgw.lines().map(|l| l.parse().unwrap()).collect();
+        assert_eq!(lines, [0.5, 0.0, 0.0, -0.5, 10.25, 19.75]);
+        let aux = std::fs::read_to_string(dir.path().join("crop.png.aux.xml")).unwrap();
+        assert!(
+            aux.contains("&quot;WGS 84 / UTM zone 32N&quot;")
+                && aux.contains("<GeoTransform>10.000000, 0.5")
+        );
+        // Without a WKT, only the world file.
+        let local = RasterSidecar { crs: None, ..g };
+        assert_eq!(
+            local
+                .write_georeference(&dir.path().join("l.png"))
+                .unwrap()
+                .len(),
+            1
+        );
     }
 
     #[test]

@@ -16,6 +16,9 @@
 //! ([`Evaluator`]); [`Report`] turns them into scores and renders the paper's Table 1 layout as
 //! markdown, or serializes to JSON.
 //!
+//! [`seam_counts`] (ours) says whether a region mapped crop by crop carries each ground-truth
+//! boundary across the seams between the crops' cores.
+//!
 //! This crate reads [`dagmap_graph::LaneGraph`]s and nothing else: no images, no networks.
 //!
 //! ```
@@ -41,6 +44,7 @@ mod events;
 mod index;
 mod report;
 mod score;
+mod seams;
 
 pub use counts::{Counts, ThresholdCounts};
 pub use error::{MetricsError, Result};
@@ -55,3 +59,4 @@ pub use score::{
     Evaluator, MAX_SCORE_COORDINATE_M, MAX_SCORE_INDEX_SEGMENTS, MAX_SCORE_PIECES, MetricsConfig,
     score_pair, score_polylines,
 };
+pub use seams::{SeamConfig, SeamCounts, seam_counts};

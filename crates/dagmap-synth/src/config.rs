@@ -58,6 +58,10 @@ pub struct HighwayConfig {
     pub worn_share: f64,
     /// Share of boundaries with a stretch of old, ground-off paint beside them (default 0.15).
     pub repainted_share: f64,
+    /// Events every this many metres of the crop window, forks and merges in turn (ours, for
+    /// long surveys: `dagmap synth --survey`); `None` (default): one fork-type and one
+    /// merge-type event per area, as the crops of a dataset have.
+    pub event_spacing_m: Option<f64>,
 }
 
 impl Default for HighwayConfig {
@@ -76,6 +80,7 @@ impl Default for HighwayConfig {
             line_width_m: (0.10, 0.15),
             worn_share: 0.3,
             repainted_share: 0.15,
+            event_spacing_m: None,
         }
     }
 }
@@ -103,6 +108,14 @@ impl HighwayConfig {
             return Err(config_err(
                 "highway.min_lane_width_m",
                 format!("lane widths must satisfy 2 < min <= max < 6 m, got {w:?}"),
+            ));
+        }
+        if let Some(d) = self.event_spacing_m
+            && !(d.is_finite() && d >= 250.0)
+        {
+            return Err(config_err(
+                "highway.event_spacing_m",
+                format!("must be at least 250 m (an exit and its ramp need room), got {d}"),
             ));
         }
         if !(self.length_m >= 100.0 && self.length_m <= 20_000.0) {

@@ -14,7 +14,9 @@
 //!   LiDAR, traffic and barriers occluding, intensity from reflectivity, range and incidence;
 //!   points stream to a sink (the rasterizer, a LAZ writer);
 //! - [`make_area`] and [`write_dataset`]: rasterized crops with ground truth in the crop's pixel
-//!   frame, a manifest with area-disjoint splits, previews.
+//!   frame, a manifest with area-disjoint splits, previews;
+//! - [`write_survey`]: a long highway with forks and merges every few hundred metres, scanned
+//!   in several drives and delivered as a survey: LAZ tiles in UTM, trajectories, ground truth.
 //!
 //! Everything is deterministic in the seed: the same seed gives the same bytes. It does not
 //! read map files (the driver does) and knows nothing of networks.
@@ -48,6 +50,7 @@ mod rng;
 mod scan;
 mod stats;
 mod surface;
+mod survey;
 mod world;
 
 pub use area::trajectory_csv;
@@ -65,4 +68,5 @@ pub use rng::{Rng, value_noise};
 pub use scan::{Pass, ScanStats, plan_passes, scan_world};
 pub use stats::{PaintStats, SurfaceStats, paint_statistics, surface_statistics};
 pub use surface::Surface;
+pub use survey::{SurveyConfig, SurveyOutput, write_survey};
 pub use world::{Lane, Paint, World, WorldSource};

@@ -280,10 +280,27 @@ impl World {
         // does not fit after it (no grade separation is modelled).
         let mut ramp_clear = f64::NEG_INFINITY;
         let window = config.crop.length_m;
-        let events = [
+        let mut events = vec![
             (a, lead + rng.range(0.08, 0.18) * window),
             (b, lead + rng.range(0.50, 0.60) * window),
         ];
+        if let Some(spacing) = h.event_spacing_m {
+            // A survey: forks and merges in turn every `spacing` metres (the first two as
+            // drawn above when the window holds only one spacing).
+            events.clear();
+            let mut erng = Rng::new(seed).derive(13, 0);
+            let count = (window / spacing).floor().max(1.0) as usize;
+            for k in 0..count {
+                let fork = (k % 2 == 0) == fork_first;
+                let kind = match (fork, erng.chance(0.6)) {
+                    (true, true) => Event::Exit,
+                    (true, false) => Event::LaneAdd,
+                    (false, true) => Event::Entry,
+                    (false, false) => Event::LaneDrop,
+                };
+                events.push((kind, lead + (k as f64 + erng.range(0.15, 0.45)) * spacing));
+            }
+        }
         let mut edge = profiles.len();
         let mut o_edge = -(n as f64) * w;
         let mut edge_p = Profile::default();

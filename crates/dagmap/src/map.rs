@@ -92,6 +92,23 @@ pub(crate) fn origin(args: &Args) -> Result<Option<(f64, f64)>> {
     })
 }
 
+/// `--along`'s request, from the flags.
+fn drive_request<'a>(args: &'a Args, trajectory: &'a std::path::Path) -> Result<drive::Drive<'a>> {
+    Ok(drive::Drive {
+        cloud: &args.input,
+        trajectory,
+        output: &args.output,
+        lanelet2: args.lanelet2.as_deref(),
+        origin: origin(args)?,
+        overlay: args.overlay.as_deref(),
+        gt: args.gt.as_deref(),
+        json: args.json.as_deref(),
+        res: args.res,
+        crop_length: args.crop_length,
+        crop_width: args.crop_width,
+    })
+}
+
 /// Run `dagmap map`.
 pub fn run(args: &Args) -> Result<()> {
     let dev = crate::device::open(&args.device)?;
@@ -119,20 +136,7 @@ pub fn run(args: &Args) -> Result<()> {
         return run_av2(args, &model, &cfg);
     }
     if let Some(trajectory) = &args.along {
-        let drive = drive::Drive {
-            cloud: &args.input,
-            trajectory,
-            output: &args.output,
-            lanelet2: args.lanelet2.as_deref(),
-            origin: origin(args)?,
-            overlay: args.overlay.as_deref(),
-            gt: args.gt.as_deref(),
-            json: args.json.as_deref(),
-            res: args.res,
-            crop_length: args.crop_length,
-            crop_width: args.crop_width,
-        };
-        return drive::run(&drive, &model, &cfg);
+        return drive::run(&drive_request(args, trajectory)?, &model, &cfg);
     }
     let is_png = args
         .input

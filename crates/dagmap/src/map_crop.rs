@@ -33,6 +33,39 @@ pub struct Args {
     pub device: String,
 }
 
+/// Crop `k`'s graph and image (with its georeference), committed together.
+fn write_crop(
+    region: &Region,
+    k: usize,
+    grid: dagmap_geom::BevGrid,
+    crs: Option<String>,
+    mapped: &dagmap_nn::DriveMap,
+    made_by: &crate::bundled::Provenance,
+) -> Result<()> {
+    std::fs::create_dir_all(region.crops_dir())
+        .with_context(|| format!("creating {}", region.crops_dir().display()))?;
+    let path = region.crop_graph(k);
+    // The graph and the image land together; the status after them says the crop is done.
+    let stage = dagmap_geom::OutputStage::begin();
+    mapped
+        .graph
+        .write_geojson_with(&path, &made_by.json())
+        .with_context(|| format!("writing {}", path.display()))?;
+    if let Some(img) = mapped.crops.first().and_then(|c| c.image.as_ref()) {
+        let png = region.crop_raster(k);
+        img.write_png(&png)?;
+        let sidecar = dagmap_geom::RasterSidecar {
+            grid,
+            crs,
+            values: Some("intensity of the lowest return per pixel (0-255)".into()),
+        };
+        sidecar.write_for(&png)?;
+        sidecar.write_georeference(&png)?;
+    }
+    stage.commit().context("committing the outputs")?;
+    Ok(())
+}
+
 /// Run `dagmap map-crop`.
 pub fn run(args: &Args) -> Result<()> {
     let t0 = std::time::Instant::now();
@@ -68,20 +101,18 @@ pub fn run(args: &Args) -> Result<()> {
             pass: 0,
         }],
     };
-    let mut options = DriveMapOptions::default();
+    let mut options = DriveMapOptions {
+        keep_images: true,
+        ..DriveMapOptions::default()
+    };
     options.rasterize.config = RasterizeConfig {
         z_floor_m: plan.z_floor_m,
         ..RasterizeConfig::default()
     };
     let mapped = model.map_drive(&mut source, &one, &cfg, &options, &mut |_| {})?;
     let made_by = provenance(&model);
-    std::fs::create_dir_all(region.crops_dir())
-        .with_context(|| format!("creating {}", region.crops_dir().display()))?;
+    write_crop(&region, k, crop.grid, plan.crs.clone(), &mapped, &made_by)?;
     let path = region.crop_graph(k);
-    mapped
-        .graph
-        .write_geojson_with(&path, &made_by.json())
-        .with_context(|| format!("writing {}", path.display()))?;
     let g = &mapped.graph;
     let status = CropStatus {
         index: k,

@@ -8,6 +8,7 @@ use crate::region::Region;
 use anyhow::{Context, Result, bail};
 use dagmap_graph::{AttachOptions, DuplicateConfig, LaneGraph, StitchConfig};
 use dagmap_maps::{GeoFrame, Lanelet2WriteOptions};
+use dagmap_metrics::{Evaluator, MetricsConfig, Report, SeamConfig, SeamCounts, seam_counts};
 use std::path::PathBuf;
 
 /// Flags of `dagmap merge`.
@@ -22,6 +23,152 @@ pub struct Args {
     /// Also write Lanelet2 OSM here.
     #[arg(long)]
     pub lanelet2: Option<PathBuf>,
+    /// A ground-truth map of the region (any format `dagmap convert` reads; a WGS84 GeoJSON
+    /// such as `dagmap synth --survey` writes): score the merged graph against the crops'
+    /// own graphs and count how boundaries come out across the seams (docs/survey.md).
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// With `--gt`: the scores as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// What `merge --gt` measures (docs/survey.md).
+#[derive(Debug, serde::Serialize)]
+struct Evaluation {
+    /// Each crop's own graph against the ground truth in its core, pooled.
+    crop_by_crop: Report,
+    /// The merged graph cut to each core against the same, pooled.
+    merged: Report,
+    /// Seams between neighbouring cores: the crops' graphs united, before stitching.
+    seams_united: SeamCounts,
+    /// The same for the merged graph.
+    seams_merged: SeamCounts,
+    /// How many seams.
+    seams: usize,
+}
+
+/// The ground truth in the plan's frame: a georeferenced map in the same UTM zone is moved by
+/// the difference of the origins.
+fn gt_in_plan_frame(path: &std::path::Path, frame: Option<GeoFrame>) -> Result<LaneGraph> {
+    let map = crate::outputs::load_map(path, None)?;
+    match (map.frame, frame) {
+        (Some(g), Some(p)) if g.zone == p.zone && g.north == p.north => {
+            let by = dagmap_geom::Vector2::new(
+                g.origin_easting - p.origin_easting,
+                g.origin_northing - p.origin_northing,
+            );
+            let moved = map
+                .graph
+                .to_boundaries()
+                .into_iter()
+                .map(|mut b| {
+                    b.polyline = b.polyline.map_points(|q| q + by)?;
+                    Ok(b)
+                })
+                .collect::<Result<Vec<_>>>()?;
+            Ok(LaneGraph::from_boundaries(
+                &moved,
+                &AttachOptions {
+                    tolerance_m: f64::MAX,
+                },
+            )?)
+        }
+        (Some(_), Some(_)) => bail!("{}: in another UTM zone than the plan", path.display()),
+        _ => Ok(map.graph),
+    }
+}
+
+/// Score the merged graph and the crops' own against `gt`, and count the seams.
+fn evaluate(
+    region: &Region,
+    plan: &dagmap_cloud::RegionPlan,
+    united: &LaneGraph,
+    merged: &LaneGraph,
+    gt: &LaneGraph,
+) -> Result<Evaluation> {
+    let cfg = MetricsConfig {
+        metres_per_pixel: plan.drive_config.metres_per_pixel,
+        ..MetricsConfig::default()
+    };
+    let (mut own, mut all) = (Evaluator::new(cfg.clone())?, Evaluator::new(cfg)?);
+    let mut images = Vec::with_capacity(plan.crops.len());
+    for c in &plan.crops {
+        let png = region.crop_raster(c.index);
+        let img = dagmap_geom::Raster::<u8>::read_png(&png, c.grid)
+            .with_context(|| format!("{}: map the crop again (--force)", png.display()))?;
+        let gt_core = gt.clipped_in_world(&c.core)?.observed_only(
+            dagmap_graph::observed_cells(&img, 0.1, 1),
+            0.5,
+            dagmap_graph::MIN_GT_PIECE_M,
+        )?;
+        let graph =
+            LaneGraph::read_geojson(&region.crop_graph(c.index), &AttachOptions::default())?;
+        own.add(&graph, &gt_core)?;
+        all.add(&merged.clipped_in_world(&c.core)?, &gt_core)?;
+        images.push(img);
+    }
+    let (mut seams_united, mut seams_merged, mut seams) =
+        (SeamCounts::default(), SeamCounts::default(), 0);
+    for k in 1..plan.crops.len() {
+        let (a, b) = (&plan.crops[k - 1], &plan.crops[k]);
+        // Neighbours: the same drive, the cores edge to edge.
+        let east = a
+            .core
+            .world_from_pixel(dagmap_geom::Point2::new(a.core.width as f64, 0.0));
+        let west = b.core.world_from_pixel(dagmap_geom::Point2::new(0.0, 0.0));
+        if a.drive != b.drive || (east - west).norm() > 1.0 {
+            continue;
+        }
+        seams += 1;
+        let (ia, ib) = (&images[k - 1], &images[k]);
+        let (oa, ob) = (
+            dagmap_graph::observed_cells(ia, 0.1, 1),
+            dagmap_graph::observed_cells(ib, 0.1, 1),
+        );
+        let observed = |p| oa(p) || ob(p);
+        let sc = SeamConfig::default();
+        seams_united.add(&seam_counts(gt, united, &a.core, &b.core, observed, &sc));
+        seams_merged.add(&seam_counts(gt, merged, &a.core, &b.core, observed, &sc));
+    }
+    Ok(Evaluation {
+        crop_by_crop: own.report(),
+        merged: all.report(),
+        seams_united,
+        seams_merged,
+        seams,
+    })
+}
+
+/// Print the evaluation.
+fn print_evaluation(e: &Evaluation) {
+    let f1 = |r: &Report, px: f64| {
+        r.at(px)
+            .and_then(|t| t.f1)
+            .map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v))
+    };
+    let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.1}%", 100.0 * v));
+    println!(
+        "F1 at 2 / 3 px: merged {} / {}, crop by crop {} / {} (synthetic ground truth on each core's observed road)",
+        f1(&e.merged, 2.0),
+        f1(&e.merged, 3.0),
+        f1(&e.crop_by_crop, 2.0),
+        f1(&e.crop_by_crop, 3.0)
+    );
+    for (name, s) in [
+        ("merged", &e.seams_merged),
+        ("united, not stitched", &e.seams_united),
+    ] {
+        println!(
+            "seams ({name}): {} ground-truth crossings over {} seams, {} covered on both sides, {} carried by one boundary ({} of crossings, {} of covered)",
+            s.crossings,
+            e.seams,
+            s.covered,
+            s.one_boundary,
+            pct(s.share_of_crossings()),
+            pct(s.share_of_covered())
+        );
+    }
 }
 
 /// Every crop's graph united, each crop's boundaries renumbered after the ones before.
@@ -61,14 +208,29 @@ fn united(region: &Region, crops: usize) -> Result<(LaneGraph, String)> {
 
 /// Run `dagmap merge`.
 pub fn run(args: &Args) -> Result<()> {
-    crate::check_outputs([Some(args.output.as_path()), args.lanelet2.as_deref()])?;
+    crate::check_outputs([
+        Some(args.output.as_path()),
+        args.lanelet2.as_deref(),
+        args.json.as_deref(),
+    ])?;
+    if args.json.is_some() && args.gt.is_none() {
+        bail!("--json writes the scores against --gt: give --gt too");
+    }
     let region = Region::new(&args.region);
     let plan = region.plan()?;
-    let (graph, model_sha256) = united(&region, plan.crops.len())?;
-    let graph = graph
+    let frame = plan.crs.as_deref().and_then(GeoFrame::from_crs);
+    let gt = match &args.gt {
+        Some(p) => Some(gt_in_plan_frame(p, frame)?),
+        None => None,
+    };
+    let (all, model_sha256) = united(&region, plan.crops.len())?;
+    let graph = all
         .without_duplicate_runs(&DuplicateConfig::default())?
         .stitched(&StitchConfig::default())?;
-    let frame = plan.crs.as_deref().and_then(GeoFrame::from_crs);
+    let evaluation = match &gt {
+        Some(gt) => Some(evaluate(&region, &plan, &all, &graph, gt)?),
+        None => None,
+    };
     let stage = dagmap_geom::OutputStage::begin();
     match &frame {
         Some(f) => dagmap_maps::write_wgs84_geojson(&graph, f, &args.output)?,
@@ -89,6 +251,11 @@ pub fn run(args: &Args) -> Result<()> {
         )?;
         lanelet2_note = Some(crate::outputs::lanelet2_written(path, &stats, at));
     }
+    if let (Some(path), Some(e)) = (&args.json, &evaluation) {
+        let json = serde_json::to_vec_pretty(e)?;
+        dagmap_geom::write_atomically(path, |w| std::io::Write::write_all(w, &json))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     stage.commit().context("committing the outputs")?;
     println!(
         "wrote {} ({}): {} boundaries, {} forks, {} merges from {} crops",
@@ -105,6 +272,9 @@ pub fn run(args: &Args) -> Result<()> {
     );
     if let Some(note) = lanelet2_note {
         println!("{note}");
+    }
+    if let Some(e) = &evaluation {
+        print_evaluation(e);
     }
     if frame.is_none() && plan.crs.is_some() {
         eprintln!(

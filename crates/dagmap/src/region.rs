@@ -1,8 +1,10 @@
 //! The region folder the survey commands share (issue 21): `dagmap plan` writes
 //! `REGION/plan.json` (a `dagmap_cloud::RegionPlan`); `dagmap map-crop` writes each crop's
-//! lane graph `REGION/crops/NNNNN.geojson` and then its status `REGION/crops/NNNNN.json`;
+//! lane graph `REGION/crops/NNNNN.geojson`, its BEV image `NNNNN.png` (sidecar `.png.json`,
+//! world file `.pgw`, and with a WKT CRS `.prj` and `.png.aux.xml`: it opens in QGIS and GDAL
+//! aligned with the GeoJSON) and then its status `REGION/crops/NNNNN.json`;
 //! `dagmap map-region` runs the crops not done yet; `dagmap merge` joins them. A crop is done
-//! when its status says so: both files are written atomically, the status last, so a crash
+//! when its status says so: every file is written atomically, the status last, so a crash
 //! leaves either nothing or a crop to redo. Shared by those subcommands; it is no
 //! subcommand's internals.
 
@@ -80,6 +82,11 @@ impl Region {
     /// Crop `k`'s lane graph (world frame of the plan).
     pub fn crop_graph(&self, k: usize) -> PathBuf {
         self.crops_dir().join(format!("{k:05}.geojson"))
+    }
+
+    /// Crop `k`'s BEV image (8-bit, with its sidecar and georeference files beside it).
+    pub fn crop_raster(&self, k: usize) -> PathBuf {
+        self.crops_dir().join(format!("{k:05}.png"))
     }
 
     /// Crop `k`'s status.

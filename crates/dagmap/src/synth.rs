@@ -44,6 +44,20 @@ pub struct Args {
     /// (`SynthConfig::event_crops`): test sets that hold every event.
     #[arg(long)]
     pub event_crops: bool,
+    /// Instead of a dataset, a survey for `dagmap plan`: one long highway with a fork or a
+    /// merge every 700 m, scanned in `--drives` drives, written as LAZ tiles in UTM
+    /// (`OUT/tiles/`), one trajectory per drive and the region's ground truth (synthetic).
+    #[arg(long)]
+    pub survey: bool,
+    /// With `--survey`: the highway's length, km.
+    #[arg(long, default_value_t = 5.0)]
+    pub length_km: f64,
+    /// With `--survey`: drives over it.
+    #[arg(long, default_value_t = 2)]
+    pub drives: u32,
+    /// With `--survey`: tile edge, metres.
+    #[arg(long, default_value_t = 500.0)]
+    pub tile_size: f64,
 }
 
 /// Most procedural areas one command makes (about 10 s each: 10 000 is more than a day).
@@ -70,20 +84,9 @@ pub fn run(args: &Args) -> Result<()> {
             args.out.display()
         );
     }
-    let mut config: SynthConfig = match &args.config {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?
-        }
-        None => SynthConfig::default(),
-    };
-    if let Some(p) = args.passes {
-        if p == 0 {
-            bail!("--passes must be at least 1");
-        }
-        config.drive.min_passes = p;
-        config.drive.max_passes = p;
+    let mut config = read_config(args)?;
+    if args.survey {
+        return survey(args, &config);
     }
     if args.event_crops {
         config.event_crops = true;
@@ -128,6 +131,51 @@ pub fn run(args: &Args) -> Result<()> {
         args.out.join("manifest.json").display()
     );
     Ok(())
+}
+
+/// `--survey`: [`dagmap_synth::write_survey`] into `--out`.
+fn survey(args: &Args, config: &SynthConfig) -> Result<()> {
+    let survey = dagmap_synth::SurveyConfig {
+        length_km: args.length_km,
+        drives: args.drives,
+        tile_m: args.tile_size,
+        ..dagmap_synth::SurveyConfig::default()
+    };
+    println!(
+        "simulating a {} km survey in {} drives (synthetic) ...",
+        args.length_km, args.drives
+    );
+    let out = dagmap_synth::write_survey(config, &survey, args.seed, &args.out)?;
+    println!(
+        "wrote {} tiles ({} points), {} trajectories and the ground truth ({} forks, {} merges) to {}",
+        out.tiles.len(),
+        out.points,
+        out.trajectories.len(),
+        out.forks,
+        out.merges,
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// The `--config` file (or the defaults) with `--passes` applied.
+fn read_config(args: &Args) -> Result<SynthConfig> {
+    let mut config: SynthConfig = match &args.config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?
+        }
+        None => SynthConfig::default(),
+    };
+    if let Some(p) = args.passes {
+        if p == 0 {
+            bail!("--passes must be at least 1");
+        }
+        config.drive.min_passes = p;
+        config.drive.max_passes = p;
+    }
+    Ok(config)
 }
 
 /// `OUT/preview/<crop>.png`: the crop's intensity (x3, for the eye) with the ground truth.
