@@ -100,3 +100,15 @@ eval-av2 model="models/cpu-roi":
 train data="datasets/synth-s0" out="runs/cpu":
     test -f {{data}}/manifest.json || cargo run --release -- synth --out {{data}} --areas 12 --seed 0 --passes 2
     cargo run --release -- train --config configs/cpu.toml --data {{data}} --out {{out}} {{ if path_exists(out / "checkpoint") == "true" { "--resume" } else { "" } }}
+
+# A synthetic survey (5 km, two drives, UTM LAZ tiles) planned, mapped in 2 workers and merged with its scores (docs/survey.md); about 15 minutes on 2 cores
+survey out="runs/survey" km="5" seed="21":
+    test -f {{out}}/survey/survey.json || cargo run --release -- synth --survey --length-km {{km}} --drives 2 --seed {{seed}} --out {{out}}/survey
+    test -f {{out}}/region/plan.json || cargo run --release -- plan --clouds '{{out}}/survey/tiles/*.laz' --trajectory {{out}}/survey/trajectory_0.csv --trajectory {{out}}/survey/trajectory_1.csv --out {{out}}/region
+    cargo run --release -- map-region {{out}}/region --jobs 2
+    cargo run --release -- merge {{out}}/region -o {{out}}/region.geojson --lanelet2 {{out}}/region.osm --gt {{out}}/survey/ground_truth.geojson --json {{out}}/eval.json
+
+# The Slurm test CI runs: a one-node cluster on this machine (root; installs slurm-wlm and munge if missing), a small survey as a job array, compared with a local run
+slurm-test:
+    cargo build --release
+    bash deploy/slurm/ci-test.sh target/release/dagmap runs/slurm-test

@@ -356,7 +356,10 @@ impl LasWriter {
             path: tmp.clone(),
             source,
         })?;
-        let writer = las::Writer::new(std::io::BufWriter::new(file), header)
+        // Compression stays serial: the points arrive in batches and a tile writer keeps many
+        // files open; decoding is what runs on every core (`laz-parallel`).
+        let options = las::WriterOptions::default().with_laz_parallelism(las::LazParallelism::No);
+        let writer = las::Writer::with_options(std::io::BufWriter::new(file), header, options)
             .map_err(las_err("creating the writer"))?;
         Ok(Self {
             path: path.to_path_buf(),
