@@ -73,12 +73,13 @@ echo "--- locally, --jobs 2, killed (-9) once the first crop is done, then run a
 setsid "$dagmap" map-region "$work/local" --jobs 2 > "$work/first.log" 2>&1 &
 pid=$!
 for _ in $(seq 600); do
-  if compgen -G "$work/local/crops/*.json" > /dev/null; then break; fi
+  # A crop is done when its status NNNNN.json exists (NNNNN.png.json is its image's sidecar).
+  if compgen -G "$work/local/crops/[0-9][0-9][0-9][0-9][0-9].json" > /dev/null; then break; fi
   sleep 0.1
 done
 kill -9 -- "-$pid" 2>/dev/null || true
 wait "$pid" 2>/dev/null || true
-done_before=$(find "$work/local/crops" -name '*.json' | wc -l)
+done_before=$(find "$work/local/crops" -name '[0-9][0-9][0-9][0-9][0-9].json' | wc -l)
 "$dagmap" map-region "$work/local" --jobs 2 | tee "$work/second.log"
 grep -q "$((n - done_before)) crops mapped, $done_before done already, 0 failed (of $n)" "$work/second.log"
 "$dagmap" merge "$work/local" -o "$work/local.geojson" --lanelet2 "$work/local.osm"
@@ -89,4 +90,9 @@ squeue
 cat "$work"/cluster/logs/slurm-merge-*.log
 cmp "$work/local.geojson" "$work/cluster.geojson"
 cmp "$work/local.osm" "$work/cluster.osm"
+if [ -n "${DAGMAP_LANELET2_PYTHON:-}" ]; then
+  # The merged Lanelet2 loads in the real library (its origin: the plan's UTM frame's).
+  origin=$(sed -n 's/.*local origin at lat \([-0-9.]*\), lon \([-0-9.]*\)$/\1 \2/p' "$work/cluster/logs"/slurm-merge-*.log)
+  "$DAGMAP_LANELET2_PYTHON" "$here/../../tests/lanelet2_check.py" "$work/cluster.osm" $origin
+fi
 echo "slurm: $n crops as a job array; the merged GeoJSON and Lanelet2 equal the local run's ($done_before crops were done before the kill)"

@@ -21,7 +21,7 @@ mkdir -p "$region/logs"
 export DAGMAP="${DAGMAP:-dagmap}"
 # shellcheck disable=SC2086 # CROP_ARGS is a list of flags
 array=$(sbatch --parsable --array="0-$((n - 1))" --output="$region/logs/slurm-%A_%a.log" \
-  "$here/map-crop.sbatch" "$region" ${CROP_ARGS:-})
+  "$here/map-region.sbatch" "$region" ${CROP_ARGS:-})
 wait_flag=()
 [ "${WAIT:-0}" = 1 ] && wait_flag=(--wait)
 merge=$(sbatch --parsable "${wait_flag[@]}" --dependency="afterok:${array%%;*}" \

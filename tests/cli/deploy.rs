@@ -82,7 +82,7 @@ fn the_dockerfile_builds_the_binary_and_carries_the_model() {
 #[test]
 fn the_slurm_scripts_are_valid_bash_running_map_crop_and_merge() {
     for (rel, runs) in [
-        ("deploy/slurm/map-crop.sbatch", "map-crop"),
+        ("deploy/slurm/map-region.sbatch", "map-crop"),
         ("deploy/slurm/merge.sbatch", "merge"),
         ("deploy/slurm/submit.sh", "sbatch"),
         ("deploy/slurm/ci-test.sh", "submit.sh"),

@@ -3,7 +3,7 @@
 //! best: the crops overlap, the cores tile), and the pieces are stitched where a boundary
 //! crosses from one core into the next.
 
-use crate::{LaneGraph, Result, StitchConfig};
+use crate::{AttachLooseConfig, LaneGraph, Result, StitchConfig};
 use dagmap_geom::{BevGrid, Point2};
 
 /// Pieces of a crop's prediction shorter than this (metres), after clipping to its core and to
@@ -64,9 +64,11 @@ impl CoreJoin {
         self.crops
     }
 
-    /// The joined graph, its pieces stitched across the cores' seams.
-    pub fn finish(self, stitch: &StitchConfig) -> Result<LaneGraph> {
-        self.graph.stitched(stitch)
+    /// The joined graph: its pieces stitched across the cores' seams, then loose ends given
+    /// their topology again ([`LaneGraph::attached`]): a branch whose first metres fell in
+    /// the previous core as a sliver too short to keep starts loose beside its parent.
+    pub fn finish(self, stitch: &StitchConfig, attach: &AttachLooseConfig) -> Result<LaneGraph> {
+        self.graph.stitched(stitch)?.attached(attach)
     }
 }
 
@@ -100,7 +102,9 @@ mod tests {
         join.add(&line(81.0, 199.5), &core(100.0, 200.0), |_| true)
             .unwrap();
         assert_eq!(join.crops(), 2);
-        let g = join.finish(&StitchConfig::default()).unwrap();
+        let g = join
+            .finish(&StitchConfig::default(), &AttachLooseConfig::default())
+            .unwrap();
         let b = g.to_boundaries();
         assert_eq!(b.len(), 1, "{b:?}");
         assert!(b[0].polyline.length() > 195.0, "{}", b[0].polyline.length());
@@ -108,8 +112,48 @@ mod tests {
         let mut join = CoreJoin::new();
         join.add(&line(0.5, 99.0), &core(0.0, 100.0), |p| p.x < 50.0)
             .unwrap();
-        let g = join.finish(&StitchConfig::default()).unwrap();
+        let g = join
+            .finish(&StitchConfig::default(), &AttachLooseConfig::default())
+            .unwrap();
         let len: f64 = g.to_boundaries().iter().map(|b| b.polyline.length()).sum();
         assert!((45.0..51.0).contains(&len), "{len}");
+    }
+
+    /// A fork that falls on a seam, or just before or after it, survives the join: the parent
+    /// is joined across, the branch starts on it.
+    #[test]
+    fn a_fork_on_a_seam_stays_a_fork() {
+        for x in [96.0, 100.0, 104.0] {
+            fork_at(x);
+        }
+    }
+
+    fn fork_at(x: f64) {
+        let mut boundaries = vec![
+            LaneBoundary::new(0, Polyline::from_xy(&[(1.0, 0.0), (199.0, 0.0)]).unwrap()),
+            LaneBoundary::new(
+                1,
+                Polyline::from_xy(&[(x, 0.0), (x + 50.0, -3.0), (199.0, -8.0)]).unwrap(),
+            ),
+        ];
+        crate::infer_topology(&mut boundaries, 0.5);
+        let whole = LaneGraph::from_boundaries(&boundaries, &AttachOptions::default()).unwrap();
+        assert_eq!(whole.forks().count(), 1);
+        let core = |x0: f64, x1: f64| {
+            BevGrid::oriented(Point2::new((x0 + x1) / 2.0, 0.0), 0.0, x1 - x0, 30.0, 0.1).unwrap()
+        };
+        let mut join = CoreJoin::new();
+        join.add(&whole, &core(0.0, 100.0), |_| true).unwrap();
+        join.add(&whole, &core(100.0, 200.0), |_| true).unwrap();
+        let g = join
+            .finish(&StitchConfig::default(), &AttachLooseConfig::default())
+            .unwrap();
+        assert_eq!(
+            g.boundary_metas().len(),
+            2,
+            "fork at {x}: {:?}",
+            g.to_boundaries()
+        );
+        assert_eq!(g.forks().count(), 1, "fork at {x}: {:?}", g.to_boundaries());
     }
 }

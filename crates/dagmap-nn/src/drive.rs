@@ -20,7 +20,7 @@
 use crate::{MapConfig, MapOutput, Model, NnError, Result};
 use dagmap_cloud::{DrivePlan, PointSource, RasterizeConfig, RasterizeOptions};
 use dagmap_geom::{BevGrid, Raster};
-use dagmap_graph::{CoreJoin, LaneGraph, StitchConfig, observed_cells};
+use dagmap_graph::{AttachLooseConfig, CoreJoin, LaneGraph, StitchConfig, observed_cells};
 
 /// Settings of [`Model::map_drive`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,6 +34,8 @@ pub struct DriveMapOptions {
     pub crops_per_pass: usize,
     /// How the joined cores are stitched across their seams.
     pub stitch: StitchConfig,
+    /// How loose ends get their topology back after the stitch.
+    pub attach: AttachLooseConfig,
     /// Keep every crop's 8-bit image in [`DriveMap::crops`] (for scores and overlays: about
     /// 10 MB a crop).
     pub keep_images: bool,
@@ -49,6 +51,7 @@ impl Default for DriveMapOptions {
             },
             crops_per_pass: 4,
             stitch: StitchConfig::default(),
+            attach: AttachLooseConfig::default(),
             keep_images: false,
         }
     }
@@ -151,7 +154,7 @@ impl Model {
             }
         }
         Ok(DriveMap {
-            graph: join.finish(&options.stitch)?,
+            graph: join.finish(&options.stitch, &options.attach)?,
             crops,
         })
     }

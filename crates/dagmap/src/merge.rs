@@ -1,12 +1,12 @@
 //! `dagmap merge REGION -o region.geojson`: the mapped crops of a region joined into one lane
 //! graph: their cores' graphs united, what two drives over the same road both mapped cut from
-//! one of them (`without_duplicate_runs`), and boundaries stitched across the seams
-//! (`stitched`), with global boundary ids. Written as GeoJSON (WGS84 when the plan's CRS is a
+//! one of them (`without_duplicate_runs`), boundaries stitched across the seams (`stitched`)
+//! and loose ends given their forks and merges back (`attached`), with global boundary ids. Written as GeoJSON (WGS84 when the plan's CRS is a
 //! UTM system) and optionally Lanelet2.
 
 use crate::region::Region;
 use anyhow::{Context, Result, bail};
-use dagmap_graph::{AttachOptions, DuplicateConfig, LaneGraph, StitchConfig};
+use dagmap_graph::{AttachLooseConfig, AttachOptions, DuplicateConfig, LaneGraph, StitchConfig};
 use dagmap_maps::{GeoFrame, Lanelet2WriteOptions};
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, SeamConfig, SeamCounts, seam_counts};
 use std::path::PathBuf;
@@ -226,7 +226,8 @@ pub fn run(args: &Args) -> Result<()> {
     let (all, model_sha256) = united(&region, plan.crops.len())?;
     let graph = all
         .without_duplicate_runs(&DuplicateConfig::default())?
-        .stitched(&StitchConfig::default())?;
+        .stitched(&StitchConfig::default())?
+        .attached(&AttachLooseConfig::default())?;
     let evaluation = match &gt {
         Some(gt) => Some(evaluate(&region, &plan, &all, &graph, gt)?),
         None => None,
