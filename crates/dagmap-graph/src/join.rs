@@ -3,8 +3,9 @@
 //! best: the crops overlap, the cores tile), and the pieces are stitched where a boundary
 //! crosses from one core into the next.
 
-use crate::{AttachLooseConfig, LaneGraph, Result, StitchConfig};
+use crate::{AttachLooseConfig, DuplicateConfig, LaneGraph, Result, StitchConfig};
 use dagmap_geom::{BevGrid, Point2};
+use serde::{Deserialize, Serialize};
 
 /// Pieces of a crop's prediction shorter than this (metres), after clipping to its core and to
 /// the observed road, are dropped: slivers at a core's edge.
@@ -18,7 +19,33 @@ impl LaneGraph {
     }
 }
 
-/// The join of crops' lane graphs: [`CoreJoin::add`] each crop's, then [`CoreJoin::finish`].
+/// How [`CoreJoin::finish`] joins the cores' pieces.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct JoinConfig {
+    /// Cut the stretches two crops both mapped (crops of different drives over the same road
+    /// overlap beyond their cores: the planner keeps a drive that leaves the others' road):
+    /// [`LaneGraph::without_duplicate_runs`]. `None` for the cores of one pass, which tile it.
+    pub dedupe: Option<DuplicateConfig>,
+    /// Join pieces that continue one another across a seam.
+    pub stitch: StitchConfig,
+    /// Then give loose ends their forks and merges back: a branch whose first metres fell in
+    /// the previous core as a sliver too short to keep starts loose beside its parent.
+    pub attach: Option<AttachLooseConfig>,
+}
+
+impl Default for JoinConfig {
+    fn default() -> Self {
+        Self {
+            dedupe: Some(DuplicateConfig::default()),
+            stitch: StitchConfig::default(),
+            attach: Some(AttachLooseConfig::default()),
+        }
+    }
+}
+
+/// The join of crops' lane graphs: [`CoreJoin::add`] each crop's (or
+/// [`CoreJoin::add_clipped`] one already cut to its core), then [`CoreJoin::finish`].
 #[derive(Clone, Debug)]
 pub struct CoreJoin {
     graph: LaneGraph,
@@ -59,16 +86,37 @@ impl CoreJoin {
         Ok(())
     }
 
+    /// Add one crop's graph already cut to its core (a region's `crops/NNNNN.geojson`).
+    pub fn add_clipped(&mut self, core_graph_in_world: &LaneGraph) -> Result<()> {
+        self.graph = self.graph.union(core_graph_in_world)?;
+        self.crops += 1;
+        Ok(())
+    }
+
+    /// The crops' pieces united, before [`CoreJoin::finish`] joins them (for measuring what
+    /// the join does).
+    pub fn united(&self) -> &LaneGraph {
+        &self.graph
+    }
+
     /// How many crops were added.
     pub fn crops(&self) -> usize {
         self.crops
     }
 
-    /// The joined graph: its pieces stitched across the cores' seams, then loose ends given
-    /// their topology again ([`LaneGraph::attached`]): a branch whose first metres fell in
-    /// the previous core as a sliver too short to keep starts loose beside its parent.
-    pub fn finish(self, stitch: &StitchConfig, attach: &AttachLooseConfig) -> Result<LaneGraph> {
-        self.graph.stitched(stitch)?.attached(attach)
+    /// The joined graph: stretches mapped twice cut, pieces stitched across the cores' seams,
+    /// loose ends given their topology again, as `cfg` says ([`JoinConfig`]). Boundary ids are
+    /// global, `0..n`.
+    pub fn finish(self, cfg: &JoinConfig) -> Result<LaneGraph> {
+        let mut g = self.graph;
+        if let Some(d) = &cfg.dedupe {
+            g = g.without_duplicate_runs(d)?;
+        }
+        g = g.stitched(&cfg.stitch)?;
+        if let Some(a) = &cfg.attach {
+            g = g.attached(a)?;
+        }
+        Ok(g)
     }
 }
 
@@ -102,9 +150,7 @@ mod tests {
         join.add(&line(81.0, 199.5), &core(100.0, 200.0), |_| true)
             .unwrap();
         assert_eq!(join.crops(), 2);
-        let g = join
-            .finish(&StitchConfig::default(), &AttachLooseConfig::default())
-            .unwrap();
+        let g = join.finish(&JoinConfig::default()).unwrap();
         let b = g.to_boundaries();
         assert_eq!(b.len(), 1, "{b:?}");
         assert!(b[0].polyline.length() > 195.0, "{}", b[0].polyline.length());
@@ -112,11 +158,48 @@ mod tests {
         let mut join = CoreJoin::new();
         join.add(&line(0.5, 99.0), &core(0.0, 100.0), |p| p.x < 50.0)
             .unwrap();
-        let g = join
-            .finish(&StitchConfig::default(), &AttachLooseConfig::default())
-            .unwrap();
+        let g = join.finish(&JoinConfig::default()).unwrap();
         let len: f64 = g.to_boundaries().iter().map(|b| b.polyline.length()).sum();
         assert!((45.0..51.0).contains(&len), "{len}");
+    }
+
+    /// Two drives over one road whose crops overlap beyond their cores (the second drive
+    /// mapped a stretch the first did, 5 cm aside): one boundary comes out, not two side by
+    /// side; without the dedupe step there would be two.
+    #[test]
+    fn crops_of_two_drives_over_one_road_give_one_boundary() {
+        // Vertices every metre, as decoded traces have them.
+        let line = |x0: f64, x1: f64, y: f64| {
+            let pts: Vec<(f64, f64)> = (0..=((x1 - x0) as usize))
+                .map(|k| (x0 + k as f64, y))
+                .collect();
+            LaneGraph::from_boundaries(
+                &[LaneBoundary::new(0, Polyline::from_xy(&pts).unwrap())],
+                &AttachOptions::default(),
+            )
+            .unwrap()
+        };
+        for (dedupe, expect) in [(true, 1), (false, 2)] {
+            let mut join = CoreJoin::new();
+            join.add_clipped(&line(0.0, 150.0, 1.0)).unwrap();
+            join.add_clipped(&line(100.0, 250.0, 1.05)).unwrap();
+            assert_eq!(join.united().boundary_metas().len(), 2);
+            let cfg = JoinConfig {
+                dedupe: dedupe.then(DuplicateConfig::default),
+                ..JoinConfig::default()
+            };
+            let g = join.finish(&cfg).unwrap();
+            assert_eq!(
+                g.boundary_metas().len(),
+                expect,
+                "dedupe {dedupe}: {:?}",
+                g.to_boundaries()
+            );
+            if dedupe {
+                let len = g.to_boundaries()[0].polyline.length();
+                assert!(len > 240.0, "{len}");
+            }
+        }
     }
 
     /// A fork that falls on a seam, or just before or after it, survives the join: the parent
@@ -145,9 +228,7 @@ mod tests {
         let mut join = CoreJoin::new();
         join.add(&whole, &core(0.0, 100.0), |_| true).unwrap();
         join.add(&whole, &core(100.0, 200.0), |_| true).unwrap();
-        let g = join
-            .finish(&StitchConfig::default(), &AttachLooseConfig::default())
-            .unwrap();
+        let g = join.finish(&JoinConfig::default()).unwrap();
         assert_eq!(
             g.boundary_metas().len(),
             2,

@@ -76,6 +76,6 @@ pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojs
 pub use graph::{
     BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
 };
-pub use join::{CoreJoin, MIN_CORE_PIECE_M};
+pub use join::{CoreJoin, JoinConfig, MIN_CORE_PIECE_M};
 pub use ridge::{RidgeConfig, RidgeFit, RidgeShift};
 pub use stitch::{AttachLooseConfig, MERGE_LANDED_M, StitchConfig};

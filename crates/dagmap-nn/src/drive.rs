@@ -20,10 +20,10 @@
 use crate::{MapConfig, MapOutput, Model, NnError, Result};
 use dagmap_cloud::{DrivePlan, PointSource, RasterizeConfig, RasterizeOptions};
 use dagmap_geom::{BevGrid, Raster};
-use dagmap_graph::{AttachLooseConfig, CoreJoin, LaneGraph, StitchConfig, observed_cells};
+use dagmap_graph::{CoreJoin, JoinConfig, LaneGraph, observed_cells};
 
 /// Settings of [`Model::map_drive`].
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct DriveMapOptions {
     /// How the crops are rasterized. The default's elevation floor is -1000 m, which covers
     /// any terrestrial cloud; `dagmap map --along` sets the cloud's lowest elevation less a
@@ -32,10 +32,8 @@ pub struct DriveMapOptions {
     /// Crops rasterized per pass over the cloud (each 400 m x 60 m crop at 5 cm/px holds 9.6 M
     /// cells, about 80 MB while rasterizing): the cloud is read once per this many crops.
     pub crops_per_pass: usize,
-    /// How the joined cores are stitched across their seams.
-    pub stitch: StitchConfig,
-    /// How loose ends get their topology back after the stitch.
-    pub attach: AttachLooseConfig,
+    /// How the cores are joined (dedupe, stitch across seams, attach loose ends).
+    pub join: JoinConfig,
     /// Keep every crop's 8-bit image in [`DriveMap::crops`] (for scores and overlays: about
     /// 10 MB a crop).
     pub keep_images: bool,
@@ -50,8 +48,7 @@ impl Default for DriveMapOptions {
                 ground_band: None,
             },
             crops_per_pass: 4,
-            stitch: StitchConfig::default(),
-            attach: AttachLooseConfig::default(),
+            join: JoinConfig::default(),
             keep_images: false,
         }
     }
@@ -154,7 +151,7 @@ impl Model {
             }
         }
         Ok(DriveMap {
-            graph: join.finish(&options.stitch, &options.attach)?,
+            graph: join.finish(&options.join)?,
             crops,
         })
     }

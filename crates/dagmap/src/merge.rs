@@ -1,12 +1,12 @@
 //! `dagmap merge REGION -o region.geojson`: the mapped crops of a region joined into one lane
-//! graph: their cores' graphs united, what two drives over the same road both mapped cut from
-//! one of them (`without_duplicate_runs`), boundaries stitched across the seams (`stitched`)
-//! and loose ends given their forks and merges back (`attached`), with global boundary ids. Written as GeoJSON (WGS84 when the plan's CRS is a
+//! graph by `dagmap_graph::CoreJoin`: their cores' graphs united, what two drives over the
+//! same road both mapped cut from one of them, boundaries stitched across the seams and loose
+//! ends given their forks and merges back, with global boundary ids. Written as GeoJSON (WGS84 when the plan's CRS is a
 //! UTM system) and optionally Lanelet2.
 
 use crate::region::Region;
 use anyhow::{Context, Result, bail};
-use dagmap_graph::{AttachLooseConfig, AttachOptions, DuplicateConfig, LaneGraph, StitchConfig};
+use dagmap_graph::{AttachOptions, CoreJoin, JoinConfig, LaneGraph};
 use dagmap_maps::{GeoFrame, Lanelet2WriteOptions};
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, SeamConfig, SeamCounts, seam_counts};
 use std::path::PathBuf;
@@ -171,8 +171,8 @@ fn print_evaluation(e: &Evaluation) {
     }
 }
 
-/// Every crop's graph united, each crop's boundaries renumbered after the ones before.
-fn united(region: &Region, crops: usize) -> Result<(LaneGraph, String)> {
+/// Every crop's graph in one join (`dagmap_graph::CoreJoin`), and the model that mapped them.
+fn united(region: &Region, crops: usize) -> Result<(CoreJoin, String)> {
     let missing: Vec<usize> = (0..crops).filter(|&k| region.status(k).is_none()).collect();
     if !missing.is_empty() {
         let shown: Vec<String> = missing.iter().take(10).map(|k| k.to_string()).collect();
@@ -185,13 +185,13 @@ fn united(region: &Region, crops: usize) -> Result<(LaneGraph, String)> {
             region.dir.display()
         );
     }
-    let mut graph = LaneGraph::empty();
+    let mut join = CoreJoin::new();
     let mut models = std::collections::BTreeSet::new();
     for k in 0..crops {
         let path = region.crop_graph(k);
         let g = LaneGraph::read_geojson(&path, &AttachOptions::default())
             .with_context(|| format!("reading {}", path.display()))?;
-        graph = graph.union(&g)?;
+        join.add_clipped(&g)?;
         if let Some(s) = region.status(k) {
             models.insert(s.model_sha256);
         }
@@ -203,7 +203,7 @@ fn united(region: &Region, crops: usize) -> Result<(LaneGraph, String)> {
             models.len()
         );
     }
-    Ok((graph, models.into_iter().next().unwrap_or_default()))
+    Ok((join, models.into_iter().next().unwrap_or_default()))
 }
 
 /// Run `dagmap merge`.
@@ -223,11 +223,9 @@ pub fn run(args: &Args) -> Result<()> {
         Some(p) => Some(gt_in_plan_frame(p, frame)?),
         None => None,
     };
-    let (all, model_sha256) = united(&region, plan.crops.len())?;
-    let graph = all
-        .without_duplicate_runs(&DuplicateConfig::default())?
-        .stitched(&StitchConfig::default())?
-        .attached(&AttachLooseConfig::default())?;
+    let (join, model_sha256) = united(&region, plan.crops.len())?;
+    let all = join.united().clone();
+    let graph = join.finish(&JoinConfig::default())?;
     let evaluation = match &gt {
         Some(gt) => Some(evaluate(&region, &plan, &all, &graph, gt)?),
         None => None,
