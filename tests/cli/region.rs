@@ -162,6 +162,43 @@ fn a_tiled_survey_is_planned_mapped_crop_by_crop_and_merged() {
     let o = dagmap(&["merge", s(&region), "-o", s(&merged)]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert_eq!(std::fs::read(&merged).unwrap(), before);
+
+    // Scored against the ground truth (the dataset's crop, back in the world frame): the
+    // evaluation names both F1s and the seams (the tiny model's numbers mean nothing).
+    let manifest = dagmap::synth_lib::Manifest::read(&data).unwrap();
+    let c = &manifest.crops[0];
+    let text_gt = std::fs::read_to_string(data.join(&c.ground_truth)).unwrap();
+    let gt: dagmap::graph::LaneGraph = serde_json::from_str(&text_gt).unwrap();
+    let gt_path = dir.path().join("gt.geojson");
+    gt.world_from_grid_pixels(&c.grid)
+        .unwrap()
+        .write_geojson(&gt_path)
+        .unwrap();
+    let eval = dir.path().join("eval.json");
+    let o = dagmap(&[
+        "merge",
+        s(&region),
+        "-o",
+        s(&merged),
+        "--gt",
+        s(&gt_path),
+        "--json",
+        s(&eval),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let said = text(&o.stdout);
+    assert!(
+        said.contains("crop by crop") && said.contains("seams (merged)"),
+        "{said}"
+    );
+    let e: serde_json::Value = serde_json::from_slice(&std::fs::read(&eval).unwrap()).unwrap();
+    assert_eq!(e["seams"].as_u64(), Some(crops as u64 - 1), "{e}");
+    assert!(e["merged"]["thresholds"].is_array() && e["crop_by_crop"]["thresholds"].is_array());
+    let merged_seams = &e["seams_merged"];
+    assert!(merged_seams["one_boundary"].as_u64() <= merged_seams["covered"].as_u64());
+    // --json without --gt is refused before any work.
+    let o = dagmap(&["merge", s(&region), "-o", s(&merged), "--json", s(&eval)]);
+    assert!(!o.status.success() && text(&o.stderr).contains("--gt"));
 }
 
 #[test]

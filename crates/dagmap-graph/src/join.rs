@@ -12,6 +12,30 @@ use serde::{Deserialize, Serialize};
 pub const MIN_CORE_PIECE_M: f64 = 5.0;
 
 impl LaneGraph {
+    /// This graph moved by `by` (metres): from one local frame into another whose origin lies
+    /// `-by` from it (a survey's simulator frame into UTM, a map's origin onto a plan's).
+    pub fn translated(&self, by: dagmap_geom::Vector2) -> Result<LaneGraph> {
+        let moved = self
+            .to_boundaries()
+            .into_iter()
+            .map(|mut b| {
+                b.polyline = b.polyline.map_points(|p| p + by).map_err(|source| {
+                    crate::GraphError::Geometry {
+                        boundary: b.id,
+                        source,
+                    }
+                })?;
+                Ok(b)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        LaneGraph::from_boundaries(
+            &moved,
+            &crate::AttachOptions {
+                tolerance_m: f64::MAX,
+            },
+        )
+    }
+
     /// This graph (world frame) clipped to `grid`, still in the world frame (boundaries cut at
     /// the grid's edges; pieces keep their ids' order).
     pub fn clipped_in_world(&self, grid: &BevGrid) -> Result<LaneGraph> {

@@ -9,7 +9,7 @@ use crate::scan::{plan_passes, scan_world};
 use crate::{Surface, World, trajectory_csv};
 use dagmap_cloud::{PointBatch, TileWriter, TimedPose};
 use dagmap_geom::Vector2;
-use dagmap_graph::{AttachOptions, LaneGraph, VisibilityOptions};
+use dagmap_graph::VisibilityOptions;
 use dagmap_maps::GeoFrame;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -83,24 +83,6 @@ fn drives_of(poses: &[TimedPose]) -> Vec<Vec<TimedPose>> {
     out
 }
 
-/// `graph` moved by `by`.
-fn shifted(graph: &LaneGraph, by: Vector2) -> Result<LaneGraph> {
-    let moved = graph
-        .to_boundaries()
-        .into_iter()
-        .map(|mut b| {
-            b.polyline = b.polyline.map_points(|p| p + by)?;
-            Ok(b)
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(LaneGraph::from_boundaries(
-        &moved,
-        &AttachOptions {
-            tolerance_m: f64::MAX,
-        },
-    )?)
-}
-
 /// Make a survey in `out`: `tiles/tile_E_N.laz`, `trajectory_K.csv` per drive,
 /// `ground_truth.geojson`, `survey.json` (this output, to be read back). `base` gives
 /// everything but the highway's length, events and passes; the road's curves are kept gentle
@@ -171,7 +153,10 @@ pub fn write_survey(
             .map_err(io(&path))?;
         trajectories.push(path);
     }
-    let gt = shifted(&world.graph()?.visible(&VisibilityOptions::default())?, by)?;
+    let gt = world
+        .graph()?
+        .visible(&VisibilityOptions::default())?
+        .translated(by)?;
     let ground_truth = out.join("ground_truth.geojson");
     dagmap_maps::write_wgs84_geojson(&gt, &frame, &ground_truth)?;
     let output = SurveyOutput {

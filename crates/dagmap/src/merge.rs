@@ -58,21 +58,7 @@ fn gt_in_plan_frame(path: &std::path::Path, frame: Option<GeoFrame>) -> Result<L
                 g.origin_easting - p.origin_easting,
                 g.origin_northing - p.origin_northing,
             );
-            let moved = map
-                .graph
-                .to_boundaries()
-                .into_iter()
-                .map(|mut b| {
-                    b.polyline = b.polyline.map_points(|q| q + by)?;
-                    Ok(b)
-                })
-                .collect::<Result<Vec<_>>>()?;
-            Ok(LaneGraph::from_boundaries(
-                &moved,
-                &AttachOptions {
-                    tolerance_m: f64::MAX,
-                },
-            )?)
+            Ok(map.graph.translated(by)?)
         }
         (Some(_), Some(_)) => bail!("{}: in another UTM zone than the plan", path.display()),
         _ => Ok(map.graph),
