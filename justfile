@@ -106,7 +106,7 @@ survey out="runs/survey" km="5" seed="21":
     test -f {{out}}/survey/survey.json || cargo run --release -- synth --survey --length-km {{km}} --drives 2 --seed {{seed}} --out {{out}}/survey
     test -f {{out}}/region/plan.json || cargo run --release -- plan --clouds '{{out}}/survey/tiles/*.laz' --trajectory {{out}}/survey/trajectory_0.csv --trajectory {{out}}/survey/trajectory_1.csv --out {{out}}/region
     cargo run --release -- map-region {{out}}/region --jobs 2
-    cargo run --release -- merge {{out}}/region -o {{out}}/region.geojson --lanelet2 {{out}}/region.osm --gt {{out}}/survey/ground_truth.geojson --json {{out}}/eval.json
+    cargo run --release -- merge {{out}}/region -o {{out}}/region.geojson --lanelet2 {{out}}/region.osm --gt {{out}}/survey/ground_truth.geojson --json {{out}}/eval.json --overlay {{out}}/region.png
 
 # The Slurm test CI runs: a one-node cluster on this machine (root; installs slurm-wlm and munge if missing), a small survey as a job array, compared with a local run
 slurm-test:

@@ -28,6 +28,47 @@ pub struct RasterSidecar {
     pub values: Option<String>,
 }
 
+impl<T: Copy + Ord> Raster<T> {
+    /// Paint `src` into this raster (any two grids, rotated or not), keeping the larger value
+    /// where they meet: mosaics of overlapping crops, the brightest return winning. A source
+    /// as fine as this raster or finer is max-pooled (each of its pixels lands in the pixel
+    /// its centre falls in, so thin paint survives a coarser mosaic); a coarser one is sampled
+    /// at the nearest pixel for each of this raster's pixel centres.
+    pub fn paste_max(&mut self, src: &Raster<T>) {
+        let (w, h) = (self.grid.width, self.grid.height);
+        let s = *src.grid();
+        let mut put = |data: &mut [T], p: Point2, v: T, width: usize, height: usize| {
+            let (x, y) = (p.x.floor(), p.y.floor());
+            if x >= 0.0 && y >= 0.0 && x < width as f64 && y < height as f64 {
+                let d = &mut data[y as usize * width + x as usize];
+                if v > *d {
+                    *d = v;
+                }
+            }
+        };
+        if s.metres_per_pixel <= self.grid.metres_per_pixel {
+            for r in 0..s.height {
+                for c in 0..s.width {
+                    let p = self.grid.pixel_from_world(s.world_from_pixel_centre(c, r));
+                    put(&mut self.data, p, src.data[r * s.width + c], w, h);
+                }
+            }
+        } else {
+            for r in 0..h {
+                for c in 0..w {
+                    let p = s.pixel_from_world(self.grid.world_from_pixel_centre(c, r));
+                    let (x, y) = (p.x.floor(), p.y.floor());
+                    if x < 0.0 || y < 0.0 || x >= s.width as f64 || y >= s.height as f64 {
+                        continue;
+                    }
+                    let v = src.data[y as usize * s.width + x as usize];
+                    put(&mut self.data, Point2::new(c as f64, r as f64), v, w, h);
+                }
+            }
+        }
+    }
+}
+
 impl<T: Clone> Raster<T> {
     /// A raster filled with `fill`, refused when larger than [`DEFAULT_MAX_RASTER_BYTES`].
     pub fn new(grid: BevGrid, fill: T) -> Result<Self> {
@@ -457,6 +498,64 @@ mod tests {
 
     fn grid(w: usize, h: usize) -> BevGrid {
         BevGrid::new(Point2::new(5.0, 7.0), 0.05, w, h).expect("grid")
+    }
+
+    /// A mosaic takes each source where it lies, the larger value where they overlap, and
+    /// leaves the rest alone; a rotated source lands rotated.
+    #[test]
+    fn paste_max_mosaics_rotated_sources() {
+        let mut m = Raster::new(
+            BevGrid::new(Point2::new(0.0, 10.0), 1.0, 10, 10).unwrap(),
+            0u8,
+        )
+        .unwrap();
+        let a = Raster::new(
+            BevGrid::new(Point2::new(0.0, 10.0), 1.0, 4, 4).unwrap(),
+            100u8,
+        )
+        .unwrap();
+        let b = Raster::new(
+            BevGrid::new(Point2::new(2.0, 8.0), 1.0, 4, 4).unwrap(),
+            50u8,
+        )
+        .unwrap();
+        m.paste_max(&a);
+        m.paste_max(&b);
+        assert_eq!(m.get(0, 0), Some(&100));
+        assert_eq!(m.get(3, 3), Some(&100), "a beats b where both lie");
+        assert_eq!(m.get(5, 5), Some(&50));
+        assert_eq!(m.get(9, 9), Some(&0));
+        // A 2 m x 1 m source turned 90 degrees, centred at (5.5, 5): covers a vertical pair.
+        let turned = BevGrid::oriented(
+            Point2::new(5.5, 5.0),
+            std::f64::consts::FRAC_PI_2,
+            2.0,
+            1.0,
+            1.0,
+        )
+        .unwrap();
+        let mut m = Raster::new(*m.grid(), 0u8).unwrap();
+        m.paste_max(&Raster::new(turned, 7u8).unwrap());
+        let hit: Vec<(usize, usize)> = (0..10)
+            .flat_map(|r| (0..10).map(move |c| (c, r)))
+            .filter(|&(c, r)| m.get(c, r) == Some(&7))
+            .collect();
+        assert_eq!(hit, [(5, 4), (5, 5)]);
+        // A 10 cm line in a 5 cm source survives a 1 m mosaic (max-pooled, not sampled).
+        let mut fine = Raster::new(
+            BevGrid::new(Point2::new(0.0, 10.0), 0.05, 200, 200).unwrap(),
+            0u8,
+        )
+        .unwrap();
+        for r in 0..200 {
+            *fine.get_mut(37, r).unwrap() = 255;
+        }
+        let mut m = Raster::new(*m.grid(), 0u8).unwrap();
+        m.paste_max(&fine);
+        assert!(
+            (0..10).all(|r| m.get(1, r) == Some(&255)),
+            "the line at x = 1.85 m"
+        );
     }
 
     /// A north-up grid's transform is the plain one; a grid turned 90 degrees swaps the axes;

@@ -31,6 +31,62 @@ pub struct Args {
     /// With `--gt`: the scores as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write the crops' images mosaicked north-up (`--mosaic-res`), with the merged graph
+    /// (magenta; forks blue, merges orange) and, with `--gt`, the ground truth (green) over it.
+    /// The picture and a plain mosaic beside it (`STEM-mosaic.png`) carry their georeference
+    /// (world file, and `.prj` / `.aux.xml` with a WKT CRS).
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+    /// Metres per pixel of `--overlay`.
+    #[arg(long, default_value_t = 0.25)]
+    pub mosaic_res: f64,
+}
+
+/// `--overlay`: the crops' images pasted into one north-up mosaic covering them all, the
+/// graphs drawn over it, both georeferenced.
+fn write_mosaic(
+    region: &Region,
+    plan: &dagmap_cloud::RegionPlan,
+    graph: &LaneGraph,
+    gt: Option<&LaneGraph>,
+    path: &std::path::Path,
+    res: f64,
+) -> Result<()> {
+    let mut lo = dagmap_geom::Point2::new(f64::MAX, f64::MAX);
+    let mut hi = dagmap_geom::Point2::new(f64::MIN, f64::MIN);
+    for c in &plan.crops {
+        let (w, h) = (c.grid.width as f64, c.grid.height as f64);
+        for (x, y) in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)] {
+            let p = c.grid.world_from_pixel(dagmap_geom::Point2::new(x, y));
+            lo = dagmap_geom::Point2::new(lo.x.min(p.x), lo.y.min(p.y));
+            hi = dagmap_geom::Point2::new(hi.x.max(p.x), hi.y.max(p.y));
+        }
+    }
+    let grid = dagmap_geom::BevGrid::covering_points(lo, hi, res)?;
+    let mut mosaic = dagmap_geom::Raster::new(grid, 0u8)?;
+    for c in &plan.crops {
+        let img = dagmap_geom::Raster::<u8>::read_png(&region.crop_raster(c.index), c.grid)?;
+        mosaic.paste_max(&img);
+    }
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("region");
+    let plain = path.with_file_name(format!("{stem}-mosaic.png"));
+    let sidecar = dagmap_geom::RasterSidecar {
+        grid,
+        crs: plan.crs.clone(),
+        values: Some(
+            "lowest-return intensity of the crops, the brightest where they overlap".into(),
+        ),
+    };
+    mosaic.write_png(&plain)?;
+    sidecar.write_for(&plain)?;
+    sidecar.write_georeference(&plain)?;
+    // Brightened for the eye (the plain mosaic keeps the intensities).
+    crate::outputs::write_overlay(&mosaic.map(|v| v.saturating_mul(3)), graph, gt, path)?;
+    sidecar.write_georeference(path)?;
+    Ok(())
 }
 
 /// What `merge --gt` measures (docs/survey.md).
@@ -198,6 +254,7 @@ pub fn run(args: &Args) -> Result<()> {
         Some(args.output.as_path()),
         args.lanelet2.as_deref(),
         args.json.as_deref(),
+        args.overlay.as_deref(),
     ])?;
     if args.json.is_some() && args.gt.is_none() {
         bail!("--json writes the scores against --gt: give --gt too");
@@ -235,6 +292,9 @@ pub fn run(args: &Args) -> Result<()> {
             path,
         )?;
         lanelet2_note = Some(crate::outputs::lanelet2_written(path, &stats, at));
+    }
+    if let Some(path) = &args.overlay {
+        write_mosaic(&region, &plan, &graph, gt.as_ref(), path, args.mosaic_res)?;
     }
     if let (Some(path), Some(e)) = (&args.json, &evaluation) {
         let json = serde_json::to_vec_pretty(e)?;
