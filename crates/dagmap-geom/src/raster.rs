@@ -37,7 +37,7 @@ impl<T: Copy + Ord> Raster<T> {
     pub fn paste_max(&mut self, src: &Raster<T>) {
         let (w, h) = (self.grid.width, self.grid.height);
         let s = *src.grid();
-        let mut put = |data: &mut [T], p: Point2, v: T, width: usize, height: usize| {
+        let put = |data: &mut [T], p: Point2, v: T, width: usize, height: usize| {
             let (x, y) = (p.x.floor(), p.y.floor());
             if x >= 0.0 && y >= 0.0 && x < width as f64 && y < height as f64 {
                 let d = &mut data[y as usize * width + x as usize];
