@@ -26,8 +26,17 @@ export SLURM_CONF="$state/slurm.conf"
 
 ours_munged=0
 stop() {
+  # Each daemon is waited for: slurmctld still writes its state while it shuts down, and a
+  # caller removing $work at once would race it.
   for d in slurmd slurmctld; do
-    if [ -f "$state/$d.pid" ]; then kill "$(cat "$state/$d.pid")" 2>/dev/null || true; fi
+    if [ -f "$state/$d.pid" ]; then
+      pid=$(cat "$state/$d.pid")
+      kill "$pid" 2>/dev/null || true
+      for _ in $(seq 100); do
+        kill -0 "$pid" 2>/dev/null || break
+        sleep 0.1
+      done
+    fi
   done
   if [ "$ours_munged" = 1 ]; then pkill -x munged 2>/dev/null || true; fi
 }
