@@ -89,24 +89,6 @@ pub struct RegionPlan {
     pub crops: Vec<PlannedCrop>,
 }
 
-/// The axis-aligned world box of a grid.
-fn world_box(grid: &BevGrid) -> (Point2, Point2) {
-    let (w, h) = (grid.width as f64, grid.height as f64);
-    let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
-        .map(|(c, r)| grid.world_from_pixel(Point2::new(c, r)));
-    let lo = corners
-        .iter()
-        .fold(Point2::new(f64::MAX, f64::MAX), |a, p| {
-            Point2::new(a.x.min(p.x), a.y.min(p.y))
-        });
-    let hi = corners
-        .iter()
-        .fold(Point2::new(f64::MIN, f64::MIN), |a, p| {
-            Point2::new(a.x.max(p.x), a.y.max(p.y))
-        });
-    (lo, hi)
-}
-
 /// Plan a region: `tiles` (from [`CloudTile::from_header`]) and one trajectory per drive, in
 /// `crs` (or the tiles' declared one; tiles declaring different ones are refused). A pass of
 /// a later drive that repeats an earlier drive's road is dropped, as a repeated pass of one
@@ -160,7 +142,7 @@ pub fn plan_region(
     let plan = plan_passes(kept.into_iter().map(|k| k.1).collect(), cfg)?;
     let mut crops = Vec::new();
     for c in plan.crops {
-        let (lo, hi) = world_box(&c.grid);
+        let (lo, hi) = c.grid.world_box();
         let needs: Vec<usize> = (0..tiles.len())
             .filter(|&t| tiles[t].meets(lo, hi))
             .collect();

@@ -172,6 +172,25 @@ impl BevGrid {
         }
     }
 
+    /// The axis-aligned world box `(min, max)` of the grid's four corners (rotated grids
+    /// included).
+    pub fn world_box(&self) -> (Point2, Point2) {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+            .map(|(c, r)| self.world_from_pixel(Point2::new(c, r)));
+        let lo = corners
+            .iter()
+            .fold(Point2::new(f64::MAX, f64::MAX), |a, p| {
+                Point2::new(a.x.min(p.x), a.y.min(p.y))
+            });
+        let hi = corners
+            .iter()
+            .fold(Point2::new(f64::MIN, f64::MIN), |a, p| {
+                Point2::new(a.x.max(p.x), a.y.max(p.y))
+            });
+        (lo, hi)
+    }
+
     /// Whether a world point falls inside the grid.
     pub fn contains_world(&self, p_in_world: Point2) -> bool {
         self.cell_of_pixel(self.pixel_from_world(p_in_world))

@@ -55,12 +55,9 @@ fn write_mosaic(
     let mut lo = dagmap_geom::Point2::new(f64::MAX, f64::MAX);
     let mut hi = dagmap_geom::Point2::new(f64::MIN, f64::MIN);
     for c in &plan.crops {
-        let (w, h) = (c.grid.width as f64, c.grid.height as f64);
-        for (x, y) in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)] {
-            let p = c.grid.world_from_pixel(dagmap_geom::Point2::new(x, y));
-            lo = dagmap_geom::Point2::new(lo.x.min(p.x), lo.y.min(p.y));
-            hi = dagmap_geom::Point2::new(hi.x.max(p.x), hi.y.max(p.y));
-        }
+        let (a, b) = c.grid.world_box();
+        lo = dagmap_geom::Point2::new(lo.x.min(a.x), lo.y.min(a.y));
+        hi = dagmap_geom::Point2::new(hi.x.max(b.x), hi.y.max(b.y));
     }
     let grid = dagmap_geom::BevGrid::covering_points(lo, hi, res)?;
     let mut mosaic = dagmap_geom::Raster::new(grid, 0u8)?;
