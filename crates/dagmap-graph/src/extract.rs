@@ -8,9 +8,9 @@
 //! headers, a test supplies [`crate::GroundTruthPredictor`] or a closure.
 
 use crate::{
-    AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, DuplicateConfig, EvidenceConfig,
-    GraphError, LaneBoundary, LaneGraph, Result, RidgeConfig, StitchConfig, Vertex,
-    VertexPredictor, VertexState, decode, infer_topology,
+    AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, DuplicateConfig, EventMaps,
+    EventPeakConfig, EventPoint, EvidenceConfig, GraphError, LaneBoundary, LaneGraph, Result,
+    RidgeConfig, StitchConfig, Vertex, VertexPredictor, VertexState, decode, infer_topology,
 };
 use dagmap_geom::{
     BevGrid, NodeKind, Point2, Raster, SkeletonPath, draw_polyline_with, skeleton_endpoints,
@@ -60,6 +60,10 @@ pub struct ExtractConfig {
     /// forks from (merges into) it (ours: recovery traces a branch from the end of D's skeleton
     /// left uncovered beside its parent).
     pub attach: Option<AttachLooseConfig>,
+    /// How the predictor's event maps (if it has them: `dagmap-nn`'s event header) become
+    /// event points, which anchor the attachment ([`LaneGraph::attached_at_events`]); `None`
+    /// ignores the maps.
+    pub events: Option<EventPeakConfig>,
     /// Last, move every vertex across its boundary towards D's ridge (ours: D's level sets
     /// locate a line to a fraction of its H/4 cell). Off by default: it helps a model whose
     /// position header is less precise than its D and hurts one whose header is more precise,
@@ -92,6 +96,7 @@ impl Default for ExtractConfig {
             },
             stitch: Some(StitchConfig::default()),
             attach: Some(AttachLooseConfig::default()),
+            events: Some(EventPeakConfig::default()),
             ridge: None,
         }
     }
@@ -180,6 +185,8 @@ pub struct ExtractTimes {
 pub struct Extracted {
     /// The lane graph, in the world frame of D's grid.
     pub graph: LaneGraph,
+    /// The event maps' peaks the attachment was anchored at (empty without maps).
+    pub events: Vec<EventPoint>,
     /// The initial vertices the first pass started from.
     pub initial: Vec<Vertex>,
     /// The initial vertices of every recovery round; empty without recovery.
@@ -225,12 +232,14 @@ pub fn dt_band(dt: &Raster<f32>, threshold: f32) -> Raster<bool> {
 /// vertices from D's skeleton (or `initial`, the HRAN-like baseline's ground-truth starts),
 /// Algorithm 1, recovery rounds from D's uncovered skeleton, then [`LaneGraph::without_duplicate_runs`],
 /// [`LaneGraph::stitched`], [`LaneGraph::attached`] and [`LaneGraph::snapped_to_ridge`] (or
-/// [`LaneGraph::with_merges_on_target`]) as `cfg` asks. `new_predictor` makes a fresh predictor
-/// for each decoding pass.
+/// [`LaneGraph::with_merges_on_target`]) as `cfg` asks; with `event_maps` (and
+/// [`ExtractConfig::events`]) the attachment is anchored at their peaks. `new_predictor` makes
+/// a fresh predictor for each decoding pass.
 pub fn extract_topology<P: VertexPredictor>(
     dt: &Raster<f32>,
     cfg: &ExtractConfig,
     initial: Option<&[Vertex]>,
+    event_maps: Option<&EventMaps>,
     mut new_predictor: impl FnMut() -> P,
 ) -> Result<Extracted> {
     cfg.validate()?;
@@ -291,10 +300,15 @@ pub fn extract_topology<P: VertexPredictor>(
             }
         }
     }
-    let graph = cleaned(graph, dt, cfg)?;
+    let events = match (event_maps, &cfg.events) {
+        (Some(maps), Some(pc)) => maps.peaks(pc),
+        _ => Vec::new(),
+    };
+    let graph = cleaned(graph, dt, cfg, &events)?;
     times.recovery_s = t.elapsed().as_secs_f64();
     Ok(Extracted {
         graph,
+        events,
         initial: starts,
         recovery_starts,
         stats,
@@ -304,7 +318,12 @@ pub fn extract_topology<P: VertexPredictor>(
 
 /// The clean-up chain after decoding: dedupe, stitch, attach, then ridge snapping (or merges
 /// landed on their targets).
-fn cleaned(mut graph: LaneGraph, dt: &Raster<f32>, cfg: &ExtractConfig) -> Result<LaneGraph> {
+fn cleaned(
+    mut graph: LaneGraph,
+    dt: &Raster<f32>,
+    cfg: &ExtractConfig,
+    events: &[EventPoint],
+) -> Result<LaneGraph> {
     if let Some(d) = &cfg.dedupe {
         graph = graph.without_duplicate_runs(d)?;
     }
@@ -312,7 +331,7 @@ fn cleaned(mut graph: LaneGraph, dt: &Raster<f32>, cfg: &ExtractConfig) -> Resul
         graph = graph.stitched(st)?;
     }
     if let Some(at) = &cfg.attach {
-        graph = graph.attached(at)?;
+        graph = graph.attached_at_events(at, events)?;
     }
     // The decoder merges traces ending within `merge_tolerance_m` of another boundary; readers
     // of the output want the end on it (the ridge step lands them itself).
@@ -405,7 +424,7 @@ mod tests {
             min_path_px: 16.0,
             ..ExtractConfig::default()
         };
-        let out = extract_topology(&dt, &cfg, None, || Straight).unwrap();
+        let out = extract_topology(&dt, &cfg, None, None, || Straight).unwrap();
         assert_eq!(out.initial.len(), 2, "{:?}", out.initial);
         assert!(out.initial.iter().all(|v| v.position.x < 2.0));
         assert_eq!(out.graph.boundary_metas().len(), 2);

@@ -46,6 +46,7 @@ mod clip;
 mod decoder;
 mod dedupe;
 mod error;
+mod event_peaks;
 mod evidence;
 mod extract;
 mod follow;
@@ -63,6 +64,7 @@ pub use decoder::{
 };
 pub use dedupe::DuplicateConfig;
 pub use error::{GraphError, Result};
+pub use event_peaks::{EventKind, EventMaps, EventPeakConfig, EventPoint, event_peaks};
 pub use evidence::{
     BoundaryEvidence, Evidence, EvidenceConfig, MIN_GT_PIECE_M, observed_cells, observed_gt,
     observed_gt_with,

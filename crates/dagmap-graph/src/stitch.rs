@@ -3,7 +3,10 @@
 //! stitch them. Short dead-end stubs are dropped.
 
 use crate::error::Result;
-use crate::{BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Vertex, VertexId, VertexState};
+use crate::{
+    BoundaryId, BoundaryMeta, EventKind, EventPoint, GraphBuilder, LaneGraph, Vertex, VertexId,
+    VertexState,
+};
 use dagmap_geom::{Nearest, Point2, Polyline, heading_of, wrap_angle};
 use serde::{Deserialize, Serialize};
 
@@ -311,6 +314,16 @@ pub struct AttachLooseConfig {
     /// departure meets that boundary within `extend_m` (further than `tolerance_m`: a parallel
     /// neighbour never meets).
     pub max_offset_m: f64,
+    /// With event points ([`LaneGraph::attached_at_events`]): a fork (merge) point up to this
+    /// far (metres) from a loose start (end), on another boundary upstream (downstream) of it,
+    /// anchors the attachment there.
+    pub event_reach_m: f64,
+    /// An event point anchors only on a boundary that passes within this distance (metres).
+    pub event_snap_m: f64,
+    /// Vertices every this many metres on the stretch from an event anchor to the loose end:
+    /// the branch leaves along its parent and parts from it with the square of the distance
+    /// (the model of `extend_m`), not by one straight chord.
+    pub event_spacing_m: f64,
 }
 
 impl Default for AttachLooseConfig {
@@ -322,6 +335,9 @@ impl Default for AttachLooseConfig {
             extend_m: 60.0,
             fit_m: 30.0,
             max_offset_m: 3.5,
+            event_reach_m: 40.0,
+            event_snap_m: 2.0,
+            event_spacing_m: 2.0,
         }
     }
 }
@@ -389,6 +405,26 @@ fn meeting_arc(
     (back >= -1.0 && back <= cfg.extend_m).then_some(meet)
 }
 
+/// The points strictly between `line` at `anchor_arc` and `end` (a loose end beside `line`),
+/// every `spacing` metres or so, ordered from the anchor: along `line`, parting from it with
+/// the square of the distance so that the last lands on `end` (the tangential departure of
+/// [`meeting_arc`]). Empty when `end` is not beyond the anchor along `line`.
+fn departure(line: &Polyline, anchor_arc: f64, end: Point2, spacing: f64) -> Vec<Point2> {
+    let end_arc = line.nearest(end).arc;
+    let span = end_arc - anchor_arc;
+    if span.abs() < 2.0 * spacing.max(0.1) {
+        return Vec::new();
+    }
+    let offset = end - line.point_at(end_arc);
+    let k = (span.abs() / spacing.max(0.1)).ceil() as usize;
+    (1..k)
+        .map(|i| {
+            let t = i as f64 / k as f64;
+            line.point_at(anchor_arc + t * span) + offset * (t * t)
+        })
+        .collect()
+}
+
 impl LaneGraph {
     /// Give loose ends their topology: a root boundary that starts beside another boundary's
     /// interior forks from it (a Fork vertex is inserted on the other boundary at the nearest
@@ -401,6 +437,21 @@ impl LaneGraph {
     /// boundary gets a new Terminate vertex there. Other vertices keep their states and
     /// confidences.
     pub fn attached(&self, cfg: &AttachLooseConfig) -> Result<LaneGraph> {
+        self.attached_at_events(cfg, &[])
+    }
+
+    /// [`LaneGraph::attached`], anchored at event points (an event map's peaks,
+    /// [`crate::event_peaks`]): a loose start with a fork point within
+    /// [`AttachLooseConfig::event_reach_m`] that lies on another boundary (within
+    /// `event_snap_m`), not downstream of the start, and a loose end with a merge point so
+    /// placed downstream, attach there, before the geometric rules are tried; the stretch
+    /// between the anchor and the loose end gets vertices that leave the other boundary
+    /// tangentially. Without points, the same as `attached`.
+    pub fn attached_at_events(
+        &self,
+        cfg: &AttachLooseConfig,
+        events: &[EventPoint],
+    ) -> Result<LaneGraph> {
         let metas = self.boundary_metas();
         let paths = self.boundary_paths();
         let n = metas.len();
@@ -422,6 +473,49 @@ impl LaneGraph {
         // The boundary whose interior `me`'s loose end (its start when `at_start`) attaches to,
         // the attachment point on it, and whether that point is the fitted meeting point
         // (the end extended) rather than the point nearest the end.
+        // An event point anchoring `me`'s loose end on another boundary's interior: the
+        // boundary and the anchor on it, the most probable point first.
+        let anchored = |me: usize, at_start: bool| -> Option<(usize, Nearest)> {
+            let mine = lines[me].as_ref()?;
+            let s_end = if at_start { 0.0 } else { mine.length() };
+            let (p, heading) = (mine.point_at(s_end), mine.heading_at(s_end));
+            let kind = if at_start {
+                EventKind::Fork
+            } else {
+                EventKind::Merge
+            };
+            let mut best: Option<(f32, usize, Nearest)> = None;
+            for e in events.iter().filter(|e| e.kind == kind) {
+                if (e.position_in_world - p).norm() > cfg.event_reach_m {
+                    continue;
+                }
+                for (o, line) in lines.iter().enumerate() {
+                    let Some(line) = line.as_ref().filter(|_| o != me) else {
+                        continue;
+                    };
+                    let at = line.nearest(e.position_in_world);
+                    let end = line.nearest(p);
+                    let interior = at.arc > cfg.min_arc_m && at.arc < line.length() - cfg.min_arc_m;
+                    // Upstream of a start, downstream of an end (2 m of slack).
+                    let ordered = if at_start {
+                        at.arc <= end.arc + 2.0
+                    } else {
+                        at.arc >= end.arc - 2.0
+                    };
+                    let angle = wrap_angle(heading - line.heading_at(end.arc)).abs();
+                    if at.distance <= cfg.event_snap_m
+                        && end.distance <= cfg.max_offset_m + cfg.event_snap_m
+                        && interior
+                        && ordered
+                        && angle <= cfg.max_angle_rad
+                        && best.as_ref().is_none_or(|b| e.probability > b.0)
+                    {
+                        best = Some((e.probability, o, at));
+                    }
+                }
+            }
+            best.map(|(_, o, at)| (o, at))
+        };
         let beside = |me: usize, at_start: bool| -> Option<(usize, Nearest, bool)> {
             let mine = lines[me].as_ref()?;
             let s_end = if at_start { 0.0 } else { mine.length() };
@@ -461,29 +555,52 @@ impl LaneGraph {
         let mut terminate: Vec<VertexId> = Vec::new();
         // Merges at a fitted meeting point: (boundary, the Terminate vertex appended to it).
         let mut merge_at: Vec<(usize, Point2)> = Vec::new();
+        // Event-anchored ends: the vertices between the anchor and a branch's first vertex
+        // (in order from the anchor), or between a merging boundary's last vertex and its
+        // anchor (in order along the boundary).
+        let mut lead_in: Vec<(usize, Vec<Point2>)> = Vec::new();
+        let mut lead_out: Vec<(usize, Vec<Point2>)> = Vec::new();
         for b in 0..n {
             let p = &paths[b];
             if p.len() < 2 {
                 continue;
             }
-            if metas[b].parent.is_none()
-                && let Some((a, near, _)) = beside(b, true)
-                && !below(a, b)
-            {
-                forks.push((a, near.segment, near.point, near.arc, b));
-                metas_new[b].parent = Some(metas[a].id);
+            let head = self.vertex(p[0]).position;
+            if metas[b].parent.is_none() {
+                let found = match anchored(b, true) {
+                    Some((a, at)) => Some((a, at, true)),
+                    None => beside(b, true).map(|(a, near, _)| (a, near, false)),
+                };
+                if let Some((a, near, anchor)) = found
+                    && !below(a, b)
+                {
+                    forks.push((a, near.segment, near.point, near.arc, b));
+                    metas_new[b].parent = Some(metas[a].id);
+                    if anchor && let Some(line) = &lines[a] {
+                        lead_in.push((b, departure(line, near.arc, head, cfg.event_spacing_m)));
+                    }
+                }
             }
             let tail = p[p.len() - 1];
             let t = self.vertex(tail);
+            let found = match anchored(b, false) {
+                Some((a, at)) => Some((a, at, true, true)),
+                None => beside(b, false).map(|(a, near, ext)| (a, near, ext, false)),
+            };
             if metas[b].merges_into.is_none()
                 && t.state == VertexState::Normal
-                && let Some((a, near, extended)) = beside(b, false)
+                && let Some((a, near, extended, anchor)) = found
             {
                 // The merge ends on its target (a reader of the graph's GeoJSON checks it):
                 // the point reached is appended unless the tail is already there.
                 if (extended || near.distance > MERGE_LANDED_M)
                     && (near.point - t.position).norm() > MERGE_LANDED_M
                 {
+                    if anchor && let Some(line) = &lines[a] {
+                        let mut way = departure(line, near.arc, t.position, cfg.event_spacing_m);
+                        way.reverse();
+                        lead_out.push((b, way));
+                    }
                     merge_at.push((b, near.point));
                 } else {
                     terminate.push(tail);
@@ -543,7 +660,22 @@ impl LaneGraph {
                         chain.insert(0, f);
                     }
                     let child_head = paths[child][0];
-                    branch_edges.push((f, new_id[child_head]));
+                    let mut from = f;
+                    if let Some((_, way)) = lead_in.iter().find(|l| l.0 == child) {
+                        let h = *self.vertex(child_head);
+                        for &q in way {
+                            let v = builder.add_vertex(
+                                Vertex {
+                                    confidence: h.confidence,
+                                    ..Vertex::new(q, h.direction, VertexState::Normal)
+                                },
+                                child,
+                            );
+                            branch_edges.push((from, v));
+                            from = v;
+                        }
+                    }
+                    branch_edges.push((from, new_id[child_head]));
                     next_fork += 1;
                 }
             }
@@ -556,6 +688,17 @@ impl LaneGraph {
             }
             if let Some(&(_, q)) = merge_at.iter().find(|m| m.0 == b) {
                 let last = *self.vertex(p[p.len() - 1]);
+                if let Some((_, way)) = lead_out.iter().find(|l| l.0 == b) {
+                    for &w in way {
+                        chain.push(builder.add_vertex(
+                            Vertex {
+                                confidence: last.confidence,
+                                ..Vertex::new(w, last.direction, VertexState::Normal)
+                            },
+                            b,
+                        ));
+                    }
+                }
                 let v = builder.add_vertex(
                     Vertex {
                         confidence: last.confidence,

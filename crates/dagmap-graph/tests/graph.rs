@@ -610,6 +610,115 @@ fn loose_ends_are_extended_to_where_they_meet_their_parent() {
     assert_eq!((plain.forks().count(), plain.merges().count()), (0, 0));
 }
 
+/// Data-driven: attach the exit and the entry of
+/// `loose_ends_are_extended_to_where_they_meet_their_parent` (the geometric extension off)
+/// with `events`, and check where the fork and the merge land (`None`: no such event).
+fn check_anchored(events: &[EventPoint], fork: Option<(f64, f64)>, merge: Option<(f64, f64)>) {
+    let edge = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
+    let exit = LaneBoundary::new(1, line(&departing(60.0, 90..160, -1.0)));
+    let entry = LaneBoundary::new(2, line(&departing(240.0, 170..212, -1.0)));
+    let loose = LaneGraph::from_boundaries(&[edge, exit, entry], &AttachOptions::default())
+        .expect("valid graph");
+    let cfg = AttachLooseConfig {
+        extend_m: 0.0,
+        ..AttachLooseConfig::default()
+    };
+    let g = loose.attached_at_events(&cfg, events).expect("attached");
+    let at = |ids: Vec<VertexId>| ids.first().map(|&v| g.vertex(v).position);
+    for (got, expect, what) in [
+        (at(g.forks().collect()), fork, "fork"),
+        (at(g.merges().collect()), merge, "merge"),
+    ] {
+        match (got, expect) {
+            (Some(p), Some((x, y))) => {
+                assert!(
+                    (p - Point2::new(x, y)).norm() < 0.05,
+                    "{what} at {p:?}, expected ({x}, {y})"
+                )
+            }
+            (None, None) => {}
+            _ => panic!("{what}: got {got:?}, expected {expect:?}"),
+        }
+    }
+    // Whatever was anchored still reads back from GeoJSON (merges end on their target).
+    let text = serde_json::to_string(&g.to_geojson()).unwrap();
+    let back = LaneGraph::from_geojson_str(&text, "mem", &AttachOptions::default()).unwrap();
+    assert_eq!(back.forks().count(), g.forks().count());
+    assert_eq!(back.merges().count(), g.merges().count());
+}
+
+fn event(kind: EventKind, x: f64, y: f64) -> EventPoint {
+    EventPoint {
+        kind,
+        position_in_world: Point2::new(x, y),
+        probability: 0.9,
+    }
+}
+
+#[test]
+fn event_points_anchor_forks_and_merges() {
+    use EventKind::{Fork, Merge};
+    // Without points, neither end is near enough for the nearest-point rule.
+    check_anchored(&[], None, None);
+    // A fork point upstream of the exit's first vertex, a merge point downstream of the
+    // entry's last: the events land on the edge at the points' feet.
+    check_anchored(
+        &[event(Fork, 61.0, 0.5), event(Merge, 239.0, -0.3)],
+        Some((61.0, 0.0)),
+        Some((239.0, 0.0)),
+    );
+    // Each kind anchors only its own end.
+    check_anchored(&[event(Merge, 61.0, 0.5)], None, None);
+    check_anchored(&[event(Fork, 239.0, -0.3)], None, None);
+    // Too far from the loose end (reach 40 m), too far off the edge (snap 2 m), or on the
+    // wrong side of the end (downstream of a start): no anchor.
+    check_anchored(&[event(Fork, 40.0, 0.0)], None, None);
+    check_anchored(&[event(Fork, 70.0, 2.5)], None, None);
+    check_anchored(&[event(Fork, 110.0, 0.0)], None, None);
+    // Of two points, the more probable anchors.
+    let weak = EventPoint {
+        probability: 0.6,
+        ..event(Fork, 75.0, 0.0)
+    };
+    check_anchored(&[weak, event(Fork, 62.0, 0.0)], Some((62.0, 0.0)), None);
+}
+
+#[test]
+fn an_anchored_branch_leaves_its_parent_tangentially() {
+    let edge = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
+    let exit = LaneBoundary::new(1, line(&departing(60.0, 90..160, -1.0)));
+    let loose = LaneGraph::from_boundaries(&[edge, exit], &AttachOptions::default()).unwrap();
+    let g = loose
+        .attached_at_events(
+            &AttachLooseConfig::default(),
+            &[event(EventKind::Fork, 60.0, 0.2)],
+        )
+        .unwrap();
+    let exit = g
+        .to_boundaries()
+        .into_iter()
+        .find(|b| b.id == BoundaryId(1))
+        .unwrap();
+    // From the fork at (60, 0) to the first decoded vertex at (90, -2.25), every 2 m or so,
+    // within 10 cm of the true curve y = -(x - 60)^2 / 400.
+    let pts = exit.polyline.points();
+    assert!(
+        (pts[0] - Point2::new(60.0, 0.0)).norm() < 1e-6,
+        "{:?}",
+        pts[0]
+    );
+    let lead: Vec<_> = pts.iter().take_while(|p| p.x < 89.9).collect();
+    assert!(
+        lead.len() >= 14,
+        "{} vertices before the decoded ones",
+        lead.len()
+    );
+    for p in lead {
+        let truth = -(p.x - 60.0).powi(2) / 400.0;
+        assert!((p.y - truth).abs() < 0.1, "{p:?} vs y = {truth}");
+    }
+}
+
 #[test]
 fn stitching_joins_a_head_that_starts_beside_the_tail() {
     // One line decoded as two traces: 0..100 m, and a recovery trace starting 20 m back

@@ -46,6 +46,16 @@ pub fn sorted_vars(varmap: &candle_nn::VarMap) -> Vec<Var> {
     named.into_iter().map(|(_, v)| v.clone()).collect()
 }
 
+/// The variables of `varmap` whose names start with `prefix`, in name order (a second
+/// training stage's: `"event."` for the event header alone).
+pub fn sorted_vars_under(varmap: &candle_nn::VarMap, prefix: &str) -> Vec<Var> {
+    let data = varmap.data().lock().expect("variable map lock");
+    let mut named: Vec<(&String, &Var)> =
+        data.iter().filter(|(k, _)| k.starts_with(prefix)).collect();
+    named.sort_by(|a, b| a.0.cmp(b.0));
+    named.into_iter().map(|(_, v)| v.clone()).collect()
+}
+
 /// Re-initialise every variable of `varmap` from `uniform()` (values in `[0, 1)`, drawn in
 /// variable-name order), so that a seed fixes the initial network: candle's CPU initialisers
 /// cannot be seeded. Convolution and linear weights (2-D and up) become Kaiming-uniform

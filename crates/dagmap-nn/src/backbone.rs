@@ -197,6 +197,17 @@ pub fn backbone(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<Backbone> {
 /// and width differ in parity.)
 pub const INPUT_MULTIPLE: usize = 32;
 
+/// Nearest-neighbour upsampling of `y` (`[1, C, h, w]`) to `sh x sw`: the fused x2 op when it
+/// applies, else candle's on a copy (its `upsample_nearest2d` backward assigns instead of
+/// adding).
+pub(crate) fn upsample_to(y: &Tensor, sh: usize, sw: usize) -> Result<Tensor> {
+    if fast_ops_on(y.device()) && (sh, sw) == (2 * y.dim(2)?, 2 * y.dim(3)?) {
+        upsample2(y)
+    } else {
+        y.affine(1.0, 0.0)?.upsample_nearest2d(sh, sw)
+    }
+}
+
 impl Module for Backbone {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         // x: [1, 1, H, W]
@@ -212,12 +223,7 @@ impl Module for Backbone {
         for (k, lvl) in [2usize, 1, 0].into_iter().enumerate() {
             let s = &skips[lvl];
             let (_, _, sh, sw) = s.dims4()?;
-            let up = if fast_ops_on(y.device()) && (sh, sw) == (2 * y.dim(2)?, 2 * y.dim(3)?) {
-                upsample2(&y)?
-            } else {
-                // Upsample a copy: candle's upsample_nearest2d backward assigns instead of adding.
-                y.affine(1.0, 0.0)?.upsample_nearest2d(sh, sw)?
-            };
+            let up = upsample_to(&y, sh, sw)?;
             y = self.decoders[k].forward_relu(&(up + self.laterals[k].forward(s)?)?)?; // [1, chans[lvl], H/2^(lvl+2), ...]
         }
         self.head.forward(&y) // [1, C, H/4, W/4]

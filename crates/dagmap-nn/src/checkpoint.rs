@@ -258,6 +258,68 @@ fn set_vars(
     Ok(())
 }
 
+/// Start a second training stage from the trained model in `dir` (a checkpoint folder):
+/// `varmap` (built for `expected`) takes every variable the checkpoint has. The network
+/// configurations must agree except for `events`, and only the event header's variables
+/// (`event.*`) may be missing from it (they keep their initialisation). Returns how many
+/// variables were set.
+pub fn init_from_checkpoint(
+    dir: &Path,
+    varmap: &VarMap,
+    expected: &Config,
+    device: &Device,
+) -> Result<usize> {
+    let bad = |reason: String| NnError::Checkpoint {
+        path: dir.to_path_buf(),
+        reason,
+    };
+    let cfg = read_checkpoint_config(dir)?;
+    let mut theirs = cfg.net.clone();
+    theirs.events = expected.net.events;
+    if theirs != expected.net {
+        return Err(bad(format!(
+            "it was trained with another network configuration ({:?}); this run extends {:?}",
+            cfg.net, expected.net
+        )));
+    }
+    let weights = candle_core::safetensors::load(dir.join("weights.safetensors"), device)
+        .map_err(|e| bad(format!("weights.safetensors: {e}")))?;
+    let present: HashMap<String, Tensor> = {
+        let data = varmap
+            .data()
+            .lock()
+            .map_err(|_| bad("poisoned variable map".into()))?;
+        let mut out = HashMap::new();
+        for name in data.keys() {
+            match weights.get(name) {
+                Some(t) => {
+                    out.insert(name.clone(), t.clone());
+                }
+                None if name.starts_with("event.") => {}
+                None => return Err(bad(format!("weights.safetensors has no tensor {name}"))),
+            }
+        }
+        out
+    };
+    let n = present.len();
+    let sub = VarMap::new();
+    {
+        let data = varmap
+            .data()
+            .lock()
+            .map_err(|_| bad("poisoned variable map".into()))?;
+        let mut into = sub
+            .data()
+            .lock()
+            .map_err(|_| bad("poisoned variable map".into()))?;
+        for (name, var) in data.iter().filter(|(k, _)| present.contains_key(*k)) {
+            into.insert(name.clone(), var.clone());
+        }
+    }
+    set_vars(&sub, &present, bad)?;
+    Ok(n)
+}
+
 /// Read a checkpoint's configuration (to build the network before loading weights).
 pub fn read_checkpoint_config(dir: &Path) -> Result<Config> {
     Config::read(&dir.join("config.toml")).map_err(|e| NnError::Checkpoint {

@@ -72,6 +72,10 @@ pub struct NetConfig {
     pub state: bool,
     /// What the state header's labels mean (default [`StateLabels::Vertex`], the older models').
     pub state_labels: StateLabels,
+    /// The event header (ours, [`crate::event_header`]): a dense fork and merge map on
+    /// concat(F, D), whose peaks anchor the decoder's attachment of loose branches.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub events: bool,
 }
 
 impl Default for NetConfig {
@@ -90,6 +94,7 @@ impl Default for NetConfig {
             memory: true,
             state: true,
             state_labels: StateLabels::Vertex,
+            events: false,
         }
     }
 }
@@ -183,6 +188,15 @@ pub struct TrainConfig {
     /// and the state header then learns Normal everywhere (docs/results.md). The paper trains
     /// on whole crops, where every rollout passes its events.
     pub event_share: f64,
+    /// Train the event header alone on the frozen weights of a trained model (`dagmap train
+    /// --init`): the second stage of a model with `[net] events` ([`crate::train_event_step`]).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub events_only: bool,
+    /// Radius (metres) of the event target's disks around each fork and merge point.
+    pub event_radius_m: f64,
+    /// Weight of the event target's positive pixels in its cross-entropy (they are about 1 %
+    /// of a window's pixels).
+    pub event_pos_weight: f64,
     /// Training steps.
     pub steps: usize,
     /// Seconds between checkpoints.
@@ -225,6 +239,9 @@ impl Default for TrainConfig {
             focal_gamma: 2.0,
             roi_weight: 1.0,
             event_share: 0.0,
+            events_only: false,
+            event_radius_m: 2.0,
+            event_pos_weight: 20.0,
             steps: 2000,
             checkpoint_every_s: 120.0,
             seed: 0,

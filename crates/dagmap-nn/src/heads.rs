@@ -8,7 +8,7 @@ use crate::roi::bilinear_sample;
 use candle_core::{D, Module, Result, Tensor};
 use candle_nn::{Conv2dConfig, Linear, VarBuilder};
 
-fn conv3(cin: usize, cout: usize, vb: VarBuilder<'_>) -> Result<Conv> {
+pub(crate) fn conv3(cin: usize, cout: usize, vb: VarBuilder<'_>) -> Result<Conv> {
     let cfg = Conv2dConfig {
         padding: 1,
         ..Default::default()

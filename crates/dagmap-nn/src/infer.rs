@@ -11,8 +11,9 @@ use crate::{NnError, Result};
 use candle_core::{D, Device, Tensor};
 use dagmap_geom::{BevGrid, Point2, Raster, heading_of, wrap_angle};
 use dagmap_graph::{
-    DecodeStats, Evidence, EvidenceConfig, ExtractConfig, GraphError, LaneGraph, Prediction, Step,
-    TraceStart, Vertex, VertexPredictor, VertexState, extract_topology,
+    DecodeStats, EventMaps, EventPoint, Evidence, EvidenceConfig, ExtractConfig, GraphError,
+    LaneGraph, Prediction, Step, TraceStart, Vertex, VertexPredictor, VertexState,
+    extract_topology,
 };
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -142,6 +143,11 @@ pub struct MapOutput {
     pub graph: LaneGraph,
     /// D bilinearly upsampled to the input grid.
     pub dt: Raster<f32>,
+    /// With the event header: its fork and merge maps (H/4), and the peaks the attachment
+    /// was anchored at.
+    pub event_maps: Option<EventMaps>,
+    /// The event maps' peaks (empty without the header or with `events` off in the settings).
+    pub events: Vec<EventPoint>,
     /// The initial vertices the first pass started from.
     pub initial: Vec<Vertex>,
     /// The initial vertices of every recovery round (D's skeleton the passes before left
@@ -310,14 +316,36 @@ impl VertexPredictor for NetPredictor<'_> {
     }
 }
 
-/// D (at H/4 on `grid.downsampled(4)`) bilinearly upsampled to `grid`.
-fn dt_on_input_grid(feats: &Features, grid: &BevGrid) -> Result<Raster<f32>> {
+/// The H/4 grid of `feats` under the input's `grid`.
+fn feature_grid(feats: &Features, grid: &BevGrid) -> Result<BevGrid> {
     let (_, _, h4, w4) = feats.d.dims4()?;
-    let coarse = BevGrid {
+    Ok(BevGrid {
         width: w4,
         height: h4,
         ..grid.downsampled(FEATURE_STRIDE as usize)
+    })
+}
+
+/// The event header's fork and merge maps on the H/4 grid under `grid`; `None` for a network
+/// without the header.
+pub fn event_maps(feats: &Features, grid: &BevGrid) -> Result<Option<EventMaps>> {
+    let Some(e) = &feats.events else {
+        return Ok(None);
     };
+    let coarse = feature_grid(feats, grid)?;
+    let channel = |c: usize| -> Result<Raster<f32>> {
+        let v: Vec<f32> = e.narrow(1, c, 1)?.flatten_all()?.to_vec1()?;
+        Ok(Raster::from_vec(coarse, v)?)
+    };
+    Ok(Some(EventMaps {
+        fork: channel(0)?,
+        merge: channel(1)?,
+    }))
+}
+
+/// D (at H/4 on `grid.downsampled(4)`) bilinearly upsampled to `grid`.
+fn dt_on_input_grid(feats: &Features, grid: &BevGrid) -> Result<Raster<f32>> {
+    let coarse = feature_grid(feats, grid)?;
     let d: Vec<f32> = feats.d.flatten_all()?.to_vec1()?;
     let coarse = Raster::from_vec(coarse, d)?;
     Ok(coarse.resample_to(grid)?)
@@ -410,11 +438,14 @@ fn map_features_on_worker(
     // fork: one branch per run (docs/inference.md).
     let mut extract = cfg.extract.clone();
     extract.decoder.one_branch_per_run |= net.config.state_labels == StateLabels::Roi;
-    let out = extract_topology(&dt, &extract, initial, || {
+    let maps = event_maps(feats, grid)?;
+    let out = extract_topology(&dt, &extract, initial, maps.as_ref(), || {
         NetPredictor::new(net, feats, *grid, &dt, cfg)
     })?;
     Ok(MapOutput {
         graph: out.graph,
+        events: out.events,
+        event_maps: maps,
         initial: out.initial,
         recovery_starts: out.recovery_starts,
         stats: out.stats,

@@ -8,6 +8,8 @@
 //! - [`DtHeader`]: the thresholded inverse distance transform D, clipped to `[0, 10]`;
 //! - [`DirectionHeader`], [`PositionHeader`], [`StateHeader`]: ConvRNN headers on crops of
 //!   concat(F, D) ([`bilinear_sample`], differentiable in the features and the points);
+//! - [`EventHeader`] (ours): a dense fork and merge map on concat(F, D), trained on a frozen
+//!   model ([`train_event_step`]); its peaks anchor the decoder's attachment of branches;
 //! - [`DtNet`]: the paper's DT baseline, the backbone with upsampling and residual layers
 //!   predicting the DT at full resolution ([`train_dt_step`]);
 //! - fast CPU ops as candle custom ops with one-op backwards: the banded im2col convolution
@@ -32,6 +34,7 @@ mod conv;
 mod drive;
 mod dtnet;
 mod error;
+mod events;
 mod fused;
 mod heads;
 mod infer;
@@ -43,11 +46,11 @@ mod pool;
 mod roi;
 mod train;
 
-pub use amsgrad::{AmsGrad, AmsGradConfig, reinit, sorted_vars};
+pub use amsgrad::{AmsGrad, AmsGradConfig, reinit, sorted_vars, sorted_vars_under};
 pub use backbone::{Backbone, ConvIn, INPUT_MULTIPLE, ResBlock, backbone, conv_in, res_block};
 pub use checkpoint::{
-    CheckpointState, ModelFiles, load_checkpoint, load_model_weights, read_checkpoint_config,
-    save_checkpoint,
+    CheckpointState, ModelFiles, init_from_checkpoint, load_checkpoint, load_model_weights,
+    read_checkpoint_config, save_checkpoint,
 };
 pub use config::{Config, NetConfig, NetKind, StateLabels, TrainConfig, TrainedOn};
 pub use drive::{DriveCropMap, DriveMap, DriveMapOptions, DriveProgress};
@@ -55,13 +58,16 @@ pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,
 };
 pub use error::{NnError, Result};
+pub use events::{
+    EVENT_CHANNELS, EventHeader, event_header, event_target, train_event_step, weighted_bce,
+};
 pub use fused::{add_relu, conv_in_relu, res_block_fused, upsample2};
 pub use heads::{
     ConvRnn, DirectionHeader, DtHeader, PositionHeader, StateHeader, conv_rnn, direction_header,
     dt_header, position_header, roi_input, state_header,
 };
 pub use infer::{
-    MapConfig, MapOutput, NetPredictor, StageTimes, evidence_filtered, image_features,
+    MapConfig, MapOutput, NetPredictor, StageTimes, event_maps, evidence_filtered, image_features,
     map_features, map_image,
 };
 pub use loaded::{DtModel, MODEL_MAP_CONFIG, Model, downsample, parse_map_config, read_map_config};

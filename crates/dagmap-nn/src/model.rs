@@ -2,6 +2,7 @@
 
 use crate::backbone::{Backbone, INPUT_MULTIPLE, backbone};
 use crate::config::NetConfig;
+use crate::events::{EventHeader, event_header};
 use crate::heads::{
     DirectionHeader, DtHeader, PositionHeader, StateHeader, direction_header, dt_header,
     position_header, roi_input, state_header,
@@ -23,6 +24,7 @@ pub struct DagMapperNet {
     direction: DirectionHeader,
     position: PositionHeader,
     state: Option<StateHeader>,
+    event: Option<EventHeader>,
 }
 
 /// The hidden states of the three ConvRNNs along one boundary.
@@ -53,10 +55,13 @@ pub struct Features {
     /// concat(F, D): `[1, C + 1, H/4, W/4]`, what the headers sample; with the ablation's G
     /// off, the image's mean and maximum over each 4 x 4 block instead, `[1, 2, H/4, W/4]`.
     pub fd: Tensor,
+    /// With the event header: its probabilities, fork and merge, `[1, 2, H/4, W/4]`.
+    pub events: Option<Tensor>,
 }
 
 /// Build the network under `vb` (names: `backbone.*`, `dt.*`, `direction.*`, `position.*`,
-/// `state.*`; no `state.*` with the ablation's S off, no `*.rnn.wh` with M off).
+/// `state.*`, and `event.*` with `[net] events`; no `state.*` with the ablation's S off, no
+/// `*.rnn.wh` with M off).
 pub fn dagmapper(config: &NetConfig, vb: VarBuilder<'_>) -> Result<DagMapperNet> {
     Ok(DagMapperNet {
         config: config.clone(),
@@ -69,12 +74,27 @@ pub fn dagmapper(config: &NetConfig, vb: VarBuilder<'_>) -> Result<DagMapperNet>
         } else {
             None
         },
+        event: if config.events {
+            Some(event_header(config, vb.pp("event"))?)
+        } else {
+            None
+        },
     })
 }
 
 impl DagMapperNet {
     /// F and D for an image `[1, 1, H, W]` whose sides are multiples of [`INPUT_MULTIPLE`].
     pub fn features(&self, image: &Tensor) -> Result<Features> {
+        self.features_with(image, true)
+    }
+
+    /// [`Self::features`] without running the event header (`events` is `None`): what its
+    /// own training step needs.
+    pub fn features_without_events(&self, image: &Tensor) -> Result<Features> {
+        self.features_with(image, false)
+    }
+
+    fn features_with(&self, image: &Tensor, with_events: bool) -> Result<Features> {
         let (_, _, h, w) = image.dims4()?;
         if h % INPUT_MULTIPLE != 0 || w % INPUT_MULTIPLE != 0 {
             candle_core::bail!(
@@ -91,7 +111,20 @@ impl DagMapperNet {
             let max = image.max_pool2d(s)?; // [1, 1, H/4, W/4]
             Tensor::cat(&[&mean, &max], 1)?.detach() // [1, 2, H/4, W/4]
         };
-        Ok(Features { f, d, fd })
+        let events = match self.event.as_ref().filter(|_| with_events) {
+            Some(e) => Some(candle_nn::ops::sigmoid(&e.forward(&fd.detach())?)?.detach()), // [1, 2, H/4, W/4]
+            None => None,
+        };
+        Ok(Features { f, d, fd, events })
+    }
+
+    /// The event header's logits on concat(F, D) (`[1, C + 1, H/4, W/4]`): `[1, 2, H/4, W/4]`,
+    /// fork and merge. An error for a network without the header.
+    pub fn event_logits(&self, fd: &Tensor) -> Result<Tensor> {
+        match &self.event {
+            Some(e) => e.forward(fd),
+            None => candle_core::bail!("this network has no event header ([net] events)"),
+        }
     }
 
     /// The parent state as the headers' extra channels; `None` without state (S off).

@@ -34,6 +34,8 @@ pub struct Losses {
     /// RoI cross-entropy (`TrainConfig::roi_weight`), mean over steps whose GT target lies in
     /// the RoI.
     pub roi: f64,
+    /// The event header's weighted cross-entropy ([`crate::train_event_step`]).
+    pub event: f64,
     /// Weighted total.
     pub total: f64,
     /// Rollout steps taken.

@@ -8,8 +8,8 @@ use dagmap_nn::candle_core::{DType, Device};
 use dagmap_nn::candle_nn::{VarBuilder, VarMap};
 use dagmap_nn::{
     AmsGrad, AmsGradConfig, Config, DagMapperNet, DtNet, Losses, NetKind, Sample, dagmapper,
-    dt_net, image_tensor, load_checkpoint, reinit, save_checkpoint, sorted_vars, train_dt_step,
-    train_step,
+    dt_net, image_tensor, init_from_checkpoint, load_checkpoint, reinit, save_checkpoint,
+    sorted_vars, sorted_vars_under, train_dt_step, train_event_step, train_step,
 };
 use dagmap_synth::{Manifest, Rng};
 use std::io::Write;
@@ -30,6 +30,10 @@ pub struct Args {
     /// Continue from `OUT/checkpoint`.
     #[arg(long)]
     pub resume: bool,
+    /// Start from a trained model's checkpoint (a model folder's `checkpoint/`): every
+    /// variable it has; with `[train] events_only` the event header alone trains on top.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
     /// Stop after this many steps in total (default: the configuration's).
     #[arg(long)]
     pub steps: Option<usize>,
@@ -129,8 +133,10 @@ enum Net {
     Dt(Box<DtNet>),
 }
 
-/// The network `[net] kind` names, its variables initialised from the seed, and the optimizer.
-fn build(cfg: &Config, dev: &Device) -> Result<(VarMap, Net, AmsGrad)> {
+/// The network `[net] kind` names, its variables initialised from the seed (then from
+/// `init`'s checkpoint, when given), and the optimizer: over every variable, or with
+/// `[train] events_only` over the event header's.
+fn build(cfg: &Config, init_from: Option<&Path>, dev: &Device) -> Result<(VarMap, Net, AmsGrad)> {
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, dev);
     let net = match cfg.net.kind {
@@ -139,8 +145,17 @@ fn build(cfg: &Config, dev: &Device) -> Result<(VarMap, Net, AmsGrad)> {
     };
     let mut init = Rng::new(cfg.train.seed).derive(62, 0);
     reinit(&varmap, || init.f64())?;
+    if let Some(dir) = init_from {
+        let n = init_from_checkpoint(dir, &varmap, cfg, dev)?;
+        println!("initialised {n} variables from {}", dir.display());
+    }
+    let vars = if cfg.train.events_only {
+        sorted_vars_under(&varmap, "event.")
+    } else {
+        sorted_vars(&varmap)
+    };
     let opt = AmsGrad::new(
-        sorted_vars(&varmap),
+        vars,
         AmsGradConfig {
             lr: cfg.train.lr,
             ..AmsGradConfig::default()
@@ -193,8 +208,8 @@ fn resume(
 /// One row of `losses.csv`.
 fn loss_row(step: usize, l: &Losses, seconds: f64) -> String {
     format!(
-        "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{seconds:.3}",
-        l.total, l.chamfer, l.direction, l.state, l.dt, l.roi, l.steps
+        "{step},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{:.6},{seconds:.3}",
+        l.total, l.chamfer, l.direction, l.state, l.dt, l.roi, l.steps, l.event
     )
 }
 
@@ -229,7 +244,25 @@ pub fn run(args: &Args) -> Result<()> {
         cfg.train.metres_per_pixel,
     )?;
     let dev = crate::device::open(&args.device)?;
-    let (varmap, net, mut opt) = build(&cfg, &dev)?;
+    if cfg.train.events_only {
+        if !cfg.net.events || cfg.net.kind != NetKind::Dagmapper {
+            bail!(
+                "{}: [train] events_only needs a DAGMapper network with [net] events = true",
+                args.config.display()
+            );
+        }
+        if args.init.is_none() && !args.resume {
+            bail!(
+                "[train] events_only trains the event header on a trained model: pass --init MODEL/checkpoint"
+            );
+        }
+    }
+    let init = if args.resume {
+        None
+    } else {
+        args.init.as_deref()
+    };
+    let (varmap, net, mut opt) = build(&cfg, init, &dev)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let ckpt = args.out.join("checkpoint");
@@ -251,6 +284,9 @@ pub fn run(args: &Args) -> Result<()> {
         let mut rng = Rng::new(cfg.train.seed).derive(61, step as u64);
         let mut normal = || rng.normal();
         let l: Losses = match &net {
+            Net::Dag(net) if cfg.train.events_only => {
+                train_event_step(net, &mut opt, &sample, &cfg.train)?
+            }
             Net::Dag(net) => train_step(net, &mut opt, &sample, &cfg.train, step, &mut normal)?,
             Net::Dt(net) => train_dt_step(net, &mut opt, &sample, &cfg.train)?,
         };
@@ -290,7 +326,7 @@ fn write_csv(path: &Path, rows: &[String]) -> Result<()> {
     dagmap_geom::write_atomically(path, |w| {
         writeln!(
             w,
-            "step,total,chamfer,direction,state,dt,roi,rollout_steps,seconds"
+            "step,total,chamfer,direction,state,dt,roi,rollout_steps,event,seconds"
         )?;
         for r in rows {
             writeln!(w, "{r}")?;

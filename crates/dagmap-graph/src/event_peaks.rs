@@ -1,0 +1,186 @@
+//! Fork and merge points read off a dense event map (ours, not the paper's; issue 19: the
+//! event heatmap header of `dagmap-nn`, after RNGDet++'s junction map). The map is a
+//! probability per pixel that a fork (or a merge) point lies within a couple of metres; its
+//! peaks are where the clean-up's attachment ([`crate::LaneGraph::attached_at_events`]) puts
+//! the Fork and Terminate vertices of loose branches, instead of where the decoded branch
+//! happens to start (tens of metres downstream of the true fork: the two lines run side by
+//! side, closer than a feature pixel, before they part).
+
+use dagmap_geom::{Point2, Raster};
+use serde::{Deserialize, Serialize};
+
+/// Which event a peak marks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EventKind {
+    /// A boundary leaves another (its first vertex is a Fork vertex on the parent).
+    Fork,
+    /// A boundary ends on another (its last vertex, Terminate, lies on the target).
+    Merge,
+}
+
+/// A dense event map pair on one grid: per pixel, the probability that a fork (a merge)
+/// point lies within a couple of metres.
+#[derive(Clone, Debug)]
+pub struct EventMaps {
+    /// Fork probabilities.
+    pub fork: Raster<f32>,
+    /// Merge probabilities.
+    pub merge: Raster<f32>,
+}
+
+impl EventMaps {
+    /// Both maps' peaks, forks first.
+    pub fn peaks(&self, cfg: &EventPeakConfig) -> Vec<EventPoint> {
+        let mut out = event_peaks(&self.fork, EventKind::Fork, cfg);
+        out.extend(event_peaks(&self.merge, EventKind::Merge, cfg));
+        out
+    }
+}
+
+/// One peak of an event map.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EventPoint {
+    /// Fork or merge.
+    pub kind: EventKind,
+    /// World position (metres): the probability-weighted centre of the peak's 3 x 3 pixels.
+    pub position_in_world: Point2,
+    /// The map's value at the peak pixel.
+    pub probability: f32,
+}
+
+/// How peaks are read off an event map.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EventPeakConfig {
+    /// A peak needs at least this probability.
+    pub min_probability: f32,
+    /// Of two peaks of one kind closer than this (metres), only the more probable is kept.
+    pub suppress_m: f64,
+}
+
+impl Default for EventPeakConfig {
+    fn default() -> Self {
+        Self {
+            min_probability: 0.5,
+            suppress_m: 6.0,
+        }
+    }
+}
+
+/// The peaks of `map` (probabilities on its grid), most probable first: pixels at least
+/// `cfg.min_probability` that no 8-neighbour exceeds, thinned so that no two kept peaks lie
+/// within `cfg.suppress_m` of each other.
+pub fn event_peaks(map: &Raster<f32>, kind: EventKind, cfg: &EventPeakConfig) -> Vec<EventPoint> {
+    let (w, h) = (map.width(), map.height());
+    let at = |c: isize, r: isize| -> f32 {
+        if c < 0 || r < 0 || c >= w as isize || r >= h as isize {
+            return 0.0;
+        }
+        map.data()[r as usize * w + c as usize]
+    };
+    let mut candidates: Vec<(f32, Point2)> = Vec::new();
+    for r in 0..h as isize {
+        for c in 0..w as isize {
+            let v = at(c, r);
+            if !(v >= cfg.min_probability) {
+                continue;
+            }
+            let mut is_max = true;
+            let (mut sum, mut sx, mut sy) = (0.0f64, 0.0f64, 0.0f64);
+            for dr in -1..=1 {
+                for dc in -1..=1 {
+                    let n = at(c + dc, r + dr);
+                    // Ties go to the first pixel in row-major order.
+                    let earlier = dr < 0 || (dr == 0 && dc < 0);
+                    if (dr, dc) != (0, 0) && (n > v || (n == v && earlier)) {
+                        is_max = false;
+                    }
+                    let n = f64::from(n.max(0.0));
+                    sum += n;
+                    sx += n * (c + dc) as f64;
+                    sy += n * (r + dr) as f64;
+                }
+            }
+            if is_max && sum > 0.0 {
+                let centre = Point2::new(sx / sum + 0.5, sy / sum + 0.5);
+                candidates.push((v, map.grid().world_from_pixel(centre)));
+            }
+        }
+    }
+    candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut kept: Vec<EventPoint> = Vec::new();
+    for (p, at) in candidates {
+        if kept
+            .iter()
+            .all(|k| (k.position_in_world - at).norm() >= cfg.suppress_m)
+        {
+            kept.push(EventPoint {
+                kind,
+                position_in_world: at,
+                probability: p,
+            });
+        }
+    }
+    kept
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dagmap_geom::BevGrid;
+
+    fn map_with(peaks: &[(usize, usize, f32)]) -> Raster<f32> {
+        let grid = BevGrid::new(Point2::new(0.0, 0.0), 0.4, 100, 40).unwrap();
+        let mut m = Raster::new(grid, 0.0f32).unwrap();
+        for &(c, r, p) in peaks {
+            for dr in -2i32..=2 {
+                for dc in -2i32..=2 {
+                    let v = p * (1.0 - 0.15 * (dr.abs() + dc.abs()) as f32);
+                    let px = m
+                        .get_mut((c as i32 + dc) as usize, (r as i32 + dr) as usize)
+                        .unwrap();
+                    *px = px.max(v);
+                }
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn one_point_per_blob_at_its_centre() {
+        let m = map_with(&[(20, 10, 0.9), (70, 30, 0.7)]);
+        let got = event_peaks(&m, EventKind::Fork, &EventPeakConfig::default());
+        assert_eq!(got.len(), 2);
+        assert_eq!(got[0].probability, 0.9);
+        let expect = m.grid().world_from_pixel_centre(20, 10);
+        assert!((got[0].position_in_world - expect).norm() < 1e-9);
+        assert_eq!(got[1].kind, EventKind::Fork);
+    }
+
+    #[test]
+    fn weak_and_nearby_peaks_are_dropped() {
+        // 3 pixels (1.2 m) apart: one event; a third blob below the threshold.
+        let m = map_with(&[(20, 10, 0.9), (23, 10, 0.8), (70, 30, 0.3)]);
+        let got = event_peaks(&m, EventKind::Merge, &EventPeakConfig::default());
+        assert_eq!(got.len(), 1, "{got:?}");
+        assert_eq!(got[0].probability, 0.9);
+        let none = event_peaks(
+            &m,
+            EventKind::Merge,
+            &EventPeakConfig {
+                min_probability: 0.95,
+                ..EventPeakConfig::default()
+            },
+        );
+        assert!(none.is_empty());
+    }
+
+    #[test]
+    fn a_flat_plateau_gives_one_peak() {
+        let grid = BevGrid::new(Point2::new(0.0, 0.0), 0.4, 10, 10).unwrap();
+        let m = Raster::new(grid, 0.8f32).unwrap();
+        let got = event_peaks(&m, EventKind::Fork, &EventPeakConfig::default());
+        assert_eq!(got.len(), 1);
+    }
+}
