@@ -1,7 +1,7 @@
 //! `dagmap train`: checkpoints, exact resume, devices.
 
 use crate::common::{dagmap, small_dataset, text};
-use crate::support::TINY_NET;
+use crate::support::{TINY_NET, tiny_model};
 use std::path::Path;
 
 #[test]
@@ -151,4 +151,101 @@ fn train_and_map_refuse_devices_they_cannot_open() {
         assert!(!o.status.success());
         assert!(text(&o.stderr).contains(expect), "{}", text(&o.stderr));
     }
+}
+
+#[test]
+fn the_event_header_trains_alone_on_a_frozen_model() {
+    use dagmap::nn::candle_core::{Device, safetensors};
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (data, base) = tiny_model(dir.path());
+    let cfg = dir.path().join("events.toml");
+    std::fs::write(
+        &cfg,
+        TINY_NET
+            .replace("[net]\n", "[net]\nevents = true\n")
+            .replace("[train]\n", "[train]\nevents_only = true\n"),
+    )
+    .unwrap();
+    let run = dir.path().join("events");
+    let train = |init: Option<&Path>| {
+        let mut a = vec![
+            "train".to_string(),
+            "--config".into(),
+            cfg.display().to_string(),
+            "--data".into(),
+            data.display().to_string(),
+            "--out".into(),
+            run.display().to_string(),
+            "--steps".into(),
+            "3".into(),
+            "--no-calibrate".into(),
+        ];
+        if let Some(i) = init {
+            a.extend(["--init".into(), i.display().to_string()]);
+        }
+        dagmap(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    // Without a model to start from there is nothing to freeze.
+    let o = train(None);
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("--init"), "{}", text(&o.stderr));
+    let o = train(Some(&base));
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    // Every weight of the base model is unchanged; the event header's are new and trained.
+    let load = |d: &Path| safetensors::load(d.join("weights.safetensors"), &Device::Cpu).unwrap();
+    let (before, after) = (load(&base), load(&run.join("checkpoint")));
+    assert_eq!(
+        after.len() - before.len(),
+        after.keys().filter(|k| k.starts_with("event.")).count()
+    );
+    for (name, t) in &before {
+        let diff = (t - &after[name])
+            .unwrap()
+            .abs()
+            .unwrap()
+            .sum_all()
+            .unwrap();
+        assert_eq!(diff.to_scalar::<f32>().unwrap(), 0.0, "{name} moved");
+    }
+    let csv = std::fs::read_to_string(run.join("losses.csv")).unwrap();
+    assert!(
+        csv.starts_with("step,total,chamfer,direction,state,dt,roi,rollout_steps,event,seconds")
+    );
+    let last: Vec<f64> = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(last[8] > 0.0 && last[1] == last[8], "{last:?}");
+
+    // The events overlay: drawn for this model, refused (before any work) for one without.
+    let crop = data.join("crops/area0000_0.png");
+    let png = dir.path().join("events.png");
+    let map = |model: &Path| {
+        dagmap(&[
+            "map",
+            "--model",
+            model.to_str().unwrap(),
+            crop.to_str().unwrap(),
+            "-o",
+            dir.path().join("out.geojson").to_str().unwrap(),
+            "--events-overlay",
+            png.to_str().unwrap(),
+        ])
+    };
+    let o = map(&base);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("no event header"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(!png.exists());
+    let o = map(&run.join("checkpoint"));
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let img = image::open(&png).expect("events overlay written");
+    let input = image::open(&crop).unwrap();
+    assert_eq!((img.width(), img.height()), (input.width(), input.height()));
 }

@@ -207,6 +207,10 @@ pub struct TrainConfig {
     /// (none in a configuration file, nor in models trained before it was recorded).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trained_on: Option<TrainedOn>,
+    /// More datasets whose same split's training part the run also drew windows from
+    /// (`dagmap train --also-data`), filled in the same way.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub also_trained_on: Vec<TrainedOn>,
 }
 
 /// What a model was trained on: so that an evaluation can say when its "test" set comes from
@@ -246,6 +250,7 @@ impl Default for TrainConfig {
             checkpoint_every_s: 120.0,
             seed: 0,
             trained_on: None,
+            also_trained_on: Vec::new(),
         }
     }
 }

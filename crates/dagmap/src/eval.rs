@@ -405,11 +405,17 @@ fn score_crops(
 /// not (its "test" areas may not be the ones held out), or when the model records nothing.
 pub fn data_note(config: &dagmap_nn::Config, data: &Path, manifest: &Manifest) -> Option<String> {
     let name = crate::datasets::dataset_name(data);
-    match &config.train.trained_on {
-        None => Some(format!(
+    let Some(first) = &config.train.trained_on else {
+        return Some(format!(
             "the model records no training data (trained before dagmap recorded it), so whether {name} is held out cannot be checked"
-        )),
-        Some(t) if t.data == name && t.content_sha256 != manifest.content_sha256 => Some(format!(
+        ));
+    };
+    let records = std::iter::once(first).chain(&config.train.also_trained_on);
+    let clash = records
+        .into_iter()
+        .find(|t| t.data == name && t.content_sha256 != manifest.content_sha256);
+    match clash {
+        Some(t) => Some(format!(
             "warning: the model was trained on a {} with content sha256 {} ({}); this {name} hashes {} ({}): it is another dataset of the same name, and its test part need not be held out",
             t.data,
             short(&t.content_sha256),
@@ -421,7 +427,7 @@ pub fn data_note(config: &dagmap_nn::Config, data: &Path, manifest: &Manifest) -
                 &manifest.simulator
             },
         )),
-        Some(_) => None,
+        None => None,
     }
 }
 

@@ -56,6 +56,7 @@ pub use dagmap_geom as geom;
 pub use dagmap_graph as graph;
 pub use dagmap_maps as maps_io;
 pub use dagmap_metrics as metrics;
+pub use dagmap_nn as nn;
 pub use dagmap_synth as synth_lib;
 
 /// Print a status line about `output`: to stdout, or to stderr when `output` is `-` (then

@@ -4,8 +4,8 @@
 use crate::bundled::Provenance;
 use crate::models::{Model, load_chosen_model, map_raster, model_map_config, provenance};
 use crate::outputs::{
-    load_gt, read_bev, report_json, report_times, score_one, write_dt_overlay, write_graph,
-    write_overlay,
+    load_gt, read_bev, report_json, report_times, score_one, write_dt_overlay,
+    write_events_overlay, write_graph, write_overlay,
 };
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster};
@@ -46,6 +46,11 @@ pub struct Args {
     /// vertices of the first pass (cyan) and of recovery (orange) and the prediction here.
     #[arg(long)]
     pub dt_overlay: Option<PathBuf>,
+    /// With a model that has the event header (`[net] events`): write its fork map (blue) and
+    /// merge map (orange) over the dimmed input, with the peaks the attachment used (rings)
+    /// and the prediction, here.
+    #[arg(long)]
+    pub events_overlay: Option<PathBuf>,
     /// A ground-truth lane map (any format `dagmap convert` reads) to score against and draw.
     #[arg(long)]
     pub gt: Option<PathBuf>,
@@ -117,6 +122,14 @@ pub fn run(args: &Args) -> Result<()> {
     if args.no_recovery {
         cfg.extract.recovery = false;
     }
+    if let Some(path) = &args.events_overlay
+        && !model.config.net.events
+    {
+        bail!(
+            "--events-overlay {}: the model has no event header ([net] events); models/README.md lists the ones that do",
+            path.display()
+        );
+    }
     if args.json.is_some() && args.gt.is_none() {
         bail!("--json writes the scores against --gt: give --gt too");
     }
@@ -128,6 +141,7 @@ pub fn run(args: &Args) -> Result<()> {
         args.json.as_deref(),
         args.overlay.as_deref(),
         args.dt_overlay.as_deref(),
+        args.events_overlay.as_deref(),
     ])?;
     if args.input.is_dir() {
         if args.along.is_some() {
@@ -216,6 +230,9 @@ pub(crate) fn write_outputs(
     }
     if let Some(path) = &args.dt_overlay {
         write_dt_overlay(img, out, path, threshold)?;
+    }
+    if let Some(path) = &args.events_overlay {
+        write_events_overlay(img, out, path)?;
     }
     for path in stage.commit().context("committing the outputs")? {
         if Some(path.as_path()) != args.lanelet2.as_deref() {

@@ -46,14 +46,65 @@ pub fn write_overlay(
     o.write_png(path)
 }
 
+/// Draw the event header's fork map (blue) and merge map (orange) over the dimmed input, the
+/// peaks the attachment was anchored at (rings in the same colours), the prediction (thin
+/// magenta) and its forks and merges (dots). An error for a model without the header.
+pub fn write_events_overlay(img: &Raster<u8>, out: &MapOutput, path: &Path) -> Result<()> {
+    let Some(maps) = &out.event_maps else {
+        anyhow::bail!(
+            "{}: the model has no event header ([net] events): there is no event map to draw",
+            path.display()
+        );
+    };
+    let fork = maps.fork.resample_to(img.grid())?;
+    let merge = maps.merge.resample_to(img.grid())?;
+    let mix = |g: u8, p: f32, c: [u8; 3]| -> [u8; 3] {
+        let p = p.clamp(0.0, 1.0);
+        let g = f32::from(g / 3);
+        let m = |k: usize| (g * (1.0 - p) + f32::from(c[k]) * p) as u8;
+        [m(0), m(1), m(2)]
+    };
+    let data = img
+        .data()
+        .iter()
+        .zip(fork.data().iter().zip(merge.data()))
+        .map(|(&g, (&f, &m))| {
+            if f >= m {
+                mix(g, f, FORK_COLOUR)
+            } else {
+                mix(g, m, MERGE_COLOUR)
+            }
+        })
+        .collect();
+    let mut o = Overlay::on_rgb(Raster::from_vec(*img.grid(), data)?);
+    for b in out.graph.to_boundaries() {
+        o.draw_line(&b.polyline, PREDICTION);
+    }
+    for e in &out.events {
+        let colour = match e.kind {
+            dagmap_graph::EventKind::Fork => FORK_COLOUR,
+            dagmap_graph::EventKind::Merge => MERGE_COLOUR,
+        };
+        o.draw_ring(e.position_in_world, 12.0, colour);
+    }
+    for v in out.graph.forks() {
+        o.draw_dot(out.graph.vertex(v).position, 5.0, FORK_COLOUR);
+    }
+    for v in out.graph.merges() {
+        o.draw_dot(out.graph.vertex(v).position, 5.0, MERGE_COLOUR);
+    }
+    o.write_png(path)
+}
+
 /// Colour of the first pass's initial vertices in the DT overlay.
 pub const INITIAL_COLOUR: [u8; 3] = [40, 230, 240];
 
 /// Colour of the recovery pass's initial vertices in the DT overlay.
 pub const RECOVERY_COLOUR: [u8; 3] = [255, 120, 20];
 
-/// Draw D over the input with the binarized mask, the initial vertices of both passes and the
-/// predicted boundaries (thin magenta): where the Topology Extraction started and why.
+/// Draw D over the input with the binarized mask, the initial vertices of both passes, the
+/// event header's peaks (fork and merge colours) and the predicted boundaries (thin magenta):
+/// where the Topology Extraction started and why.
 pub fn write_dt_overlay(
     img: &Raster<u8>,
     out: &MapOutput,
@@ -74,6 +125,15 @@ pub fn write_dt_overlay(
     }
     for v in &out.recovery_starts {
         o.draw_vertex(v, RECOVERY_COLOUR);
+    }
+    // The event header's peaks (a model with `[net] events`): where forks and merges were
+    // anchored.
+    for e in &out.events {
+        let colour = match e.kind {
+            dagmap_graph::EventKind::Fork => FORK_COLOUR,
+            dagmap_graph::EventKind::Merge => MERGE_COLOUR,
+        };
+        o.draw_dot(e.position_in_world, 4.0, colour);
     }
     o.write_png(path)
 }

@@ -55,6 +55,11 @@ impl Overlay {
         })
     }
 
+    /// A canvas showing an RGB raster as it is.
+    pub fn on_rgb(canvas: Raster<[u8; 3]>) -> Self {
+        Self { canvas }
+    }
+
     /// A canvas showing a grayscale raster (for example the BEV intensity image).
     pub fn on_gray(image: &Raster<u8>) -> Self {
         Self {
@@ -116,6 +121,20 @@ impl Overlay {
         let tiny = dagmap_geom::Vector2::new(1e-6, 0.0);
         if let Ok(line) = Polyline::new(vec![at, at + tiny]) {
             draw_polyline_with(&mut self.canvas, &line, radius_px, |px| *px = colour);
+        }
+    }
+
+    /// Draw a ring of `radius_px` (2 px thick) around a world point.
+    pub fn draw_ring(&mut self, at: Point2, radius_px: f64, colour: [u8; 3]) {
+        let r = radius_px * self.grid().metres_per_pixel;
+        let pts: Vec<Point2> = (0..=32)
+            .map(|k| {
+                let a = std::f64::consts::TAU * f64::from(k) / 32.0;
+                at + dagmap_geom::Vector2::new(r * a.cos(), r * a.sin())
+            })
+            .collect();
+        if let Ok(line) = Polyline::new(pts) {
+            draw_polyline_with(&mut self.canvas, &line, 1.0, |px| *px = colour);
         }
     }
 

@@ -24,6 +24,11 @@ pub struct Args {
     /// Dataset directory written by `dagmap synth`.
     #[arg(long)]
     pub data: PathBuf,
+    /// More datasets (repeat the flag): the same split's training crops of each join
+    /// `--data`'s, and windows are drawn from all of them alike (say, event crops of real
+    /// map geometry beside procedural areas). Calibration uses `--data` alone.
+    #[arg(long)]
+    pub also_data: Vec<PathBuf>,
     /// Run directory: `checkpoint/`, `losses.csv`, `losses.png`.
     #[arg(long)]
     pub out: PathBuf,
@@ -230,19 +235,30 @@ fn calibrate_trained(args: &Args, ckpt: &Path) {
 /// Train.
 pub fn run(args: &Args) -> Result<()> {
     let mut cfg = Config::read(&args.config)?;
-    let manifest = Manifest::read(&args.data)?;
-    cfg.train.trained_on = Some(dagmap_nn::TrainedOn {
-        data: crate::datasets::dataset_name(&args.data),
-        simulator: manifest.simulator.clone(),
-        content_sha256: manifest.content_sha256.clone(),
-        split: args.split,
-    });
-    let crops = load_crops(
-        &args.data,
-        &manifest,
-        args.split,
-        cfg.train.metres_per_pixel,
-    )?;
+    let mut crops = Vec::new();
+    for (k, data) in std::iter::once(&args.data)
+        .chain(&args.also_data)
+        .enumerate()
+    {
+        let manifest = Manifest::read(data)?;
+        let on = dagmap_nn::TrainedOn {
+            data: crate::datasets::dataset_name(data),
+            simulator: manifest.simulator.clone(),
+            content_sha256: manifest.content_sha256.clone(),
+            split: args.split,
+        };
+        if k == 0 {
+            cfg.train.trained_on = Some(on);
+        } else {
+            cfg.train.also_trained_on.push(on);
+        }
+        crops.extend(load_crops(
+            data,
+            &manifest,
+            args.split,
+            cfg.train.metres_per_pixel,
+        )?);
+    }
     let dev = crate::device::open(&args.device)?;
     if cfg.train.events_only {
         if !cfg.net.events || cfg.net.kind != NetKind::Dagmapper {
