@@ -76,6 +76,19 @@ datasets-roi:
     test -f datasets/synth-u24/manifest.json || cargo run --release -- synth --out datasets/synth-u24 --areas 24 --seed 31 --passes 2
     test -f datasets/synth-exid-events/manifest.json || cargo run --release -- synth --out datasets/synth-exid-events --areas 0 --seed 3 --passes 2 --event-crops {{ EXID_MAPS }}
 
+CR := "../shared/data/commonroad"
+# Real maps with forks and merges that no test set uses (the exiD maps are the test set of real geometry)
+REAL_EVENT_MAPS := "--map " + CR + "/mona/DEU_MONAEast-2.xml --map " + CR + "/mona/DEU_MONAWest-2.xml --map " + CR + "/mona/DEU_MONAMerge-2.xml --map " + CR + "/commonroad-io/DEU_A9-3_1_T-1.xml --map " + CR + "/commonroad-io/USA_US101-3_3_T-1.xml --map " + CR + "/commonroad-io/USA_US101-4_1_T-1.xml --map " + CR + "/interaction/DEU_Merging-1.xml --map " + CR + "/interaction/CHN_Merging-1.xml --map " + CR + "/route-planner/ZAM_Merge-1_1_T-1.xml --map " + CR + "/route-planner/USA_US101-22_2_T-1.xml --map " + CR + "/route-planner/USA_US101-24_2_T-1.xml --map " + CR + "/route-planner/USA_US101-14_4_T-1.xml --map " + CR + "/route-planner/USA_US101-9_2_T-1.xml --map " + CR + "/route-planner/USA_US101-33_1_T-1.xml --map " + CR + "/route-planner/USA_US101-10_2_T-1.xml --map " + CR + "/route-planner/USA_US101-27_2_T-1.xml"
+
+# Event crops of the real non-exiD maps (training data of the event header; synthetic scans of real geometry)
+datasets-events: datasets-roi
+    test -f datasets/synth-real-events/manifest.json || cargo run --release -- synth --out datasets/synth-real-events --areas 0 --seed 7 --passes 2 --event-crops {{ REAL_EVENT_MAPS }}
+
+# Train the event header of issue 19 (configs/cpu-roi-events.toml) on the frozen models/cpu-roi as models/cpu-roi-events was: 6602 steps on synth-r0, then on synth-r0 and synth-real-events to 16000
+train-events: datasets-events
+    test -f runs/cpu-roi-events/checkpoint/state.json || cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --init models/cpu-roi --out runs/cpu-roi-events --no-calibrate --steps 6602
+    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --out runs/cpu-roi-events --no-calibrate --resume --steps 16000
+
 # Train the RoI-labelled model of issue 19 (configs/cpu-roi.toml) on datasets/synth-r0; resumes from runs/cpu-roi/checkpoint
 train-roi: datasets-roi
     cargo run --release -- train --config configs/cpu-roi.toml --data datasets/synth-r0 --out runs/cpu-roi {{ if path_exists("runs/cpu-roi/checkpoint") == "true" { "--resume" } else { "" } }}

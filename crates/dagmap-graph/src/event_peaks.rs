@@ -83,7 +83,8 @@ pub fn event_peaks(map: &Raster<f32>, kind: EventKind, cfg: &EventPeakConfig) ->
     for r in 0..h as isize {
         for c in 0..w as isize {
             let v = at(c, r);
-            if !(v >= cfg.min_probability) {
+            // NaN fails the comparison: never a peak.
+            if v.is_nan() || v < cfg.min_probability {
                 continue;
             }
             let mut is_max = true;

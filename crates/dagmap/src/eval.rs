@@ -413,22 +413,19 @@ pub fn data_note(config: &dagmap_nn::Config, data: &Path, manifest: &Manifest) -
     let records = std::iter::once(first).chain(&config.train.also_trained_on);
     let clash = records
         .into_iter()
-        .find(|t| t.data == name && t.content_sha256 != manifest.content_sha256);
-    match clash {
-        Some(t) => Some(format!(
-            "warning: the model was trained on a {} with content sha256 {} ({}); this {name} hashes {} ({}): it is another dataset of the same name, and its test part need not be held out",
-            t.data,
-            short(&t.content_sha256),
-            t.simulator,
-            short(&manifest.content_sha256),
-            if manifest.simulator.is_empty() {
-                "an older simulator"
-            } else {
-                &manifest.simulator
-            },
-        )),
-        None => None,
-    }
+        .find(|t| t.data == name && t.content_sha256 != manifest.content_sha256)?;
+    Some(format!(
+        "warning: the model was trained on a {} with content sha256 {} ({}); this {name} hashes {} ({}): it is another dataset of the same name, and its test part need not be held out",
+        clash.data,
+        short(&clash.content_sha256),
+        clash.simulator,
+        short(&manifest.content_sha256),
+        if manifest.simulator.is_empty() {
+            "an older simulator"
+        } else {
+            &manifest.simulator
+        },
+    ))
 }
 
 fn short(hash: &str) -> &str {
