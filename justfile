@@ -100,6 +100,11 @@ eval-roi model="models/cpu-roi" old="models/cpu-s0" dt="models/dt-baseline/s0": 
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section roi-exid-events --json runs/eval/roi-exid-events.json --overlays runs/eval/roi-exid-events
     cargo run --release -- eval --model {{old}} --data datasets/synth-exid-events --part all --results docs/results.md --section roi-exid-events-old --json runs/eval/roi-exid-events-old.json
 
+# Score the event-header model (models/cpu-roi-events) and the DT network on the issue-19 test sets, into docs/results.md (score once; settings come from the dev set)
+eval-events model="models/cpu-roi-events" dt="models/dt-baseline/s0": datasets-roi
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section events-u24 --json runs/eval/events-u24.json --overlays runs/eval/events-u24
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section events-exid-events --json runs/eval/events-exid-events.json --overlays runs/eval/events-exid-events
+
 # Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth, with the evidence rule on and off (issue 24; docs/results.md)
 eval-av2 model="models/cpu-roi":
     mkdir -p runs/av2

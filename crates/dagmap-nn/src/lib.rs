@@ -45,6 +45,7 @@ mod ops;
 mod pool;
 mod roi;
 mod train;
+mod train_events;
 
 pub use amsgrad::{AmsGrad, AmsGradConfig, reinit, sorted_vars, sorted_vars_under};
 pub use backbone::{Backbone, ConvIn, INPUT_MULTIPLE, ResBlock, backbone, conv_in, res_block};
@@ -58,9 +59,7 @@ pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,
 };
 pub use error::{NnError, Result};
-pub use events::{
-    EVENT_CHANNELS, EventHeader, event_header, event_target, train_event_step, weighted_bce,
-};
+pub use events::{EVENT_CHANNELS, EventHeader, event_header, weighted_bce};
 pub use fused::{add_relu, conv_in_relu, res_block_fused, upsample2};
 pub use heads::{
     ConvRnn, DirectionHeader, DtHeader, PositionHeader, StateHeader, conv_rnn, direction_header,
@@ -81,6 +80,7 @@ pub use roi::{bilinear_sample, bilinear_sample_composed, roi_points};
 pub use train::{
     BoundaryEvents, Losses, Sample, dt_target, image_tensor, roi_cell, roi_state, train_step,
 };
+pub use train_events::{event_target, train_event_step};
 
 pub use candle_core;
 pub use candle_nn;

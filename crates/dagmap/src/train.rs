@@ -232,9 +232,9 @@ fn calibrate_trained(args: &Args, ckpt: &Path) {
     }
 }
 
-/// Train.
-pub fn run(args: &Args) -> Result<()> {
-    let mut cfg = Config::read(&args.config)?;
+/// The training crops of `--data` and every `--also-data`, each recorded in `cfg`'s
+/// `trained_on` / `also_trained_on`.
+fn load_all_crops(args: &Args, cfg: &mut Config) -> Result<Vec<Crop>> {
     let mut crops = Vec::new();
     for (k, data) in std::iter::once(&args.data)
         .chain(&args.also_data)
@@ -259,20 +259,35 @@ pub fn run(args: &Args) -> Result<()> {
             cfg.train.metres_per_pixel,
         )?);
     }
-    let dev = crate::device::open(&args.device)?;
-    if cfg.train.events_only {
-        if !cfg.net.events || cfg.net.kind != NetKind::Dagmapper {
-            bail!(
-                "{}: [train] events_only needs a DAGMapper network with [net] events = true",
-                args.config.display()
-            );
-        }
-        if args.init.is_none() && !args.resume {
-            bail!(
-                "[train] events_only trains the event header on a trained model: pass --init MODEL/checkpoint"
-            );
-        }
+    Ok(crops)
+}
+
+/// `[train] events_only` needs a DAGMapper network with the event header and a model to
+/// start from (or a run to resume).
+fn check_events_only(args: &Args, cfg: &Config) -> Result<()> {
+    if !cfg.train.events_only {
+        return Ok(());
     }
+    if !cfg.net.events || cfg.net.kind != NetKind::Dagmapper {
+        bail!(
+            "{}: [train] events_only needs a DAGMapper network with [net] events = true",
+            args.config.display()
+        );
+    }
+    if args.init.is_none() && !args.resume {
+        bail!(
+            "[train] events_only trains the event header on a trained model: pass --init MODEL/checkpoint"
+        );
+    }
+    Ok(())
+}
+
+/// Train.
+pub fn run(args: &Args) -> Result<()> {
+    let mut cfg = Config::read(&args.config)?;
+    let crops = load_all_crops(args, &mut cfg)?;
+    let dev = crate::device::open(&args.device)?;
+    check_events_only(args, &cfg)?;
     let init = if args.resume {
         None
     } else {
