@@ -84,9 +84,12 @@ REAL_EVENT_MAPS := "--map " + CR + "/mona/DEU_MONAEast-2.xml --map " + CR + "/mo
 datasets-events: datasets-roi
     test -f datasets/synth-real-events/manifest.json || cargo run --release -- synth --out datasets/synth-real-events --areas 0 --seed 7 --passes 2 --event-crops {{ REAL_EVENT_MAPS }}
 
-# Train the event header of issue 19 (configs/cpu-roi-events.toml) on the frozen models/cpu-roi as models/cpu-roi-events was: 6602 steps on synth-r0, then on synth-r0 and synth-real-events to 16000
-train-events: datasets-events
-    test -f runs/cpu-roi-events/checkpoint/state.json || cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --init models/cpu-roi --out runs/cpu-roi-events --no-calibrate --steps 6602
+# Train the event header of issue 19 (configs/cpu-roi-events.toml, 6602 steps) on the frozen models/cpu-roi, as models/cpu-roi-events was; resumes from runs/cpu-roi-events/checkpoint
+train-events: datasets-roi
+    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --init models/cpu-roi --out runs/cpu-roi-events --no-calibrate {{ if path_exists("runs/cpu-roi-events/checkpoint") == "true" { "--resume" } else { "" } }}
+
+# The second stage tried and not bundled (docs/training.md): on to step 16000 with the real-map event crops too
+train-events-more: datasets-events train-events
     cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --out runs/cpu-roi-events --no-calibrate --resume --steps 16000
 
 # Train the RoI-labelled model of issue 19 (configs/cpu-roi.toml) on datasets/synth-r0; resumes from runs/cpu-roi/checkpoint
