@@ -108,6 +108,18 @@ eval-events model="models/cpu-roi-events" dt="models/dt-baseline/s0": datasets-r
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section events-u24 --json runs/eval/events-u24.json --overlays runs/eval/events-u24
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section events-exid-events --json runs/eval/events-exid-events.json --overlays runs/eval/events-exid-events
 
+# Issue 24's sparse, cluttered synthetic scans (configs/synth-urban.json: 32 beams, 1-2 passes keeping one sweep in 1-20, roadside clutter, sensor gain, ground truth cut to observed road)
+datasets-urban:
+    test -f datasets/synth-urban/manifest.json || cargo run --release -- synth --out datasets/synth-urban --areas 48 --seed 40 --config configs/synth-urban.json
+
+# Issue 24's training mix, stage 1: models/cpu-roi fine-tuned on synth-r0 and synth-urban (40 minutes); resumes from runs/cpu-roi-urban/checkpoint
+train-urban: datasets-roi datasets-urban
+    cargo run --release -- train --config configs/cpu-roi-urban.toml --data datasets/synth-r0 --also-data datasets/synth-urban --init models/cpu-roi --out runs/cpu-roi-urban --no-calibrate --max-minutes 40 {{ if path_exists("runs/cpu-roi-urban/checkpoint") == "true" { "--resume" } else { "" } }}
+
+# Stage 2: the event header, started from models/cpu-roi-events' and trained on the frozen stage-1 network (12 minutes)
+train-urban-events: train-urban
+    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban --init models/cpu-roi-events --init runs/cpu-roi-urban/checkpoint --out runs/cpu-roi-urban-events --no-calibrate --max-minutes 12 {{ if path_exists("runs/cpu-roi-urban-events/checkpoint") == "true" { "--resume" } else { "" } }}
+
 # Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth, with the evidence rule on and off (issue 24; docs/results.md)
 eval-av2 model="models/cpu-roi":
     mkdir -p runs/av2

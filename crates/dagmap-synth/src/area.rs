@@ -6,7 +6,7 @@ use crate::scan::{Pass, ScanStats, plan_passes, scan_world};
 use crate::{Surface, World};
 use dagmap_cloud::{BevImage, LasWriter, LowestReturnRaster, RasterizeConfig, TimedPose};
 use dagmap_geom::{BevGrid, crops_along, crops_centred_at};
-use dagmap_graph::{LaneGraph, VisibilityOptions};
+use dagmap_graph::{Evidence, EvidenceConfig, LaneGraph, VisibilityOptions};
 use std::path::Path;
 
 /// One crop of an area.
@@ -120,10 +120,21 @@ pub fn make_area(
             });
         }
         surface_stats.push(crate::surface_statistics(&image, &surface));
+        let ground_truth = if config.observed_ground_truth {
+            // Observed road only: within 2 m of a return (the evidence rule of inference and
+            // of the real-data evaluation), so sparse scans do not teach lines across gaps.
+            let seen = image.count.map(|&n| u8::from(n > 0));
+            let evidence = Evidence::from_intensity(&seen);
+            visible
+                .evidence_only(&evidence, &EvidenceConfig::default())?
+                .clipped_to_grid(&c.grid)?
+        } else {
+            visible.clipped_to_grid(&c.grid)?
+        };
         out.push(CropSample {
             grid: c.grid,
             image,
-            ground_truth: visible.clipped_to_grid(&c.grid)?,
+            ground_truth,
         });
     }
     Ok(AreaOutput {

@@ -294,6 +294,10 @@ pub struct DriveConfig {
     pub pass_offset_m: f64,
     /// Drift along a pass: amplitude of a slow wander (metres, default 0.02).
     pub drift_m: f64,
+    /// Keep one sweep in every `n`, `n` drawn per pass in this range (default `(1, 1)`: every
+    /// sweep). Sparse scans as a sensor log or a fast single pass gives them (issue 24): at
+    /// 25 m/s and `n = 10` the sweeps are 25 m apart, and the rings of each leave gaps.
+    pub sweep_stride: (u32, u32),
 }
 
 impl Default for DriveConfig {
@@ -305,6 +309,7 @@ impl Default for DriveConfig {
             max_speed: 30.0,
             pass_offset_m: 0.03,
             drift_m: 0.02,
+            sweep_stride: (1, 1),
         }
     }
 }
@@ -329,6 +334,13 @@ impl DriveConfig {
         }
         if !(self.pass_offset_m >= 0.0 && self.drift_m >= 0.0) {
             return Err(config_err("drive.pass_offset_m", "must be >= 0"));
+        }
+        let (a, b) = self.sweep_stride;
+        if !(1 <= a && a <= b && b <= 100) {
+            return Err(config_err(
+                "drive.sweep_stride",
+                format!("need 1 <= min <= max <= 100, got ({a}, {b})"),
+            ));
         }
         Ok(())
     }
@@ -361,6 +373,12 @@ pub struct IntensityModel {
     pub incidence_exponent: f64,
     /// Relative noise per return (one standard deviation).
     pub noise: f64,
+    /// Sensor gain: every intensity is multiplied by a factor drawn per area in this range
+    /// (default `(1, 1)`). Heads and their calibrations differ (issue 24).
+    pub gain: (f64, f64),
+    /// Per-beam calibration: each beam's intensity is multiplied by `1 + beam_gain_sd * N(0,
+    /// 1)`, drawn per area (default 0; real heads show beam-to-beam stripes).
+    pub beam_gain_sd: f64,
 }
 
 impl Default for IntensityModel {
@@ -375,6 +393,8 @@ impl Default for IntensityModel {
             range_exponent: 1.2,
             incidence_exponent: 0.6,
             noise: 0.25,
+            gain: (1.0, 1.0),
+            beam_gain_sd: 0.0,
         }
     }
 }
@@ -398,6 +418,96 @@ impl Default for TrafficConfig {
     }
 }
 
+/// Roadside clutter (issue 24): what real scans hold beside the road and our highways did not.
+/// Off by default (`share = 0`). Where an area has it, each side of the road gets, beyond the
+/// outermost pavement: a curb (a brighter edge: the returns of its face) and a concrete
+/// sidewalk with joints; parked vehicles on the shoulder; poles; trees and bushes; building
+/// faces. None of it is a lane boundary; all of it is paint-free texture, edges and walls that
+/// run along the road, the hard negatives of a real street.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RoadsideConfig {
+    /// Share of areas that get roadside clutter (default 0).
+    pub share: f64,
+    /// Sidewalk width (metres), drawn per area and side (default 1.5-4).
+    pub sidewalk_width_m: (f64, f64),
+    /// Sidewalk reflectivity (concrete), drawn per area (default 0.12-0.3).
+    pub sidewalk_reflectivity: (f64, f64),
+    /// Parked vehicles per side and kilometre (default 40).
+    pub parked_per_km: f64,
+    /// Poles per side and kilometre (default 25).
+    pub poles_per_km: f64,
+    /// Trees and bushes per side and kilometre (default 30).
+    pub trees_per_km: f64,
+    /// Share of each side's length with a building face (default 0.5).
+    pub building_share: f64,
+    /// Distance of building faces beyond the sidewalk (metres, default 0.5-10).
+    pub building_setback_m: (f64, f64),
+    /// Reflectivity of building faces, drawn per building (default 0.15-0.5).
+    pub building_reflectivity: (f64, f64),
+}
+
+impl Default for RoadsideConfig {
+    fn default() -> Self {
+        Self {
+            share: 0.0,
+            sidewalk_width_m: (1.5, 4.0),
+            sidewalk_reflectivity: (0.12, 0.3),
+            parked_per_km: 40.0,
+            poles_per_km: 25.0,
+            trees_per_km: 30.0,
+            building_share: 0.5,
+            building_setback_m: (0.5, 10.0),
+            building_reflectivity: (0.15, 0.5),
+        }
+    }
+}
+
+impl RoadsideConfig {
+    /// Check ranges; errors name the field.
+    pub fn validate(&self) -> Result<()> {
+        for (f, v) in [
+            ("roadside.share", self.share),
+            ("roadside.building_share", self.building_share),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(config_err(f, format!("a probability, got {v}")));
+            }
+        }
+        for (f, (a, b), hi) in [
+            ("roadside.sidewalk_width_m", self.sidewalk_width_m, 20.0),
+            (
+                "roadside.sidewalk_reflectivity",
+                self.sidewalk_reflectivity,
+                1.0,
+            ),
+            ("roadside.building_setback_m", self.building_setback_m, 60.0),
+            (
+                "roadside.building_reflectivity",
+                self.building_reflectivity,
+                1.0,
+            ),
+        ] {
+            if !(a >= 0.0 && a <= b && b <= hi) {
+                return Err(config_err(
+                    f,
+                    format!("need 0 <= min <= max <= {hi}, got ({a}, {b})"),
+                ));
+            }
+        }
+        for (f, v) in [
+            ("roadside.parked_per_km", self.parked_per_km),
+            ("roadside.poles_per_km", self.poles_per_km),
+            ("roadside.trees_per_km", self.trees_per_km),
+        ] {
+            if !(0.0..=1000.0).contains(&v) {
+                return Err(config_err(f, format!("must be in 0..=1000, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Everything about one synthetic area.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default)]
@@ -412,6 +522,13 @@ pub struct SynthConfig {
     pub intensity: IntensityModel,
     /// Traffic.
     pub traffic: TrafficConfig,
+    /// Roadside clutter (off by default).
+    pub roadside: RoadsideConfig,
+    /// Cut each crop's ground truth to observed road: the parts of boundaries within 2 m of a
+    /// return (the evaluation's rule on real logs, `dagmap_graph::EvidenceConfig`). Off by
+    /// default (dense scans see all their paint); on for sparse scans (`drive.sweep_stride`),
+    /// so the network is not taught to draw across gaps.
+    pub observed_ground_truth: bool,
     /// The crops (the paper's: 400 m by at most 60 m at 5 cm/px).
     pub crop: CropConfig,
     /// Cut one crop centred on every fork and merge within 30 m of the drive instead of
@@ -426,6 +543,17 @@ impl SynthConfig {
         self.highway.validate()?;
         self.sensor.validate()?;
         self.drive.validate()?;
+        self.roadside.validate()?;
+        let im = &self.intensity;
+        if !(im.gain.0 > 0.0 && im.gain.0 <= im.gain.1 && im.gain.1 <= 20.0) {
+            return Err(config_err(
+                "intensity.gain",
+                format!("need 0 < min <= max <= 20, got {:?}", im.gain),
+            ));
+        }
+        if !(0.0..1.0).contains(&im.beam_gain_sd) {
+            return Err(config_err("intensity.beam_gain_sd", "must be in [0, 1)"));
+        }
         let t = &self.traffic;
         if !(t.vehicles_per_lane_km >= 0.0 && (0.0..=1.0).contains(&t.truck_share)) {
             return Err(config_err(

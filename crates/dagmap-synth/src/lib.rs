@@ -10,6 +10,8 @@
 //!   chevrons, barriers, lanes to drive;
 //! - [`Surface`]: the road surface as the sensor sees it: reflectivity (asphalt texture,
 //!   patches, seams and cracks, paint), paved or not, and height (grade, crossfall, bumps);
+//! - [`Prop`]s of roadside clutter (curbs, sidewalks, parked vehicles, poles, trees, building
+//!   faces; [`RoadsideConfig`], off by default): the hard negatives of real streets;
 //! - [`scan_world`]: a mapping vehicle driving passes along lanes with a spinning multi-beam
 //!   LiDAR, traffic and barriers occluding, intensity from reflectivity, range and incidence;
 //!   points stream to a sink (the rasterizer, a LAZ writer);
@@ -47,6 +49,7 @@ mod config;
 mod dataset;
 mod error;
 mod rng;
+mod roadside;
 mod scan;
 mod stats;
 mod surface;
@@ -56,8 +59,8 @@ mod world;
 pub use area::trajectory_csv;
 pub use area::{AreaOutput, CropSample, make_area};
 pub use config::{
-    DriveConfig, HighwayConfig, IntensityModel, MarkingStyle, SensorConfig, SynthConfig,
-    TrafficConfig,
+    DriveConfig, HighwayConfig, IntensityModel, MarkingStyle, RoadsideConfig, SensorConfig,
+    SynthConfig, TrafficConfig,
 };
 pub use dataset::{
     DatasetOptions, MANIFEST_FORMAT, Manifest, ManifestCrop, SIMULATOR, Split, content_sha256,
@@ -65,6 +68,7 @@ pub use dataset::{
 };
 pub use error::{Result, SynthError};
 pub use rng::{Rng, value_noise};
+pub use roadside::Prop;
 pub use scan::{Pass, ScanStats, plan_passes, scan_world};
 pub use stats::{PaintStats, SurfaceStats, paint_statistics, surface_statistics};
 pub use surface::Surface;

@@ -59,6 +59,9 @@ struct Vehicle {
 const SWEEPS_PER_CHUNK: usize = 8;
 /// Occluders farther than this (metres) are not put in the azimuth buffer.
 const OCCLUDER_RANGE_M: f64 = 70.0;
+/// Vertical extent of barriers and moving vehicles below their top (metres): they reach the
+/// ground.
+const OCCLUDER_DEPTH_M: f64 = 4.5;
 
 /// Choose the passes: 1-4 (as configured) along distinct lanes where there are enough.
 pub fn plan_passes(world: &World, config: &SynthConfig, seed: u64) -> Vec<Pass> {
@@ -113,17 +116,27 @@ pub fn scan_world(
     let mut trajectory = Vec::new();
     let mut stats = ScanStats::default();
     let elevations = sensor.elevations();
+    let calibration = Calibration::draw(config, seed, elevations.len());
     for (pi, pass) in passes.iter().enumerate() {
         let lane = &world.lanes[pass.lane].centre;
         let prng = Rng::new(seed).derive(31, pi as u64);
         let vehicles = traffic(world, config, &prng.derive(1, 0), pass);
         let sweeps = (lane.length() * rate / pass.speed).floor() as usize;
-        let mut j0 = 0;
-        while j0 < sweeps {
-            let j1 = (j0 + SWEEPS_PER_CHUNK).min(sweeps);
-            let results: Vec<(PointBatch, Option<TimedPose>, ScanStats)> = (j0..j1)
-                .into_par_iter()
-                .map(|j| {
+        // Sparse scans keep one sweep in `stride` (its own random stream: a dense scan draws
+        // nothing more).
+        let (k0, k1) = config.drive.sweep_stride;
+        let (stride, phase) = if k1 > 1 {
+            let mut srng = Rng::new(seed).derive(32, pi as u64);
+            let k = srng.int(k0, k1).max(1) as usize;
+            (k, (srng.next_u64() as usize) % k)
+        } else {
+            (1, 0)
+        };
+        let kept: Vec<usize> = (0..sweeps).filter(|j| j % stride == phase).collect();
+        for chunk in kept.chunks(SWEEPS_PER_CHUNK) {
+            let results: Vec<(PointBatch, Option<TimedPose>, ScanStats)> = chunk
+                .par_iter()
+                .map(|&j| {
                     let mut rng = prng.derive(2, j as u64);
                     sweep(
                         world,
@@ -132,6 +145,7 @@ pub fn scan_world(
                         pass,
                         &vehicles,
                         &elevations,
+                        &calibration,
                         j,
                         &mut rng,
                     )
@@ -150,10 +164,35 @@ pub fn scan_world(
             if !batch.is_empty() {
                 sink(&batch)?;
             }
-            j0 = j1;
         }
     }
     Ok((trajectory, stats))
+}
+
+/// The head's intensity calibration for one area: a gain and a factor per beam (all 1 by
+/// default, drawn from their own random stream otherwise).
+struct Calibration {
+    gain: f64,
+    beams: Vec<f64>,
+}
+
+impl Calibration {
+    fn draw(config: &SynthConfig, seed: u64, beams: usize) -> Self {
+        let im = &config.intensity;
+        let mut rng = Rng::new(seed).derive(33, 0);
+        let (g0, g1) = im.gain;
+        let gain = if g1 > g0 { rng.range(g0, g1) } else { g0 };
+        let beams = (0..beams)
+            .map(|_| {
+                if im.beam_gain_sd > 0.0 {
+                    (1.0 + im.beam_gain_sd * rng.normal()).max(0.2)
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        Self { gain, beams }
+    }
 }
 
 fn traffic(world: &World, config: &SynthConfig, rng: &Rng, pass: &Pass) -> Vec<Vehicle> {
@@ -186,15 +225,36 @@ fn traffic(world: &World, config: &SynthConfig, rng: &Rng, pass: &Pass) -> Vec<V
     out
 }
 
-/// Nearest occluder per azimuth bin: (horizontal range, top height, reflectivity).
+/// One occluder seen in an azimuth bin: horizontal range, top height, depth below the top
+/// (the bottom is `top - depth`), reflectivity.
+#[derive(Clone, Copy)]
+struct Occ {
+    range: f32,
+    top: f32,
+    depth: f32,
+    rho: f32,
+}
+
+const NO_OCC: Occ = Occ {
+    range: f32::INFINITY,
+    top: 0.0,
+    depth: 0.0,
+    rho: 0.0,
+};
+
+/// Nearest occluder per azimuth bin and, with `layers = 2` (roadside clutter), the nearest one
+/// behind it that stands taller (a building behind a parked car), so a ray over the first can
+/// still meet the second.
 struct AzimuthBuffer {
-    bins: Vec<(f32, f32, f32)>,
+    bins: Vec<[Occ; 2]>,
+    layers: usize,
 }
 
 impl AzimuthBuffer {
-    fn new(n: usize) -> Self {
+    fn new(n: usize, layers: usize) -> Self {
         Self {
-            bins: vec![(f32::INFINITY, 0.0, 0.0); n],
+            bins: vec![[NO_OCC; 2]; n],
+            layers,
         }
     }
 
@@ -204,8 +264,8 @@ impl AzimuthBuffer {
             .min(n - 1)
     }
 
-    /// Put the segment `a -> b` (seen from `o`) with its top height and reflectivity.
-    fn segment(&mut self, o: Point2, a: Point2, b: Point2, top: f64, rho: f64) {
+    /// Put the segment `a -> b` (seen from `o`) with its top height, depth and reflectivity.
+    fn segment(&mut self, o: Point2, a: Point2, b: Point2, top: f64, depth: f64, rho: f64) {
         let (da, db) = (a - o, b - o);
         let (ra, rb) = (da.norm(), db.norm());
         if ra.min(rb) > OCCLUDER_RANGE_M || ra < 0.5 || rb < 0.5 {
@@ -224,10 +284,21 @@ impl AzimuthBuffer {
         for k in 0..=steps {
             let f = k as f64 / steps as f64;
             let bin = self.bin(start + span * f);
-            let r = (r0 + (r1 - r0) * f) as f32;
+            let new = Occ {
+                range: (r0 + (r1 - r0) * f) as f32,
+                top: top as f32,
+                depth: depth as f32,
+                rho: rho as f32,
+            };
             let e = &mut self.bins[bin];
-            if r < e.0 {
-                *e = (r, top as f32, rho as f32);
+            if new.range < e[0].range {
+                let old = e[0];
+                e[0] = new;
+                if self.layers > 1 && old.top > new.top && old.range < e[1].range {
+                    e[1] = old;
+                }
+            } else if self.layers > 1 && new.range < e[1].range && new.top > e[0].top {
+                e[1] = new;
             }
         }
     }
@@ -241,6 +312,7 @@ fn sweep(
     pass: &Pass,
     vehicles: &[Vehicle],
     elevations: &[f64],
+    calibration: &Calibration,
     j: usize,
     rng: &mut Rng,
 ) -> (PointBatch, Option<TimedPose>, ScanStats) {
@@ -274,13 +346,14 @@ fn sweep(
         )
     };
     // Occluders for this sweep, seen from its middle.
-    let mut buffer = AzimuthBuffer::new(steps);
+    let props = surface.props();
+    let mut buffer = AzimuthBuffer::new(steps, if props.is_empty() { 1 } else { 2 });
     let t_mid = t_start + period / 2.0;
     for bar in &world.barriers {
         let top_of = |p: Point2| surface.height_at(p) + world.barrier_height_m;
         for (a, b) in bar.segments() {
             if (a - mid).norm() < OCCLUDER_RANGE_M {
-                buffer.segment(mid, a, b, top_of(a), im.barrier);
+                buffer.segment(mid, a, b, top_of(a), OCCLUDER_DEPTH_M, im.barrier);
             }
         }
     }
@@ -306,13 +379,24 @@ fn sweep(
         ];
         let top = surface.height_at(c) + v.height;
         for k in 0..4 {
-            buffer.segment(mid, corners[k], corners[(k + 1) % 4], top, im.vehicle);
+            let (a, b) = (corners[k], corners[(k + 1) % 4]);
+            buffer.segment(mid, a, b, top, OCCLUDER_DEPTH_M, im.vehicle);
+        }
+    }
+    for prop in props {
+        if (prop.anchor() - mid).norm() > OCCLUDER_RANGE_M + 100.0 {
+            continue;
+        }
+        let ground = surface.height_at(prop.anchor());
+        let depth = prop.top_m - prop.bottom_m;
+        for (a, b) in prop.edges() {
+            buffer.segment(mid, a, b, ground + prop.top_m, depth, prop.reflectivity);
         }
     }
     let tans: Vec<f64> = elevations.iter().map(|e| e.tan()).collect();
     let cosines: Vec<f64> = elevations.iter().map(|e| e.cos()).collect();
     let max_r = sensor.max_range_m;
-    let intensity = |rho: f64, range: f64, cos_inc: f64, rng: &mut Rng| -> u16 {
+    let intensity = |rho: f64, range: f64, cos_inc: f64, beam: usize, rng: &mut Rng| -> u16 {
         let fall = (im.reference_range_m / range.max(1e-3))
             .powf(im.range_exponent)
             .min(1.0);
@@ -320,7 +404,9 @@ fn sweep(
             * rho
             * fall
             * cos_inc.max(0.0).powf(im.incidence_exponent)
-            * (1.0 + im.noise * rng.normal()).max(0.0);
+            * (1.0 + im.noise * rng.normal()).max(0.0)
+            * calibration.gain
+            * calibration.beams[beam];
         v.round().clamp(0.0, 255.0) as u16
     };
     let mut first_pose = None;
@@ -358,17 +444,23 @@ fn sweep(
                     rg = (zs - z1) / -tan_e;
                 }
             }
-            let (range_h, z, rho, cos_inc, class) = {
-                let (ro, top, orho) = (f64::from(occ.0), f64::from(occ.1), f64::from(occ.2));
+            let hit = |o: &Occ| -> Option<(f64, f64, f64)> {
+                let (ro, top) = (f64::from(o.range), f64::from(o.top));
                 let zo = zs + ro * tan_e;
-                if ro < rg && ro < max_r && zo < top && zo > top - 4.5 {
+                (ro < rg && ro < max_r && zo < top && zo > top - f64::from(o.depth))
+                    .then(|| (ro, zo, f64::from(o.rho)))
+            };
+            let (range_h, z, rho, cos_inc, class) = {
+                if let Some((ro, zo, orho)) =
+                    hit(&occ[0]).or_else(|| (buffer.layers > 1).then(|| hit(&occ[1])).flatten())
+                {
                     (ro, zo, orho, 0.9, 1u8)
                 } else if rg < max_r * cos_e {
                     let p = pos + dir * rg;
                     let Some((rho, paved)) = surface.material_at(p) else {
                         continue;
                     };
-                    if !paved && rng.chance(0.35) {
+                    if !paved && !surface.is_sidewalk(p) && rng.chance(0.35) {
                         let hv = rng.range(0.05, 0.6);
                         (rg, zs + rg * tan_e + hv, im.vegetation * 1.3, 0.7, 3u8)
                     } else {
@@ -388,7 +480,7 @@ fn sweep(
             out.x.push(p.x + err.x);
             out.y.push(p.y + err.y);
             out.z.push(zz + err.z);
-            out.intensity.push(intensity(rho, range, cos_inc, rng));
+            out.intensity.push(intensity(rho, range, cos_inc, b, rng));
             out.return_number.push(1);
             out.classification.push(class);
             if let Some(g) = out.gps_time.as_mut() {

@@ -4,6 +4,7 @@ use crate::World;
 use crate::config::SynthConfig;
 use crate::error::Result;
 use crate::rng::{Rng, value_noise};
+use crate::roadside::Prop;
 use dagmap_geom::{BevGrid, Point2, Raster, distance_transform, draw_polyline};
 use rayon::prelude::*;
 
@@ -22,6 +23,10 @@ pub struct Surface {
     reflect: Vec<u16>,
     /// Paved per cell.
     paved: Vec<bool>,
+    /// Sidewalk per cell (empty without roadside clutter, [`crate::RoadsideConfig`]).
+    sidewalk: Vec<bool>,
+    /// Roadside props (vehicles parked, poles, trees, buildings); empty without clutter.
+    props: Vec<Prop>,
     /// Paint coverage per cell (0-255), boundaries and chevrons.
     paint: Vec<u8>,
     /// The coarse height grid.
@@ -53,6 +58,19 @@ impl Surface {
         drop(lines);
         let paved_px = (world.paved_within_m / res) as f32;
         let paved: Vec<bool> = dist.data().par_iter().map(|&d| d <= paved_px).collect();
+        // Roadside clutter: a sidewalk band beyond the pavement, its inner edge a curb.
+        let roadside = crate::roadside::draw(&config.roadside, seed);
+        let (sidewalk, curb): (Vec<bool>, Vec<bool>) = match &roadside {
+            Some(d) => {
+                let outer = paved_px + (d.sidewalk_m / res) as f32;
+                let curb_px = paved_px + (0.2 / res) as f32;
+                dist.data()
+                    .par_iter()
+                    .map(|&v| (v > paved_px && v <= outer, v > paved_px && v <= curb_px))
+                    .unzip()
+            }
+            None => (Vec::new(), Vec::new()),
+        };
         drop(dist);
         let im = &config.intensity;
         let noise_seed = Rng::new(seed).derive(10, 0).next_u64();
@@ -88,6 +106,13 @@ impl Surface {
                         }
                     }
                     im.asphalt * f
+                } else if let (Some(d), true) = (&roadside, sidewalk.get(k) == Some(&true)) {
+                    // Concrete slabs with dark joints every `joint_m` along the grid's columns
+                    // (the grid runs along the road); the curb's face returns brighter.
+                    let joint_px = (d.joint_m / res).max(2.0) as usize;
+                    let joint = if c % joint_px == 0 { 0.6 } else { 1.0 };
+                    let curb_face = if curb[k] { 1.6 } else { 1.0 };
+                    d.sidewalk_rho * (0.85 + 0.3 * fine) * (0.9 + 0.2 * coarse) * joint * curb_face
                 } else {
                     im.vegetation * (0.5 + fine) * (0.7 + 0.6 * coarse)
                 };
@@ -98,6 +123,8 @@ impl Surface {
             grid,
             reflect,
             paved,
+            sidewalk,
+            props: Vec::new(),
             paint: vec![0; w * h],
             hgrid: grid.downsampled((HEIGHT_CELL_M / res).round().max(1.0) as usize),
             height: Vec::new(),
@@ -159,7 +186,66 @@ impl Surface {
         }
         surface.paint = coverage;
         surface.height = surface.heights(world, seed);
+        if roadside.is_some() {
+            surface.props = surface.place_props(world, config, seed);
+        }
         Ok(surface)
+    }
+
+    /// The roadside props beside the crop path and its lead (see [`crate::roadside`]).
+    fn place_props(&self, world: &World, config: &SynthConfig, seed: u64) -> Vec<Prop> {
+        let path = &world.crop_path;
+        let (s0, s1) = (-LEAD_M + 5.0, path.length() + LEAD_M - 5.0);
+        // The outermost pavement and sidewalk on each side, every metre along the path.
+        let step = 0.25;
+        let reach = WIDTH_M / 2.0 - 2.0;
+        let samples: Vec<[Option<(f64, f64)>; 2]> = (0..=((s1 - s0).ceil() as usize))
+            .map(|i| {
+                let s = s0 + i as f64;
+                let sc = s.clamp(0.0, path.length());
+                let t = path.tangent_at(sc);
+                let n = dagmap_geom::Vector2::new(-t.y, t.x);
+                let base = path.point_at(sc) + t * (s - sc);
+                [1.0, -1.0].map(|side| {
+                    let (mut paved, mut outer) = (None, None);
+                    for k in 0..((reach / step) as usize) {
+                        let lat = k as f64 * step;
+                        let p = base + n * (side * lat);
+                        if let Some((c, r)) = self.grid.cell_of_pixel(self.grid.pixel_from_world(p))
+                        {
+                            let i = r * self.grid.width + c;
+                            if self.paved[i] {
+                                paved = Some(lat);
+                                outer = Some(lat);
+                            } else if self.sidewalk.get(i) == Some(&true) {
+                                outer = Some(lat);
+                            }
+                        }
+                    }
+                    paved.zip(outer)
+                })
+            })
+            .collect();
+        let extent = |s: f64, side: f64| -> Option<(f64, f64)> {
+            let i = ((s - s0).round().max(0.0) as usize).min(samples.len() - 1);
+            samples[i][usize::from(side < 0.0)]
+        };
+        crate::roadside::place_props(config, seed, path, (s0, s1), extent)
+    }
+
+    /// The roadside props (empty without roadside clutter).
+    pub fn props(&self) -> &[Prop] {
+        &self.props
+    }
+
+    /// Whether `p_in_world` is on a sidewalk (never without roadside clutter).
+    pub fn is_sidewalk(&self, p_in_world: Point2) -> bool {
+        if self.sidewalk.is_empty() {
+            return false;
+        }
+        self.grid
+            .cell_of_pixel(self.grid.pixel_from_world(p_in_world))
+            .is_some_and(|(c, r)| self.sidewalk[r * self.grid.width + c])
     }
 
     /// Apply `f(old reflectivity, coverage)` to the cells under a stroke of `width_m` along

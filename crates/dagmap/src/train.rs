@@ -37,11 +37,18 @@ pub struct Args {
     pub resume: bool,
     /// Start from a trained model's checkpoint (a model folder's `checkpoint/`): every
     /// variable it has; with `[train] events_only` the event header alone trains on top.
+    /// Repeatable: each sets the variables it has, in order, so a later one overrides an
+    /// earlier one (an event header from one model, the rest from a retrained one).
     #[arg(long)]
-    pub init: Option<PathBuf>,
+    pub init: Vec<PathBuf>,
     /// Stop after this many steps in total (default: the configuration's).
     #[arg(long)]
     pub steps: Option<usize>,
+    /// Also stop after this many minutes of this run (a time budget: "as many steps as one
+    /// run of at most 90 minutes allows"); the checkpoint and the log hold the steps done,
+    /// and `--resume` goes on from there.
+    #[arg(long)]
+    pub max_minutes: Option<f64>,
     /// Which of the dataset's three splits to train on (its `train` part).
     #[arg(long, default_value_t = 0)]
     pub split: usize,
@@ -141,7 +148,7 @@ enum Net {
 /// The network `[net] kind` names, its variables initialised from the seed (then from
 /// `init`'s checkpoint, when given), and the optimizer: over every variable, or with
 /// `[train] events_only` over the event header's.
-fn build(cfg: &Config, init_from: Option<&Path>, dev: &Device) -> Result<(VarMap, Net, AmsGrad)> {
+fn build(cfg: &Config, init_from: &[PathBuf], dev: &Device) -> Result<(VarMap, Net, AmsGrad)> {
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, dev);
     let net = match cfg.net.kind {
@@ -150,7 +157,7 @@ fn build(cfg: &Config, init_from: Option<&Path>, dev: &Device) -> Result<(VarMap
     };
     let mut init = Rng::new(cfg.train.seed).derive(62, 0);
     reinit(&varmap, || init.f64())?;
-    if let Some(dir) = init_from {
+    for dir in init_from {
         let n = init_from_checkpoint(dir, &varmap, cfg, dev)?;
         println!("initialised {n} variables from {}", dir.display());
     }
@@ -274,7 +281,7 @@ fn check_events_only(args: &Args, cfg: &Config) -> Result<()> {
             args.config.display()
         );
     }
-    if args.init.is_none() && !args.resume {
+    if args.init.is_empty() && !args.resume {
         bail!(
             "[train] events_only trains the event header on a trained model: pass --init MODEL/checkpoint"
         );
@@ -288,11 +295,7 @@ pub fn run(args: &Args) -> Result<()> {
     let crops = load_all_crops(args, &mut cfg)?;
     let dev = crate::device::open(&args.device)?;
     check_events_only(args, &cfg)?;
-    let init = if args.resume {
-        None
-    } else {
-        args.init.as_deref()
-    };
+    let init: &[PathBuf] = if args.resume { &[] } else { &args.init };
     let (varmap, net, mut opt) = build(&cfg, init, &dev)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -333,17 +336,27 @@ pub fn run(args: &Args) -> Result<()> {
         bar.set_position(step as u64 + 1);
         bar.set_message(format!("loss {:.3}", l.total));
         let done = step + 1;
-        if last_ckpt.elapsed().as_secs_f64() >= cfg.train.checkpoint_every_s || done == total {
+        let out_of_time = args
+            .max_minutes
+            .is_some_and(|m| t0.elapsed().as_secs_f64() >= m * 60.0);
+        if last_ckpt.elapsed().as_secs_f64() >= cfg.train.checkpoint_every_s
+            || done == total
+            || out_of_time
+        {
             save_checkpoint(&ckpt, &varmap, &opt, &cfg, done as u64)?;
             write_csv(&csv_path, &rows)?;
             last_ckpt = std::time::Instant::now();
+        }
+        if out_of_time {
+            break;
         }
     }
     bar.finish_and_clear();
     write_csv(&csv_path, &rows)?;
     plot_losses(&rows, &args.out.join("losses.png"))?;
+    let reached = rows.len().max(start);
     println!(
-        "trained to step {total}; checkpoint {}, losses {} and losses.png",
+        "trained to step {reached} of {total}; checkpoint {}, losses {} and losses.png",
         ckpt.display(),
         csv_path.display()
     );
