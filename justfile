@@ -112,13 +112,13 @@ eval-events model="models/cpu-roi-events" dt="models/dt-baseline/s0": datasets-r
 datasets-urban:
     test -f datasets/synth-urban/manifest.json || cargo run --release -- synth --out datasets/synth-urban --areas 48 --seed 40 --config configs/synth-urban.json
 
-# Issue 24's training mix, stage 1: models/cpu-roi fine-tuned on synth-r0 and synth-urban (40 minutes); resumes from runs/cpu-roi-urban/checkpoint
+# Issue 24's training mix, stage 1: models/cpu-roi fine-tuned on synth-r0 and synth-urban (30 minutes); resumes from runs/cpu-roi-urban/checkpoint
 train-urban: datasets-roi datasets-urban
-    cargo run --release -- train --config configs/cpu-roi-urban.toml --data datasets/synth-r0 --also-data datasets/synth-urban --init models/cpu-roi --out runs/cpu-roi-urban --no-calibrate --max-minutes 40 {{ if path_exists("runs/cpu-roi-urban/checkpoint") == "true" { "--resume" } else { "" } }}
+    cargo run --release -- train --config configs/cpu-roi-urban.toml --data datasets/synth-r0 --also-data datasets/synth-urban --init models/cpu-roi --out runs/cpu-roi-urban --no-calibrate --max-minutes 30 {{ if path_exists("runs/cpu-roi-urban/checkpoint") == "true" { "--resume" } else { "" } }}
 
-# Stage 2: the event header, started from models/cpu-roi-events' and trained on the frozen stage-1 network (12 minutes)
+# Stage 2: the event header, started from models/cpu-roi-events' and trained on the frozen stage-1 network (10 minutes)
 train-urban-events: train-urban
-    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban --init models/cpu-roi-events --init runs/cpu-roi-urban/checkpoint --out runs/cpu-roi-urban-events --no-calibrate --max-minutes 12 {{ if path_exists("runs/cpu-roi-urban-events/checkpoint") == "true" { "--resume" } else { "" } }}
+    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban --init models/cpu-roi-events --init runs/cpu-roi-urban/checkpoint --out runs/cpu-roi-urban-events --no-calibrate --max-minutes 10 {{ if path_exists("runs/cpu-roi-urban-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
 # Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth, with the evidence rule on and off (issue 24; docs/results.md)
 eval-av2 model="models/cpu-roi":
