@@ -59,8 +59,8 @@ pub(crate) fn draw(config: &RoadsideConfig, seed: u64) -> Option<RoadsideDraw> {
     let (w0, w1) = config.sidewalk_width_m;
     let (r0, r1) = config.sidewalk_reflectivity;
     Some(RoadsideDraw {
-        sidewalk_m: rng.range(w0, w1.max(w0 + 1e-9)),
-        sidewalk_rho: rng.range(r0, r1.max(r0 + 1e-9)),
+        sidewalk_m: rng.range(w0, w1),
+        sidewalk_rho: rng.range(r0, r1),
         joint_m: rng.range(1.5, 3.0),
     })
 }
@@ -204,7 +204,7 @@ pub(crate) fn place_props(
                         outline: front,
                         bottom_m: 0.0,
                         top_m: rng.range(4.0, 20.0),
-                        reflectivity: rng.range(r0, r1.max(r0 + 1e-9)),
+                        reflectivity: rng.range(r0, r1),
                     });
                 }
             }

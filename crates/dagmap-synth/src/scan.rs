@@ -125,13 +125,9 @@ pub fn scan_world(
         // Sparse scans keep one sweep in `stride` (its own random stream: a dense scan draws
         // nothing more).
         let (k0, k1) = config.drive.sweep_stride;
-        let (stride, phase) = if k1 > 1 {
-            let mut srng = Rng::new(seed).derive(32, pi as u64);
-            let k = srng.int(k0, k1).max(1) as usize;
-            (k, (srng.next_u64() as usize) % k)
-        } else {
-            (1, 0)
-        };
+        let mut srng = Rng::new(seed).derive(32, pi as u64);
+        let stride = srng.int(k0, k1) as usize;
+        let phase = (srng.next_u64() as usize) % stride;
         let kept: Vec<usize> = (0..sweeps).filter(|j| j % stride == phase).collect();
         for chunk in kept.chunks(SWEEPS_PER_CHUNK) {
             let results: Vec<(PointBatch, Option<TimedPose>, ScanStats)> = chunk
@@ -180,8 +176,7 @@ impl Calibration {
     fn draw(config: &SynthConfig, seed: u64, beams: usize) -> Self {
         let im = &config.intensity;
         let mut rng = Rng::new(seed).derive(33, 0);
-        let (g0, g1) = im.gain;
-        let gain = if g1 > g0 { rng.range(g0, g1) } else { g0 };
+        let gain = rng.range(im.gain.0, im.gain.1);
         let beams = (0..beams)
             .map(|_| {
                 if im.beam_gain_sd > 0.0 {

@@ -5,16 +5,8 @@ use dagmap_geom::Raster;
 use dagmap_graph::LaneGraph;
 use dagmap_synth::*;
 
-/// A short area, one pass of the 32-beam head (a few seconds).
-fn small() -> SynthConfig {
-    let mut c = SynthConfig::default();
-    c.highway.length_m = 180.0;
-    c.crop.length_m = 100.0;
-    c.drive.min_passes = 1;
-    c.drive.max_passes = 1;
-    c.sensor = SensorConfig::beams_32();
-    c
-}
+mod common;
+use common::small;
 
 fn scan(config: &SynthConfig, seed: u64) -> (World, Surface, AreaOutput) {
     let world = World::procedural(config, seed).expect("world");

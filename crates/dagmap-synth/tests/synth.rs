@@ -4,6 +4,9 @@
 use dagmap_geom::{Point2, Polyline, Vector2};
 use dagmap_graph::{AttachOptions, LaneBoundary, LaneGraph, Marking, VisibilityOptions};
 use dagmap_synth::*;
+
+mod common;
+use common::small;
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -207,16 +210,6 @@ fn event_crops_are_centred_on_every_fork_and_merge() {
     let mut plain = small();
     plain.event_crops = false;
     assert!(!make_area(&world, &plain, 4, None).unwrap().crops.is_empty());
-}
-
-fn small() -> SynthConfig {
-    let mut c = SynthConfig::default();
-    c.highway.length_m = 180.0;
-    c.crop.length_m = 100.0;
-    c.drive.min_passes = 1;
-    c.drive.max_passes = 1;
-    c.sensor = SensorConfig::beams_32();
-    c
 }
 
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
