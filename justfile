@@ -120,12 +120,13 @@ train-urban: datasets-roi datasets-urban
 train-urban-events: train-urban
     cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban --init models/cpu-roi-events --init runs/cpu-roi-urban/checkpoint --out runs/cpu-roi-urban-events --no-calibrate --max-minutes 10 {{ if path_exists("runs/cpu-roi-urban-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
-# Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth, with the evidence rule on and off (issue 24; docs/results.md)
+# Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth: with the evidence rule and the road surface, with the evidence rule only, with neither (issue 24; docs/results.md)
 eval-av2 model="models/cpu-roi-events":
     mkdir -p runs/av2
-    python3 -c 'import json; m = json.load(open("{{model}}/map.json")); m["evidence"] = None; json.dump(m, open("runs/av2/no-evidence.json", "w"))'
+    python3 -c 'import json; m = json.load(open("{{model}}/map.json")); m["road_surface"] = None; json.dump(m, open("runs/av2/no-road.json", "w")); m["evidence"] = None; json.dump(m, open("runs/av2/no-evidence.json", "w"))'
     for log in adcf7d18-0510-35b0-a2fa-b4cea13a6d76 7fab2350-7eaf-3b7e-a39d-6937a4c1bede; do \
-        cargo run --release -- map --model {{model}} ../shared/data/argoverse2/$log -o runs/av2/$log.geojson --gt ../shared/data/argoverse2/$log --json runs/av2/$log.json --overlay runs/av2/$log.png; \
+        cargo run --release -- map --model {{model}} ../shared/data/argoverse2/$log -o runs/av2/$log.geojson --gt ../shared/data/argoverse2/$log --json runs/av2/$log.json --overlay runs/av2/$log.png --road-overlay runs/av2/$log-road.png; \
+        cargo run --release -- map --model {{model}} ../shared/data/argoverse2/$log -o runs/av2/$log-no-road.geojson --gt ../shared/data/argoverse2/$log --json runs/av2/$log-no-road.json --config runs/av2/no-road.json; \
         cargo run --release -- map --model {{model}} ../shared/data/argoverse2/$log -o runs/av2/$log-no-evidence.geojson --gt ../shared/data/argoverse2/$log --json runs/av2/$log-no-evidence.json --config runs/av2/no-evidence.json; \
     done
 

@@ -157,6 +157,18 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
         ],
         "no road",
     );
+    // The road surface needs a sensor log's poses, not a PNG.
+    refuse(
+        &[
+            "map",
+            "--model",
+            model.to_str().unwrap(),
+            crop.to_str().unwrap(),
+            "--road-overlay",
+            dir.path().join("road.png").to_str().unwrap(),
+        ],
+        "sensor log's poses",
+    );
     // A PNG without its sidecar.
     let bare = dir.path().join("bare.png");
     std::fs::copy(&black, &bare).unwrap();
@@ -284,6 +296,7 @@ fn map_an_argoverse2_log_with_the_bundled_model() {
     let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-s0");
     let dir = tempfile::tempdir().expect("tempdir");
     let (geo, json) = (dir.path().join("av2.geojson"), dir.path().join("av2.json"));
+    let road_png = dir.path().join("road.png");
     let o = dagmap(&[
         "map",
         "--model",
@@ -295,6 +308,8 @@ fn map_an_argoverse2_log_with_the_bundled_model() {
         log.to_str().unwrap(),
         "--json",
         json.to_str().unwrap(),
+        "--road-overlay",
+        road_png.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let said = text(&o.stdout);
@@ -302,6 +317,13 @@ fn map_an_argoverse2_log_with_the_bundled_model() {
         said.contains("crop along the heading (4000 x 1200 px)"),
         "{said}"
     );
+    // The road surface was grown from the log's poses and drawn.
+    assert!(
+        said.contains("road surface: ") && said.contains("lines off it are cut"),
+        "{said}"
+    );
+    let road = image::open(&road_png).expect("the road overlay is a PNG");
+    assert_eq!((road.width(), road.height()), (4000, 1200));
     let fc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&geo).unwrap()).unwrap();
     assert!(!fc["features"].as_array().unwrap().is_empty());

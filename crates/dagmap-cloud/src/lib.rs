@@ -20,6 +20,9 @@
 //! - [`GroundModel`] and [`GroundBand`]: a local ground estimate from a first pass and the band
 //!   around it that returns must fall in (drops returns below the road).
 //!
+//! - [`RoadSurface`]: the road the vehicle drove on, grown from its trajectory over the
+//!   lowest-return elevation; returns off it (sidewalks, cars, walls) are cleared before mapping.
+//!
 //! - [`PointSource`] ([`LasCloud`], [`SensorCloud`], [`Av2Cloud`], [`open_cloud`]),
 //!   [`cloud_bounds`], [`rasterize`] and [`rasterize_cloud`]: the one path from any cloud to
 //!   BEV images, in memory, that `dagmap rasterize`, `dagmap map` and the drive mapper share.
@@ -56,6 +59,7 @@ mod ground;
 mod las_io;
 mod raster;
 mod region;
+mod road;
 mod source;
 mod tiles;
 mod trajectory;
@@ -70,6 +74,7 @@ pub use ground::{GroundBand, GroundModel};
 pub use las_io::{LasSource, LasWriter, PointBatch, write_las};
 pub use raster::{BevImage, LowestReturnRaster, RasterizeConfig};
 pub use region::{CloudTile, PLAN_FORMAT, PlannedCrop, RegionPlan, TileSource, plan_region};
+pub use road::{RoadSurface, RoadSurfaceConfig};
 pub use source::{
     Av2Cloud, CloudBounds, LasCloud, PointSource, RasterizeOptions, SensorCloud, cloud_bounds,
     open_cloud, rasterize, rasterize_cloud,

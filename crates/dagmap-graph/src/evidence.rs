@@ -243,12 +243,26 @@ impl LaneGraph {
         // nearest return changes by at most that between them: testing against the gap less
         // one spacing keeps every kept point within `max_gap_m`.
         let strict = config.max_gap_m - config.spacing_m;
-        let mut pieces = crate::clip_boundaries_to_observed(
-            &self.to_boundaries(),
+        self.cut_where(
             |p| evidence.gap_at(p) <= strict,
             config.spacing_m,
             config.min_piece_m,
-        );
+        )
+    }
+
+    /// This graph cut to where `keep` holds: every boundary is sampled every `spacing_m` and
+    /// cut between a kept and a dropped sample; pieces shorter than `min_piece_m` are dropped.
+    /// A fork or merge whose point is dropped is lost with it. Vertices keep the confidence of
+    /// their nearest original vertex. The evidence rule ([`LaneGraph::evidence_only`]) and the
+    /// road-surface cut of a sensor log (`dagmap map`, docs/inference.md) both use it.
+    pub fn cut_where(
+        &self,
+        keep: impl Fn(Point2) -> bool,
+        spacing_m: f64,
+        min_piece_m: f64,
+    ) -> Result<LaneGraph> {
+        let mut pieces =
+            crate::clip_boundaries_to_observed(&self.to_boundaries(), keep, spacing_m, min_piece_m);
         // The clip samples every `spacing_m`; thin each piece back to its corners (1 cm), so
         // the output keeps the decoder's vertex spacing.
         for b in &mut pieces {

@@ -9,6 +9,7 @@ use crate::model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden};
 use crate::train::grid_image_tensor;
 use crate::{NnError, Result};
 use candle_core::{D, Device, Tensor};
+use dagmap_cloud::RoadSurfaceConfig;
 use dagmap_geom::{BevGrid, Point2, Raster, heading_of, wrap_angle};
 use dagmap_graph::{
     DecodeStats, EventMaps, EventPoint, Evidence, EvidenceConfig, ExtractConfig, GraphError,
@@ -53,6 +54,11 @@ pub struct MapConfig {
     /// boundary where it runs more than `max_gap_m` from a LiDAR return of the input
     /// ([`evidence_filtered`]). `None`: keep lines across gaps.
     pub evidence: Option<EvidenceConfig>,
+    /// Where the input has elevation and a trajectory (a sensor log, a LAS/LAZ drive), returns
+    /// off the road surface grown from the trajectory are cleared before mapping
+    /// ([`dagmap_cloud::RoadSurface`], issue 24, docs/inference.md "Road surface"). Never
+    /// applies to a BEV PNG. `None`: every return is kept.
+    pub road_surface: Option<RoadSurfaceConfig>,
 }
 
 impl Default for MapConfig {
@@ -67,6 +73,7 @@ impl Default for MapConfig {
             fork_min_prob: None,
             terminate_min_prob: None,
             evidence: Some(EvidenceConfig::default()),
+            road_surface: Some(RoadSurfaceConfig::default()),
         }
     }
 }
@@ -118,6 +125,9 @@ impl MapConfig {
         }
         if let Some(e) = &self.evidence {
             e.validate().map_err(setting_error)?;
+        }
+        if let Some(r) = &self.road_surface {
+            r.validate()?;
         }
         Ok(())
     }

@@ -5,7 +5,7 @@ use crate::bundled::Provenance;
 use crate::models::{Model, load_chosen_model, map_raster, model_map_config, provenance};
 use crate::outputs::{
     load_gt, read_bev, report_json, report_times, score_one, write_dt_overlay,
-    write_events_overlay, write_graph, write_overlay,
+    write_events_overlay, write_graph, write_overlay, write_road_overlay,
 };
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster};
@@ -51,6 +51,11 @@ pub struct Args {
     /// and the prediction, here.
     #[arg(long)]
     pub events_overlay: Option<PathBuf>,
+    /// With an Argoverse 2 sensor log: write the rasterized input with the road surface grown
+    /// from the log's poses (returns on it cyan, off it red; docs/inference.md "Road surface")
+    /// and the prediction, cut to it, here.
+    #[arg(long)]
+    pub road_overlay: Option<PathBuf>,
     /// A ground-truth lane map (any format `dagmap convert` reads) to score against and draw.
     #[arg(long)]
     pub gt: Option<PathBuf>,
@@ -114,14 +119,8 @@ fn drive_request<'a>(args: &'a Args, trajectory: &'a std::path::Path) -> Result<
     })
 }
 
-/// Run `dagmap map`.
-pub fn run(args: &Args) -> Result<()> {
-    let dev = crate::device::open(&args.device)?;
-    let model = load_chosen_model(args.model.as_deref(), &dev)?;
-    let mut cfg = model_map_config(args.config.as_deref(), &model)?;
-    if args.no_recovery {
-        cfg.extract.recovery = false;
-    }
+/// Flags that contradict the model or each other, refused before any work.
+fn check_flags(args: &Args, model: &Model) -> Result<()> {
     if let Some(path) = &args.events_overlay
         && !model.config.net.events
     {
@@ -133,6 +132,26 @@ pub fn run(args: &Args) -> Result<()> {
     if args.json.is_some() && args.gt.is_none() {
         bail!("--json writes the scores against --gt: give --gt too");
     }
+    if let Some(path) = &args.road_overlay
+        && !args.input.is_dir()
+    {
+        bail!(
+            "--road-overlay {}: the road surface is grown from a sensor log's poses; give an Argoverse 2 log directory",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// Run `dagmap map`.
+pub fn run(args: &Args) -> Result<()> {
+    let dev = crate::device::open(&args.device)?;
+    let model = load_chosen_model(args.model.as_deref(), &dev)?;
+    let mut cfg = model_map_config(args.config.as_deref(), &model)?;
+    if args.no_recovery {
+        cfg.extract.recovery = false;
+    }
+    check_flags(args, &model)?;
     // Every output must be writable, and --origin on the globe, before any work starts.
     origin(args)?;
     crate::check_outputs([
@@ -142,6 +161,7 @@ pub fn run(args: &Args) -> Result<()> {
         args.overlay.as_deref(),
         args.dt_overlay.as_deref(),
         args.events_overlay.as_deref(),
+        args.road_overlay.as_deref(),
     ])?;
     if args.input.is_dir() {
         if args.along.is_some() {
@@ -191,6 +211,7 @@ pub fn run(args: &Args) -> Result<()> {
         &out,
         (cfg.extract.dt_threshold, &provenance(&model), cfg.evidence),
         gt,
+        None,
     )
 }
 
@@ -202,6 +223,7 @@ pub(crate) fn write_outputs(
     out: &MapOutput,
     (threshold, provenance, evidence): (f32, &Provenance, Option<EvidenceConfig>),
     gt: Option<LaneGraph>,
+    road: Option<(&dagmap_cloud::RoadSurface, &[nalgebra::Point3<f64>])>,
 ) -> Result<()> {
     // Every boundary's evidence figures go into the GeoJSON, whether or not the rule cut.
     let ev = Evidence::from_intensity(img);
@@ -233,6 +255,9 @@ pub(crate) fn write_outputs(
     }
     if let Some(path) = &args.events_overlay {
         write_events_overlay(img, out, path)?;
+    }
+    if let (Some(path), Some((road, poses))) = (&args.road_overlay, road) {
+        write_road_picture(path, img, road, poses, &out.graph)?;
     }
     for path in stage.commit().context("committing the outputs")? {
         if Some(path.as_path()) != args.lanelet2.as_deref() {
@@ -273,6 +298,12 @@ pub const AV2_CROP_WIDTH_M: f64 = 60.0;
 /// training). The ground truth (`--gt`) is cut to the crop and to its scanned road.
 fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
     use dagmap_cloud::{Av2Cloud, RasterizeConfig, RasterizeOptions};
+    if let (Some(path), None) = (&args.road_overlay, &cfg.road_surface) {
+        bail!(
+            "--road-overlay {}: the map settings turn the road surface off (\"road_surface\": null)",
+            path.display()
+        );
+    }
     let mut src = Av2Cloud::open(&args.input)?;
     let log = src.log();
     if log.sweeps.is_empty() {
@@ -281,6 +312,8 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
     let (t_mid, _) = log.sweeps[log.sweeps.len() / 2];
     let pose = log.pose_at(t_mid);
     let sweeps = log.sweeps.len();
+    let poses_in_world: Vec<nalgebra::Point3<f64>> =
+        log.poses.iter().map(|p| p.translation.into()).collect();
     let (_, _, yaw) = pose.rotation.euler_angles();
     let centre = dagmap_geom::Point2::new(pose.translation.x, pose.translation.y);
     let grid = BevGrid::oriented(centre, yaw, AV2_CROP_LENGTH_M, AV2_CROP_WIDTH_M, args.res)?;
@@ -316,7 +349,16 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
         }
         None => None,
     };
-    let out = map_raster(model, &img, cfg, &args.input)?;
+    let road = grow_road(&image, &poses_in_world, cfg)?;
+    let mut out = map_raster(model, &img, cfg, &args.input)?;
+    if let Some(road) = &road {
+        // After the evidence rule: cut what the network drew off the road surface.
+        out.graph = out.graph.cut_where(
+            |p| road.contains_world(p),
+            ROAD_CUT_SPACING_M,
+            cfg.evidence.unwrap_or_default().min_piece_m,
+        )?;
+    }
     report_times(&args.input, &out);
     write_outputs(
         args,
@@ -324,5 +366,46 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
         &out,
         (cfg.extract.dt_threshold, &provenance(model), cfg.evidence),
         gt,
+        road.as_ref().map(|r| (r, poses_in_world.as_slice())),
     )
+}
+
+/// `--road-overlay`: the scan, the road surface, the poses on the crop and the cut graph.
+fn write_road_picture(
+    path: &std::path::Path,
+    scan: &Raster<u8>,
+    road: &dagmap_cloud::RoadSurface,
+    poses_in_world: &[nalgebra::Point3<f64>],
+    graph: &LaneGraph,
+) -> Result<()> {
+    let grid = scan.grid();
+    let in_crop: Vec<dagmap_geom::Point2> = poses_in_world
+        .iter()
+        .map(|p| dagmap_geom::Point2::new(p.x, p.y))
+        .filter(|&p| grid.cell_of_pixel(grid.pixel_from_world(p)).is_some())
+        .collect();
+    write_road_overlay(scan, road, &in_crop, graph, path)
+}
+
+/// Samples along a boundary (metres) where the road-surface cut tests it: one road-surface cell.
+const ROAD_CUT_SPACING_M: f64 = 0.25;
+
+/// The road surface grown over a sensor log's scan from its poses (`None` when the model's
+/// `map.json` turns it off), with a line about how much of the scan it holds.
+fn grow_road(
+    image: &dagmap_cloud::BevImage,
+    poses_in_world: &[nalgebra::Point3<f64>],
+    cfg: &MapConfig,
+) -> Result<Option<dagmap_cloud::RoadSurface>> {
+    let Some(rc) = &cfg.road_surface else {
+        return Ok(None);
+    };
+    let road = dagmap_cloud::RoadSurface::grow(image, poses_in_world, rc)
+        .context("growing the road surface from the log's poses")?;
+    println!(
+        "road surface: {:.0}% of the cells with returns, grown from {} poses; lines off it are cut",
+        100.0 * road.covered_share(),
+        poses_in_world.len()
+    );
+    Ok(Some(road))
 }

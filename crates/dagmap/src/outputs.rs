@@ -46,6 +46,53 @@ pub fn write_overlay(
     o.write_png(path)
 }
 
+/// Draw the rasterized input with the road surface grown from the trajectory: returns on it
+/// in cyan, returns off it (cleared before mapping) in red, road without returns dark cyan, the
+/// trajectory positions white and the prediction magenta.
+pub fn write_road_overlay(
+    img: &Raster<u8>,
+    road: &dagmap_cloud::RoadSurface,
+    trajectory_in_world: &[dagmap_geom::Point2],
+    pred: &LaneGraph,
+    path: &Path,
+) -> Result<()> {
+    anyhow::ensure!(
+        img.grid() == road.grid(),
+        "the road surface and the image are on different grids"
+    );
+    let w = img.width();
+    let data = img
+        .data()
+        .iter()
+        .enumerate()
+        .map(|(k, &v)| {
+            let g = if v == 0 {
+                0
+            } else {
+                (60 + 4 * u32::from(v)).min(255) as u8
+            };
+            match (road.contains_pixel(k % w, k / w), v > 0) {
+                (true, true) => [g / 3, g, g],
+                (true, false) => [0, 40, 40],
+                (false, true) => [g, g / 4, g / 4],
+                (false, false) => [0, 0, 0],
+            }
+        })
+        .collect();
+    let mut o = Overlay::on_rgb(Raster::from_vec(*img.grid(), data)?);
+    for &p in trajectory_in_world {
+        o.draw_dot(p, 3.0, [255, 255, 255]);
+    }
+    o.draw_graph(
+        pred,
+        GraphStyle {
+            radius_px: 1.5,
+            ..PREDICTION
+        },
+    );
+    o.write_png(path)
+}
+
 /// Draw the event header's fork map (blue) and merge map (orange) over the dimmed input, the
 /// peaks the attachment was anchored at (rings in the same colours), the prediction (thin
 /// magenta) and its forks and merges (dots). An error for a model without the header.
