@@ -52,6 +52,17 @@ pub enum CloudError {
         /// z.
         z: f64,
     },
+    /// No trajectory position has returns near it on the grid: there is no road to grow
+    /// ([`crate::RoadSurface::grow`]).
+    #[error(
+        "no trajectory position of {positions} has returns within {radius_m} m on the grid: the road surface cannot be grown"
+    )]
+    NoRoadSeed {
+        /// Trajectory positions given.
+        positions: usize,
+        /// The seed radius (metres).
+        radius_m: f64,
+    },
     /// The cloud holds no points (or none inside the grid).
     #[error("{path}: {reason}")]
     Empty {

@@ -150,14 +150,14 @@ impl RoadSurface {
         let covered = z.iter().filter(|v| !v.is_nan()).count();
         let window = (c.slope_window_m / cell_m).round() as usize;
         let steep = steep_cells(&z, width, height, window, cell_m, c.max_local_slope);
-        let seeds = seed_cells(&grid, &z, (factor, width, height), &seeds_in_world, c);
+        // A seed is held to the steepness test too: a road cell next to a curb lies at road
+        // level, and starting there would let the margin reach over the curb.
+        let mut seeds = seed_cells(&grid, &z, (factor, width, height), &seeds_in_world, c);
+        seeds.retain(|&k| !steep[k]);
         if seeds.is_empty() {
-            return Err(CloudError::Config {
-                reason: format!(
-                    "no trajectory position of {} has returns within {} m on the grid: the road surface cannot be grown",
-                    trajectory_in_world.len(),
-                    c.seed_radius_m
-                ),
+            return Err(CloudError::NoRoadSeed {
+                positions: trajectory_in_world.len(),
+                radius_m: c.seed_radius_m,
             });
         }
         // Breadth-first growth. Per cell: the elevation carried in (NaN: not reached) and the

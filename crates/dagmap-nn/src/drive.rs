@@ -18,9 +18,12 @@
 //! ```
 
 use crate::{MapConfig, MapOutput, Model, NnError, Result};
-use dagmap_cloud::{DrivePlan, PointSource, RasterizeConfig, RasterizeOptions};
+use dagmap_cloud::{
+    BevImage, DrivePlan, PointSource, RasterizeConfig, RasterizeOptions, RoadSurface,
+};
 use dagmap_geom::{BevGrid, Raster};
 use dagmap_graph::{CoreJoin, JoinConfig, LaneGraph, observed_cells};
+use nalgebra::Point3;
 
 /// Settings of [`Model::map_drive`].
 #[derive(Clone, Debug, PartialEq)]
@@ -37,6 +40,10 @@ pub struct DriveMapOptions {
     /// Keep every crop's 8-bit image in [`DriveMap::crops`] (for scores and overlays: about
     /// 10 MB a crop).
     pub keep_images: bool,
+    /// The drive's trajectory (world frame, with the vehicle's elevation, in driving order).
+    /// With [`MapConfig::road_surface`], each crop's graph is cut to the road surface grown
+    /// from the positions on the crop ([`dagmap_cloud::RoadSurface`]). Empty: no cut.
+    pub trajectory_in_world: Vec<Point3<f64>>,
 }
 
 impl Default for DriveMapOptions {
@@ -50,6 +57,7 @@ impl Default for DriveMapOptions {
             crops_per_pass: 4,
             join: JoinConfig::default(),
             keep_images: false,
+            trajectory_in_world: Vec::new(),
         }
     }
 }
@@ -131,7 +139,8 @@ impl Model {
                 let mapped = img.data().iter().any(|&v| v != 0);
                 if mapped {
                     progress(DriveProgress::Mapping { crop: k });
-                    let out = self.map_raster(&img, cfg, &format!("{name} crop {k}"))?;
+                    let mut out = self.map_raster(&img, cfg, &format!("{name} crop {k}"))?;
+                    out.graph = on_road_surface(out.graph, &image, cfg, options)?;
                     join.add(&out.graph, &core, observed_cells(&img, 0.0, 2))?;
                     progress(DriveProgress::Mapped {
                         crop: k,
@@ -154,5 +163,129 @@ impl Model {
             graph: join.finish(&options.join)?,
             crops,
         })
+    }
+}
+
+/// Samples along a boundary (metres) where the road-surface cut tests it: one road-surface cell.
+const ROAD_CUT_SPACING_M: f64 = 0.25;
+
+/// `graph` cut to the road surface grown over `image` from the trajectory positions on (or
+/// within 10 m of) its grid; unchanged without `cfg.road_surface`, without a trajectory or when
+/// none of it is near the crop.
+fn on_road_surface(
+    graph: LaneGraph,
+    image: &BevImage,
+    cfg: &MapConfig,
+    options: &DriveMapOptions,
+) -> Result<LaneGraph> {
+    let Some(rc) = &cfg.road_surface else {
+        return Ok(graph);
+    };
+    let grid = image.min_z.grid();
+    let reach_px = 10.0 / grid.metres_per_pixel;
+    let near: Vec<Point3<f64>> = options
+        .trajectory_in_world
+        .iter()
+        .filter(|p| {
+            let px = grid.pixel_from_world(dagmap_geom::Point2::new(p.x, p.y));
+            px.x > -reach_px
+                && px.y > -reach_px
+                && px.x < grid.width as f64 + reach_px
+                && px.y < grid.height as f64 + reach_px
+        })
+        .copied()
+        .collect();
+    if near.is_empty() {
+        return Ok(graph);
+    }
+    let road = match RoadSurface::grow(image, &near, rc) {
+        Ok(road) => road,
+        // The drive passes the crop but nothing was scanned near it: the evidence rule
+        // already cut what lies far from returns.
+        Err(dagmap_cloud::CloudError::NoRoadSeed { .. }) => return Ok(graph),
+        Err(e) => return Err(e.into()),
+    };
+    Ok(graph.cut_where(
+        |p| road.contains_world(p),
+        ROAD_CUT_SPACING_M,
+        cfg.evidence.unwrap_or_default().min_piece_m,
+    )?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dagmap_geom::{Point2, Polyline};
+    use dagmap_graph::{AttachOptions, LaneBoundary};
+
+    /// A 40 m x 10 m crop: road for rows 40-160 (world y 8 m to 2 m), a sidewalk 15 cm higher
+    /// above and below it.
+    fn street() -> BevImage {
+        let grid = BevGrid::new(Point2::new(0.0, 10.0), 0.05, 800, 200).unwrap();
+        let min_z = Raster::from_vec(
+            grid,
+            (0..800 * 200)
+                .map(|k| {
+                    if (40..160).contains(&(k / 800)) {
+                        0.0
+                    } else {
+                        0.15
+                    }
+                })
+                .collect(),
+        )
+        .unwrap();
+        BevImage {
+            count: min_z.map(|_| 1),
+            intensity: min_z.map(|_| 10),
+            min_z,
+        }
+    }
+
+    fn lines(ys: &[f64]) -> LaneGraph {
+        let boundaries: Vec<LaneBoundary> = ys
+            .iter()
+            .enumerate()
+            .map(|(k, &y)| {
+                let pl = Polyline::new(vec![Point2::new(0.5, y), Point2::new(39.5, y)]).unwrap();
+                LaneBoundary::new(k as u32, pl)
+            })
+            .collect();
+        LaneGraph::from_boundaries(&boundaries, &AttachOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn a_drive_keeps_the_lines_on_its_road_surface() {
+        let img = street();
+        // Lines on the road (y 5 m, and 3 m: 1 m inside the curb) and on the sidewalk (y 9 m).
+        let graph = lines(&[5.0, 3.0, 9.0]);
+        let options = DriveMapOptions {
+            trajectory_in_world: (0..40)
+                .map(|x| Point3::new(f64::from(x), 5.0, 1.5))
+                .collect(),
+            ..DriveMapOptions::default()
+        };
+        let cfg = MapConfig::default();
+        let cut = on_road_surface(graph.clone(), &img, &cfg, &options).unwrap();
+        let ys: Vec<f64> = cut
+            .to_boundaries()
+            .iter()
+            .map(|b| b.polyline.points()[0].y)
+            .collect();
+        assert_eq!(ys.len(), 2, "{ys:?}");
+        assert!(ys.iter().all(|y| (2.5..6.0).contains(y)), "{ys:?}");
+        // Without the setting, or without a trajectory near the crop, nothing is cut.
+        let off = MapConfig {
+            road_surface: None,
+            ..MapConfig::default()
+        };
+        let kept = on_road_surface(graph.clone(), &img, &off, &options).unwrap();
+        assert_eq!(kept.to_boundaries().len(), 3);
+        let far = DriveMapOptions {
+            trajectory_in_world: vec![Point3::new(500.0, 5.0, 1.5)],
+            ..DriveMapOptions::default()
+        };
+        let kept = on_road_surface(graph, &img, &cfg, &far).unwrap();
+        assert_eq!(kept.to_boundaries().len(), 3);
     }
 }

@@ -43,8 +43,9 @@ pub struct Drive<'a> {
 /// Map a LAS/LAZ drive crop by crop along its trajectory.
 pub fn run(args: &Drive<'_>, model: &Model, cfg: &MapConfig) -> Result<()> {
     let traj_path = args.trajectory;
+    let trajectory = Trajectory::read_csv(traj_path)?;
     let plan = dagmap_cloud::plan_drive(
-        &Trajectory::read_csv(traj_path)?,
+        &trajectory,
         &DriveConfig {
             crop_length_m: args.crop_length,
             crop_width_m: args.crop_width,
@@ -74,6 +75,11 @@ pub fn run(args: &Drive<'_>, model: &Model, cfg: &MapConfig) -> Result<()> {
     };
     let mut options = DriveMapOptions {
         keep_images: args.gt.is_some() || args.overlay.is_some(),
+        trajectory_in_world: trajectory
+            .poses
+            .iter()
+            .map(|p| p.translation.into())
+            .collect(),
         ..DriveMapOptions::default()
     };
     options.rasterize.config = RasterizeConfig {
