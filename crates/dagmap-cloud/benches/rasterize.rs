@@ -1,11 +1,12 @@
 //! Rasterization throughput: 10 M points into the paper's crop, 400 m x 60 m at 5 cm/px
-//! (8000 x 1200 px), both threads.
+//! (8000 x 1200 px), both threads; and the road surface grown over such a crop.
 //!
 //! `cargo bench -p dagmap-cloud --bench rasterize`
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use dagmap_cloud::{LowestReturnRaster, RasterizeConfig};
-use dagmap_geom::{BevGrid, Point2};
+use dagmap_cloud::{BevImage, LowestReturnRaster, RasterizeConfig, RoadSurface, RoadSurfaceConfig};
+use dagmap_geom::{BevGrid, Point2, Raster};
+use nalgebra::Point3;
 use std::hint::black_box;
 
 const N: usize = 10_000_000;
@@ -129,5 +130,51 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(rasterize, benches);
+/// A 400 m x 60 m street at 5 cm/px: a 12 m road climbing 4 %, 15 cm curbs and sidewalks,
+/// either covered everywhere (an aggregated drive) or, beyond 15 m of the middle, only in
+/// single-sweep rings every 2 m.
+fn street(rings: bool) -> BevImage {
+    let grid = BevGrid::new(Point2::new(0.0, 30.0), 0.05, 8000, 1200).expect("grid");
+    let mut min_z = Raster::new(grid, f32::NAN).expect("raster");
+    for r in 0..1200 {
+        for col in 0..8000 {
+            let x = col as f32 * 0.05;
+            if rings && (x - 200.0).abs() > 15.0 && col % 40 != 0 {
+                continue;
+            }
+            let kerb = if (480..720).contains(&r) { 0.0 } else { 0.15 };
+            min_z[(col, r)] = 0.04 * x + kerb;
+        }
+    }
+    BevImage {
+        count: min_z.map(|v| u32::from(!v.is_nan())),
+        intensity: min_z.map(|v| if v.is_nan() { 0 } else { 10 }),
+        min_z,
+    }
+}
+
+/// `RoadSurface::grow` over a paper crop, from a drive along the road's middle (a position
+/// every 0.1 m).
+fn road_surface(c: &mut Criterion) {
+    let drive: Vec<Point3<f64>> = (0..4000)
+        .map(|k| {
+            let x = 0.1 * f64::from(k);
+            Point3::new(x, 0.0, 0.04 * x + 1.5)
+        })
+        .collect();
+    let mut g = c.benchmark_group("road_surface_8000x1200");
+    g.sample_size(10);
+    for (name, rings) in [("grow_dense", false), ("grow_single_sweep_rings", true)] {
+        let image = street(rings);
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                RoadSurface::grow(black_box(&image), &drive, &RoadSurfaceConfig::default())
+                    .expect("road")
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(rasterize, benches, road_surface);
 criterion_main!(rasterize);

@@ -348,51 +348,80 @@ impl RoadProfile {
             return;
         }
         let f = factor as f64;
-        for (k, v) in z.iter_mut().enumerate() {
-            if v.is_nan() {
-                continue;
+        let height = z.len() / width.max(1);
+        let cell_m = f * grid.metres_per_pixel;
+        // Blocks of BLOCK x BLOCK cells: a cell's nearest sample is among those within the
+        // block centre's nearest distance plus the block's diagonal, so each cell searches a
+        // short list instead of the whole trajectory.
+        const BLOCK: usize = 16;
+        let half_diag = BLOCK as f64 * cell_m * std::f64::consts::FRAC_1_SQRT_2;
+        let mut candidates: Vec<usize> = Vec::new();
+        for br in (0..height).step_by(BLOCK) {
+            for bc in (0..width).step_by(BLOCK) {
+                let centre = grid.world_from_pixel(Point2::new(
+                    (bc as f64 + BLOCK as f64 / 2.0) * f,
+                    (br as f64 + BLOCK as f64 / 2.0) * f,
+                ));
+                let d: Vec<f64> = self
+                    .samples
+                    .iter()
+                    .map(|s| (s.at - centre).norm())
+                    .collect();
+                let nearest = d.iter().copied().fold(f64::INFINITY, f64::min);
+                candidates.clear();
+                candidates.extend((0..d.len()).filter(|&i| d[i] <= nearest + 2.0 * half_diag));
+                for r in br..(br + BLOCK).min(height) {
+                    for c in bc..(bc + BLOCK).min(width) {
+                        let v = &mut z[r * width + c];
+                        if v.is_nan() {
+                            continue;
+                        }
+                        let p = grid.world_from_pixel(Point2::new(
+                            (c as f64 + 0.5) * f,
+                            (r as f64 + 0.5) * f,
+                        ));
+                        let near = candidates
+                            .iter()
+                            .map(|&i| &self.samples[i])
+                            .min_by(|a, b| {
+                                (a.at - p)
+                                    .norm_squared()
+                                    .total_cmp(&(b.at - p).norm_squared())
+                            })
+                            .expect("the block's nearest sample is a candidate");
+                        let road = near.z + near.grade * (p - near.at).dot(&near.heading);
+                        *v = (f64::from(*v) - road) as f32;
+                    }
+                }
             }
-            let centre = Point2::new(
-                ((k % width) as f64 + 0.5) * f,
-                ((k / width) as f64 + 0.5) * f,
-            );
-            let p = grid.world_from_pixel(centre);
-            let near = self
-                .samples
-                .iter()
-                .min_by(|a, b| {
-                    (a.at - p)
-                        .norm_squared()
-                        .total_cmp(&(b.at - p).norm_squared())
-                })
-                .expect("not empty");
-            let road = near.z + near.grade * (p - near.at).dot(&near.heading);
-            *v = (f64::from(*v) - road) as f32;
         }
     }
 }
 
 /// Per cell, the median of its pixels' lowest elevation (NaN without returns).
 fn cell_elevation(min_z: &Raster<f32>, factor: usize, width: usize, height: usize) -> Vec<f32> {
-    let fine_w = min_z.width();
-    let mut cells: Vec<Vec<f32>> = vec![Vec::new(); width * height];
-    for (k, &v) in min_z.data().iter().enumerate() {
-        if !v.is_nan() {
-            let (c, r) = (k % fine_w, k / fine_w);
-            cells[(r / factor) * width + c / factor].push(v);
+    let (fine_w, fine_h) = (min_z.width(), min_z.height());
+    let data = min_z.data();
+    let mut pixels: Vec<f32> = Vec::with_capacity(factor * factor);
+    let mut out = vec![f32::NAN; width * height];
+    for r in 0..height {
+        for c in 0..width {
+            pixels.clear();
+            for fr in r * factor..((r + 1) * factor).min(fine_h) {
+                let row = &data[fr * fine_w..(fr + 1) * fine_w];
+                pixels.extend(
+                    row[c * factor..((c + 1) * factor).min(fine_w)]
+                        .iter()
+                        .filter(|v| !v.is_nan()),
+                );
+            }
+            if !pixels.is_empty() {
+                let k = pixels.len() / 2;
+                out[r * width + c] = *pixels.select_nth_unstable_by(k, f32::total_cmp).1;
+            }
         }
     }
-    cells
-        .iter_mut()
-        .map(|v| {
-            if v.is_empty() {
-                f32::NAN
-            } else {
-                let k = v.len() / 2;
-                *v.select_nth_unstable_by(k, f32::total_cmp).1
-            }
-        })
-        .collect()
+    out
 }
 
 /// The covered cells within the seed radius of each trajectory position whose elevation is
