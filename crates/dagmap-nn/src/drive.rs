@@ -169,6 +169,17 @@ impl Model {
 /// Samples along a boundary (metres) where the road-surface cut tests it: one road-surface cell.
 const ROAD_CUT_SPACING_M: f64 = 0.25;
 
+/// `graph` cut to `road` (docs/inference.md, "Road surface"): sampled every 25 cm, pieces
+/// shorter than the evidence rule's `min_piece_m` dropped. `dagmap map` calls it on a sensor
+/// log; [`Model::map_drive`] on each crop of a drive.
+pub fn cut_to_road(graph: &LaneGraph, road: &RoadSurface, cfg: &MapConfig) -> Result<LaneGraph> {
+    Ok(graph.cut_where(
+        |p| road.contains_world(p),
+        ROAD_CUT_SPACING_M,
+        cfg.evidence.unwrap_or_default().min_piece_m,
+    )?)
+}
+
 /// `graph` cut to the road surface grown over `image` from the trajectory positions on (or
 /// within 10 m of) its grid; unchanged without `cfg.road_surface`, without a trajectory or when
 /// none of it is near the crop.
@@ -205,11 +216,7 @@ fn on_road_surface(
         Err(dagmap_cloud::CloudError::NoRoadSeed { .. }) => return Ok(graph),
         Err(e) => return Err(e.into()),
     };
-    Ok(graph.cut_where(
-        |p| road.contains_world(p),
-        ROAD_CUT_SPACING_M,
-        cfg.evidence.unwrap_or_default().min_piece_m,
-    )?)
+    cut_to_road(&graph, &road, cfg)
 }
 
 #[cfg(test)]

@@ -353,11 +353,7 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
     let mut out = map_raster(model, &img, cfg, &args.input)?;
     if let Some(road) = &road {
         // After the evidence rule: cut what the network drew off the road surface.
-        out.graph = out.graph.cut_where(
-            |p| road.contains_world(p),
-            ROAD_CUT_SPACING_M,
-            cfg.evidence.unwrap_or_default().min_piece_m,
-        )?;
+        out.graph = dagmap_nn::cut_to_road(&out.graph, road, cfg)?;
     }
     report_times(&args.input, &out);
     write_outputs(
@@ -386,9 +382,6 @@ fn write_road_picture(
         .collect();
     write_road_overlay(scan, road, &in_crop, graph, path)
 }
-
-/// Samples along a boundary (metres) where the road-surface cut tests it: one road-surface cell.
-const ROAD_CUT_SPACING_M: f64 = 0.25;
 
 /// The road surface grown over a sensor log's scan from its poses (`None` when the model's
 /// `map.json` turns it off), with a line about how much of the scan it holds.
