@@ -21,7 +21,7 @@
 //!   around it that returns must fall in (drops returns below the road).
 //!
 //! - [`RoadSurface`]: the road the vehicle drove on, grown from its trajectory over the
-//!   lowest-return elevation; returns off it (sidewalks, cars, walls) are cleared before mapping.
+//!   lowest-return elevation; mapped lines off it (along sidewalks, cars, walls) are cut.
 //!
 //! - [`PointSource`] ([`LasCloud`], [`SensorCloud`], [`Av2Cloud`], [`open_cloud`]),
 //!   [`cloud_bounds`], [`rasterize`] and [`rasterize_cloud`]: the one path from any cloud to

@@ -54,10 +54,10 @@ pub struct MapConfig {
     /// boundary where it runs more than `max_gap_m` from a LiDAR return of the input
     /// ([`evidence_filtered`]). `None`: keep lines across gaps.
     pub evidence: Option<EvidenceConfig>,
-    /// Where the input has elevation and a trajectory (a sensor log, a LAS/LAZ drive), returns
-    /// off the road surface grown from the trajectory are cleared before mapping
-    /// ([`dagmap_cloud::RoadSurface`], issue 24, docs/inference.md "Road surface"). Never
-    /// applies to a BEV PNG. `None`: every return is kept.
+    /// Where the input has elevation and a trajectory (a sensor log, a LAS/LAZ drive), the
+    /// mapped lines are cut to the road surface grown from the trajectory, after the evidence
+    /// rule ([`dagmap_cloud::RoadSurface`], [`crate::cut_to_road`], issue 24, docs/inference.md
+    /// "Road surface"). Never applies to a BEV PNG. `None`: no cut.
     pub road_surface: Option<RoadSurfaceConfig>,
 }
 

@@ -47,7 +47,7 @@ pub fn write_overlay(
 }
 
 /// Draw the rasterized input with the road surface grown from the trajectory: returns on it
-/// in cyan, returns off it (cleared before mapping) in red, road without returns dark cyan, the
+/// in cyan, returns off it (lines there are cut) in red, road without returns dark cyan, the
 /// trajectory positions white and the prediction magenta.
 pub fn write_road_overlay(
     img: &Raster<u8>,
