@@ -1,7 +1,7 @@
 //! Topology extraction (DAGMapper, "Topology Extraction", and the DT's uses in "Distance
 //! Transform Network"), generic over any [`VertexPredictor`]: initial vertices at the free ends
 //! of D's skeleton, Algorithm 1 from them, recovery from what the graph leaves uncovered, then
-//! our clean-up chain (dedupe, stitch, attach, ridge). Also the paper's DT baseline (threshold,
+//! our clean-up chain (dedupe, stitch, attach, through lines, ridge). Also the paper's DT baseline (threshold,
 //! binarize, skeletonize), from the same D.
 //!
 //! Nothing here knows about networks: `dagmap-nn` supplies D and a predictor built on its
@@ -10,7 +10,8 @@
 use crate::{
     AttachLooseConfig, AttachOptions, DecodeStats, DecoderConfig, DuplicateConfig, EventMaps,
     EventPeakConfig, EventPoint, EvidenceConfig, GraphError, LaneBoundary, LaneGraph, Result,
-    RidgeConfig, StitchConfig, Vertex, VertexPredictor, VertexState, decode, infer_topology,
+    RidgeConfig, StitchConfig, ThroughConfig, Vertex, VertexPredictor, VertexState, decode,
+    infer_topology,
 };
 use dagmap_geom::{
     BevGrid, NodeKind, Point2, Raster, SkeletonPath, draw_polyline_with, skeleton_endpoints,
@@ -64,6 +65,10 @@ pub struct ExtractConfig {
     /// event points, which anchor the attachment ([`LaneGraph::attached_at_events`]); `None`
     /// ignores the maps.
     pub events: Option<EventPeakConfig>,
+    /// After the attachment, choose at every fork and merge which line goes on through it as
+    /// highway paint runs (ours, issue 19: the trace follows whichever line it happens to,
+    /// [`LaneGraph::with_through_lines`], docs/inference.md); `None` keeps the traces' choice.
+    pub through: Option<ThroughConfig>,
     /// Last, move every vertex across its boundary towards D's ridge (ours: D's level sets
     /// locate a line to a fraction of its H/4 cell). Off by default: it helps a model whose
     /// position header is less precise than its D and hurts one whose header is more precise,
@@ -97,6 +102,7 @@ impl Default for ExtractConfig {
             stitch: Some(StitchConfig::default()),
             attach: Some(AttachLooseConfig::default()),
             events: Some(EventPeakConfig::default()),
+            through: Some(ThroughConfig::default()),
             ridge: None,
         }
     }
@@ -141,6 +147,9 @@ impl ExtractConfig {
         }
         positive("decoder.coverage_cell_px", self.decoder.coverage_cell_px)?;
         non_negative("decoder.merge_tolerance_m", self.decoder.merge_tolerance_m)?;
+        if let Some(th) = &self.through {
+            th.validate()?;
+        }
         Ok(())
     }
 }
@@ -316,7 +325,7 @@ pub fn extract_topology<P: VertexPredictor>(
     })
 }
 
-/// The clean-up chain after decoding: dedupe, stitch, attach, then ridge snapping (or merges
+/// The clean-up chain after decoding: dedupe, stitch, attach, through lines, then ridge snapping (or merges
 /// landed on their targets).
 fn cleaned(
     mut graph: LaneGraph,
@@ -332,6 +341,9 @@ fn cleaned(
     }
     if let Some(at) = &cfg.attach {
         graph = graph.attached_at_events(at, events)?;
+    }
+    if let Some(th) = &cfg.through {
+        graph = graph.with_through_lines(th)?;
     }
     // The decoder merges traces ending within `merge_tolerance_m` of another boundary; readers
     // of the output want the end on it (the ridge step lands them itself).

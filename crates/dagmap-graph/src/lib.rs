@@ -15,7 +15,7 @@
 //!   [`GroundTruthPredictor`], which follows a known graph;
 //! - [`extract_topology`], the paper's topology extraction around Algorithm 1, also generic
 //!   over the predictor: initial vertices from D's skeleton, recovery rounds, and the clean-up
-//!   chain (dedupe, stitch, attach, ridge snapping), with its own [`ExtractConfig`]; and the DT
+//!   chain (dedupe, stitch, attach, through lines, ridge snapping), with its own [`ExtractConfig`]; and the DT
 //!   baseline ([`dt_baseline`]);
 //! - [`Evidence`]: "no evidence, no line", boundaries cut where the input has no return;
 //! - [`CoreJoin`]: crops' lane graphs (a drive, a region) joined into one by their cores.
@@ -55,6 +55,7 @@ mod graph;
 mod join;
 mod ridge;
 mod stitch;
+mod through;
 
 pub use boundary::{AttachOptions, LaneBoundary, VisibilityOptions, infer_topology};
 pub use clip::{MIN_CLIPPED_LENGTH_PX, clip_boundaries_to_grid, clip_boundaries_to_observed};
@@ -81,3 +82,4 @@ pub use graph::{
 pub use join::{CoreJoin, JoinConfig, MIN_CORE_PIECE_M};
 pub use ridge::{RidgeConfig, RidgeFit, RidgeShift};
 pub use stitch::{AttachLooseConfig, MERGE_LANDED_M, StitchConfig};
+pub use through::ThroughConfig;
