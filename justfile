@@ -105,8 +105,8 @@ eval-roi model="models/cpu-roi" old="models/cpu-s0" dt="models/dt-baseline/s0": 
 
 # Score the event-header model (models/cpu-roi-events) and the DT network on the issue-19 test sets, into docs/results.md (score once; settings come from the dev set)
 eval-events model="models/cpu-roi-events" dt="models/dt-baseline/s0": datasets-roi
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section events-u24 --json runs/eval/events-u24.json --overlays runs/eval/events-u24
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section events-exid-events --json runs/eval/events-exid-events.json --overlays runs/eval/events-exid-events
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section through-u24 --json runs/eval/through-u24.json --overlays runs/eval/through-u24
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section through-exid-events --json runs/eval/through-exid-events.json --overlays runs/eval/through-exid-events
 
 # Issue 24's sparse, cluttered synthetic scans (configs/synth-urban.json: 32 beams, 1-2 passes keeping one sweep in 1-20, roadside clutter, sensor gain, ground truth cut to observed road)
 datasets-urban:
