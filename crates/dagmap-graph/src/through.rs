@@ -423,6 +423,9 @@ mod tests {
         let g = LaneGraph::from_boundaries(&boundaries, &AttachOptions::default()).unwrap();
         let out = g.with_through_lines(&ThroughConfig::default()).unwrap();
         assert_eq!(out.num_vertices(), g.num_vertices());
+        // The rule agrees with its own output: a second pass changes nothing.
+        let again = out.with_through_lines(&ThroughConfig::default()).unwrap();
+        assert_eq!(again.to_boundaries(), out.to_boundaries());
         let states = |g: &LaneGraph| {
             let mut s: Vec<_> = g.vertices().iter().map(|v| v.state.index()).collect();
             s.sort();

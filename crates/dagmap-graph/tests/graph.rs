@@ -747,3 +747,15 @@ fn stitching_joins_a_head_that_starts_beside_the_tail() {
         .unwrap();
     assert_eq!(apart.boundary_metas().len(), 2);
 }
+
+#[test]
+fn through_lines_are_on_by_default_null_turns_them_off_and_bad_settings_are_refused() {
+    let on = ExtractConfig::default();
+    assert_eq!(on.through, Some(ThroughConfig::default()));
+    let off: ExtractConfig = serde_json::from_str(r#"{"through": null}"#).unwrap();
+    assert_eq!(off.through, None);
+    assert!(off.validate().is_ok());
+    let bad: ExtractConfig = serde_json::from_str(r#"{"through": {"probe_m": 0.0}}"#).unwrap();
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("through.probe_m"), "{err}");
+}
