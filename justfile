@@ -103,8 +103,12 @@ eval-roi model="models/cpu-roi" old="models/cpu-s0" dt="models/dt-baseline/s0": 
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section roi-exid-events --json runs/eval/roi-exid-events.json --overlays runs/eval/roi-exid-events
     cargo run --release -- eval --model {{old}} --data datasets/synth-exid-events --part all --results docs/results.md --section roi-exid-events-old --json runs/eval/roi-exid-events-old.json
 
+# Train the separately trained DT network of issue 19 on cpu-roi's data and steps (configs/dt-baseline-r0.toml, 11 220 steps, at most 75 minutes a run); resumes from runs/dt-r0/checkpoint
+train-dt-r0: datasets-roi
+    cargo run --release -- train --config configs/dt-baseline-r0.toml --data datasets/synth-r0 --out runs/dt-r0 --no-calibrate --max-minutes 75 {{ if path_exists("runs/dt-r0/checkpoint") == "true" { "--resume" } else { "" } }}
+
 # Score the event-header model (models/cpu-roi-events) and the DT network on the issue-19 test sets, into docs/results.md (score once; settings come from the dev set)
-eval-events model="models/cpu-roi-events" dt="models/dt-baseline/s0": datasets-roi
+eval-events model="models/cpu-roi-events" dt="models/dt-baseline/r0": datasets-roi
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section through-u24 --json runs/eval/through-u24.json --overlays runs/eval/through-u24
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section through-exid-events --json runs/eval/through-exid-events.json --overlays runs/eval/through-exid-events
 
