@@ -289,6 +289,10 @@ impl Edit {
             self.chain_to(tail, &parent)
         };
         let t_line = self.line(&t_line_vs)?;
+        if t_line.num_points() != t_line_vs.len() {
+            // A repeated point was dropped: the line's segments no longer index the vertices.
+            return Some(false);
+        }
         let at = t_line.nearest(self.vertices[e].position);
         let arcs = t_line.arc_lengths();
         // The target's last vertex before the merge point (its own, Normal) and the first after,
