@@ -6,8 +6,9 @@
 //! ground-truth boundary it shares most length with) counts a parent that carries on along the
 //! branch as two boundaries wrong. [`LaneGraph::with_through_lines`] relabels the boundaries so
 //! that the line that goes on is the one painted on through the event, the convention of
-//! highway markings (and of our simulator's ground truth, where it holds at every fork and merge
-//! of the training and dev sets):
+//! highway markings (and of our simulator's ground truth: it holds at every fork and merge of
+//! the dev set and of 30 training crops, `tools/through_convention.py`; not of the ground truth
+//! that `dagmap-maps` assembles from CommonRoad lanelets, which docs/inference.md discusses):
 //! - a **taper** (a lane added or dropped): the two lines end up one lane apart and run on side
 //!   by side; the edge line bends out (in) and goes on, and the lane line between them starts
 //!   (ends) there, straight;
