@@ -23,6 +23,7 @@ use crate::error::Result;
 use crate::{BoundaryMeta, GraphBuilder, LaneGraph, Vertex, VertexId, VertexState};
 use dagmap_geom::{Point2, Polyline, heading_of, wrap_angle};
 use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
 
 /// Settings of [`LaneGraph::with_through_lines`]. Distances in metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -103,11 +104,9 @@ struct Edit {
 impl Edit {
     fn of(g: &LaneGraph) -> Self {
         let metas = g.boundary_metas().to_vec();
+        let index: HashMap<_, _> = metas.iter().enumerate().map(|(i, m)| (m.id, i)).collect();
         let boundary_of = (0..g.num_vertices())
-            .map(|v| {
-                let id = g.boundary_of(v).id;
-                metas.iter().position(|m| m.id == id).unwrap_or(0)
-            })
+            .map(|v| index[&g.boundary_of(v).id])
             .collect();
         Self {
             vertices: g.vertices().to_vec(),
@@ -143,8 +142,8 @@ impl Edit {
         out
     }
 
-    /// Boundary `b`'s vertices up to and including `v`, from its head (or the fork vertex it
-    /// hangs off).
+    /// The vertices of `v`'s boundary up to and including `v`, from its head (or the fork vertex
+    /// it hangs off).
     fn chain_to(&self, v: VertexId, parent: &[Option<VertexId>]) -> Vec<VertexId> {
         let b = self.boundary_of[v];
         let mut out = vec![v];
@@ -168,19 +167,22 @@ impl Edit {
         Polyline::new(self.points(vs)).ok()
     }
 
-    /// Boundary `b`'s whole line (from the fork vertex it hangs off, if any).
-    fn boundary_line(&self, b: usize, parent: &[Option<VertexId>]) -> Option<Polyline> {
+    /// Boundary `b`'s vertices, from the fork vertex it hangs off, if any, to its last.
+    fn boundary_chain(&self, b: usize, parent: &[Option<VertexId>]) -> Option<Vec<VertexId>> {
         let tail = (0..self.vertices.len()).find(|&v| {
             self.boundary_of[v] == b && !self.children[v].iter().any(|&c| self.boundary_of[c] == b)
         })?;
-        self.line(&self.chain_to(tail, parent))
+        Some(self.chain_to(tail, parent))
     }
 
     /// Boundaries other than `pair` that merge into one of `pair` merge into the nearer of the
     /// two (after a relabelling, the part of the old target they end on may have changed hands).
     fn retarget(&mut self, pair: [usize; 2]) {
         let parent = self.parent();
-        let lines = pair.map(|b| self.boundary_line(b, &parent));
+        let lines = pair.map(|b| {
+            self.boundary_chain(b, &parent)
+                .and_then(|vs| self.line(&vs))
+        });
         let ids = pair.map(|b| self.metas[b].id);
         for m in 0..self.metas.len() {
             let Some(t) = self.metas[m].merges_into else {
@@ -282,13 +284,7 @@ impl Edit {
         let m = self.boundary_of[e];
         let target_id = self.metas[m].merges_into?;
         let t = self.metas.iter().position(|x| x.id == target_id)?;
-        let t_line_vs = {
-            let tail = (0..self.vertices.len()).find(|&v| {
-                self.boundary_of[v] == t
-                    && !self.children[v].iter().any(|&c| self.boundary_of[c] == t)
-            })?;
-            self.chain_to(tail, &parent)
-        };
+        let t_line_vs = self.boundary_chain(t, &parent)?;
         let t_line = self.line(&t_line_vs)?;
         if t_line.num_points() != t_line_vs.len() {
             // A repeated point was dropped: the line's segments no longer index the vertices.
@@ -383,7 +379,7 @@ impl LaneGraph {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{AttachOptions, LaneBoundary};
+    use crate::{AttachOptions, BoundaryId, LaneBoundary};
 
     /// Points every 2 m of `f(x)` for `x` from `x0` to `x1`.
     fn line(x0: f64, x1: f64, f: impl Fn(f64) -> f64) -> Polyline {
@@ -464,17 +460,20 @@ mod tests {
         }
     }
 
-    use crate::BoundaryId;
+    /// A gore at x = 100 where the trace followed the ramp from `up` on, and the road's line
+    /// was traced as the branch.
+    fn traced_onto_the_ramp(up: &Polyline) -> Vec<LaneBoundary> {
+        vec![
+            boundary(0, joined(up, &line(100.0, 220.0, ramp)), None, None),
+            boundary(1, line(100.0, 300.0, |_| 0.0), Some(0), None),
+        ]
+    }
 
     #[test]
     fn at_a_gore_the_straight_line_goes_on() {
         let up = line(0.0, 100.0, |_| 0.0);
-        // The trace followed the ramp; the road's line was traced as the branch.
         check(
-            vec![
-                boundary(0, joined(&up, &line(100.0, 220.0, ramp)), None, None),
-                boundary(1, line(100.0, 300.0, |_| 0.0), Some(0), None),
-            ],
+            traced_onto_the_ramp(&up),
             &[
                 (0, (300.0, 0.0), None, None),
                 (1, (220.0, -36.0), Some(0), None),
@@ -531,30 +530,23 @@ mod tests {
     #[test]
     fn a_fork_near_the_start_or_a_branch_merging_downstream_is_handled() {
         // Less than `heading_m` before the fork: left as traced.
-        let up = line(80.0, 100.0, |_| 0.0);
         check(
-            vec![
-                boundary(0, joined(&up, &line(100.0, 220.0, ramp)), None, None),
-                boundary(1, line(100.0, 300.0, |_| 0.0), Some(0), None),
-            ],
+            traced_onto_the_ramp(&line(80.0, 100.0, |_| 0.0)),
             &[
                 (0, (220.0, -36.0), None, None),
                 (1, (300.0, 0.0), Some(0), None),
             ],
         );
         // A ramp merging into the parent's old continuation follows it to its new boundary.
-        let up = line(0.0, 100.0, |_| 0.0);
+        let mut boundaries = traced_onto_the_ramp(&line(0.0, 100.0, |_| 0.0));
+        boundaries.push(boundary(
+            2,
+            line(150.0, 250.0, |x| ramp(350.0 - x).abs()),
+            None,
+            Some(1),
+        ));
         check(
-            vec![
-                boundary(0, joined(&up, &line(100.0, 220.0, ramp)), None, None),
-                boundary(1, line(100.0, 300.0, |_| 0.0), Some(0), None),
-                boundary(
-                    2,
-                    line(150.0, 250.0, |x| ramp(350.0 - x).abs()),
-                    None,
-                    Some(1),
-                ),
-            ],
+            boundaries,
             &[
                 (0, (300.0, 0.0), None, None),
                 (1, (220.0, -36.0), Some(0), None),
