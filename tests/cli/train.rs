@@ -248,4 +248,48 @@ fn the_event_header_trains_alone_on_a_frozen_model() {
     let img = image::open(&png).expect("events overlay written");
     let input = image::open(&crop).unwrap();
     assert_eq!((img.width(), img.height()), (input.width(), input.height()));
+
+    // eval ranks the decoded steps by the event header too, and `--predictions` lists the
+    // event map's peaks beside each crop's GeoJSON (none of that for a model without it).
+    let eval = |model: &Path, out: &Path| {
+        let o = dagmap(&[
+            "eval",
+            "--model",
+            model.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--part",
+            "all",
+            "--limit",
+            "1",
+            "--predictions",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        text(&o.stdout)
+    };
+    let line = "Event header, its larger map value in each step's RoI (Ours)";
+    let (with, without) = (dir.path().join("pred-events"), dir.path().join("pred-base"));
+    let said = eval(&run.join("checkpoint"), &with);
+    assert!(
+        said.contains("State header (Ours)") && said.contains(line),
+        "{said}"
+    );
+    let peaks: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(with.join("area0000_0_event_peaks.json")).unwrap(),
+    )
+    .unwrap();
+    for p in peaks.as_array().expect("a list of peaks") {
+        assert!(p["kind"] == "fork" || p["kind"] == "merge", "{p}");
+        assert!(
+            (0.0..=1.0).contains(&p["probability"].as_f64().unwrap()),
+            "{p}"
+        );
+    }
+    let said = eval(&base, &without);
+    assert!(
+        said.contains("State header (Ours)") && !said.contains(line),
+        "{said}"
+    );
+    assert!(!without.join("area0000_0_event_peaks.json").exists());
 }

@@ -36,6 +36,51 @@ impl EventMaps {
         out.extend(event_peaks(&self.merge, EventKind::Merge, cfg));
         out
     }
+
+    /// The largest fork or merge probability over the pixels whose centres lie in the box
+    /// `ahead_m` long and `across_m` wide that starts at `from_in_world` and runs along
+    /// `heading_in_world` (radians): what the maps say about one decoding step's RoI. 0 when
+    /// no pixel centre falls inside.
+    pub fn max_in_box(
+        &self,
+        from_in_world: Point2,
+        heading_in_world: f64,
+        ahead_m: f64,
+        across_m: f64,
+    ) -> f32 {
+        let (c, s) = (heading_in_world.cos(), heading_in_world.sin());
+        let (along, side) = (
+            dagmap_geom::Vector2::new(c, s),
+            dagmap_geom::Vector2::new(-s, c),
+        );
+        let half = across_m / 2.0;
+        let corners = [(0.0, -half), (0.0, half), (ahead_m, -half), (ahead_m, half)]
+            .map(|(a, b)| from_in_world + along * a + side * b);
+        let mut best = 0.0f32;
+        for map in [&self.fork, &self.merge] {
+            let grid = map.grid();
+            let px = corners.map(|p| grid.pixel_from_world(p));
+            let lo = |f: fn(&Point2) -> f64| px.iter().map(f).fold(f64::INFINITY, f64::min);
+            let hi = |f: fn(&Point2) -> f64| px.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+            let (c0, c1) = (lo(|p| p.x).floor().max(0.0), hi(|p| p.x).ceil());
+            let (r0, r1) = (lo(|p| p.y).floor().max(0.0), hi(|p| p.y).ceil());
+            let c1 = c1.min(map.width() as f64) as usize;
+            let r1 = r1.min(map.height() as f64) as usize;
+            for row in r0 as usize..r1 {
+                for col in c0 as usize..c1 {
+                    let v = grid.world_from_pixel_centre(col, row) - from_in_world;
+                    let (a, b) = (v.dot(&along), v.dot(&side));
+                    if (0.0..ahead_m).contains(&a) && b.abs() <= half {
+                        let p = map.data()[row * map.width() + col];
+                        if p > best {
+                            best = p;
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
 }
 
 /// One peak of an event map.
@@ -175,6 +220,26 @@ mod tests {
             },
         );
         assert!(none.is_empty());
+    }
+
+    #[test]
+    fn the_box_sees_only_the_pixels_inside_it() {
+        // A fork blob at pixel (20, 10), nothing on the merge map.
+        let fork = map_with(&[(20, 10, 0.9)]);
+        let merge = Raster::new(*fork.grid(), 0.0f32).unwrap();
+        let maps = EventMaps { fork, merge };
+        let at = maps.fork.grid().world_from_pixel_centre(20, 10);
+        let u = maps.fork.grid().u_axis_in_world();
+        let heading = u.y.atan2(u.x);
+        // Starting 2 m before the peak and looking along +u: the peak is inside.
+        let got = maps.max_in_box(at - u * 2.0, heading, 6.4, 4.8);
+        assert!((got - 0.9).abs() < 1e-6, "{got}");
+        // Looking the other way from there: only the blob's tail, which ends 0.8 m after.
+        let back = maps.max_in_box(at - u * 2.0, heading + std::f64::consts::PI, 6.4, 4.8);
+        assert_eq!(back, 0.0);
+        // 4 m to the side, the box 4.8 m wide misses the 5-pixel blob.
+        let side = dagmap_geom::Vector2::new(-u.y, u.x);
+        assert_eq!(maps.max_in_box(at + side * 4.0, heading, 6.4, 4.8), 0.0);
     }
 
     #[test]

@@ -172,6 +172,24 @@ impl StateSignal {
 
     /// Add one image: `pred`'s vertices against `gt`'s Fork and Terminate vertices.
     pub fn add(&mut self, pred: &dagmap_graph::LaneGraph, gt: &dagmap_graph::LaneGraph) {
+        self.add_scored(pred, gt, |v| {
+            let x = pred.vertex(v);
+            match x.state {
+                dagmap_graph::VertexState::Normal => 1.0 - f64::from(x.confidence),
+                _ => f64::from(x.confidence),
+            }
+        });
+    }
+
+    /// [`Self::add`] with another event probability per vertex of `pred` (`p_event(v)` in
+    /// `[0, 1]`): the same near, far and RoI bookkeeping for any per-step signal, such as an
+    /// event map read inside each step's RoI.
+    pub fn add_scored(
+        &mut self,
+        pred: &dagmap_graph::LaneGraph,
+        gt: &dagmap_graph::LaneGraph,
+        p_event: impl Fn(dagmap_graph::VertexId) -> f64,
+    ) {
         let events: Vec<Point2> = gt
             .forks()
             .chain(gt.merges())
@@ -179,10 +197,7 @@ impl StateSignal {
             .collect();
         for v in 0..pred.num_vertices() {
             let x = pred.vertex(v);
-            let p_event = match x.state {
-                dagmap_graph::VertexState::Normal => 1.0 - f64::from(x.confidence),
-                _ => f64::from(x.confidence),
-            };
+            let p_event = p_event(v);
             let d = events
                 .iter()
                 .map(|e| (e - x.position).norm())

@@ -483,3 +483,31 @@ fn state_signal_compares_event_probability_near_and_far_from_events() {
     s.merge(&flat);
     assert_eq!(s.near_vertices, 22);
 }
+
+#[test]
+fn any_per_step_signal_is_ranked_in_the_same_rois() {
+    // The exit of the test above; a signal that is 1 exactly at the 4 steps whose RoI holds
+    // the fork (x = 56..62) ranks perfectly, its complement as badly as can be.
+    let mut exit = LaneBoundary::new(1, line(&[(60.0, 0.0), (100.0, -1.6), (160.0, -10.0)]));
+    exit.parent = Some(BoundaryId(0));
+    let main = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
+    let gt = LaneGraph::from_boundaries(&[main, exit], &AttachOptions::default()).unwrap();
+    let pred = decoded(4.0, 0.97);
+    let x = |v: usize| pred.vertex(v).position.x;
+    let hit = |v: usize| (56.0..=62.0).contains(&x(v));
+    let mut s = StateSignal::default();
+    s.add_scored(&pred, &gt, |v| if hit(v) { 1.0 } else { 0.0 });
+    assert_eq!(s.roi_steps(), (4, 146));
+    assert_eq!(s.auroc(), Some(1.0));
+    // Near (x = 50..70): the 4 hits of 11 vertices; far: none.
+    assert!((s.near_mean().unwrap() - 4.0 / 11.0).abs() < 1e-9);
+    assert_eq!(s.far_mean(), Some(0.0));
+    let mut inverse = StateSignal::default();
+    inverse.add_scored(&pred, &gt, |v| if hit(v) { 0.0 } else { 1.0 });
+    assert_eq!(inverse.auroc(), Some(0.0));
+    // `add` is `add_scored` with the state's own probability.
+    let (mut a, mut b) = (StateSignal::default(), StateSignal::default());
+    a.add(&pred, &gt);
+    b.add_scored(&pred, &gt, |v| 1.0 - f64::from(pred.vertex(v).confidence));
+    assert_eq!(a, b);
+}

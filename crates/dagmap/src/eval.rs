@@ -7,7 +7,7 @@ use crate::models::{DtModel, Model, downsample, load_dt_model, load_model};
 use crate::outputs::{read_results, replace_section, topology_markdown, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster, heading_of, write_atomically};
-use dagmap_graph::{ExtractConfig, dt_baseline};
+use dagmap_graph::{EventMaps, EventPoint, ExtractConfig, dt_baseline};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, StateSignal, table1_markdown};
 use dagmap_nn::candle_core::Device;
@@ -54,7 +54,8 @@ pub struct Args {
     /// Write every crop's evaluated ground truth and the four predictions as GeoJSON here
     /// (`<crop>_gt.geojson`, `<crop>_dt.geojson`, `<crop>_hran.geojson`, `<crop>_ours_no_r.geojson`,
     /// `<crop>_ours.geojson`, and `<crop>_dtnet.geojson` with `--dt-model`; world frame,
-    /// metres).
+    /// metres), and for a model with the event header its map peaks as
+    /// `<crop>_event_peaks.json` (kind, world position, probability).
     #[arg(long)]
     pub predictions: Option<PathBuf>,
 }
@@ -141,6 +142,8 @@ struct Scores {
     crops: usize,
     secs_per_crop: f64,
     signal: StateSignal,
+    /// The event header's maps read in the same steps' RoIs (`None` without the header).
+    event_signal: Option<StateSignal>,
 }
 
 /// Score each (split, model) of `models` on its split's crops.
@@ -156,6 +159,7 @@ fn score_splits(
         crops: 0,
         secs_per_crop: 0.0,
         signal: StateSignal::default(),
+        event_signal: None,
     };
     let mut secs_total = 0.0;
     for (k, (split, path)) in models.iter().enumerate() {
@@ -171,8 +175,12 @@ fn score_splits(
             &args.set.part,
             args.set.limit,
         )?;
-        let (reports, secs, sig) = score_crops(args, &model, dt_models.get(k), &crops, &base, dev)?;
+        let (reports, secs, sig, event_sig) =
+            score_crops(args, &model, dt_models.get(k), &crops, &base, dev)?;
         out.signal.merge(&sig);
+        if let Some(e) = event_sig {
+            out.event_signal.get_or_insert_default().merge(&e);
+        }
         out.crops += crops.len();
         secs_total += secs * crops.len() as f64;
         out.per_split.push(reports);
@@ -264,7 +272,18 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     let scores = score_splits(args, &models, &dt_models, &manifest, &dev)?;
     let reports = mean_over_splits(&scores.per_split)?;
     let mut md = section_markdown(args, &reports, scores.crops, scores.secs_per_crop);
-    md.push_str(&state_signal_markdown(&scores.signal));
+    md.push_str(&state_signal_markdown(
+        "State header",
+        "of Fork or Terminate",
+        &scores.signal,
+    ));
+    if let Some(e) = &scores.event_signal {
+        md.push_str(&state_signal_markdown(
+            "Event header, its larger map value in each step's RoI",
+            "of an event",
+            e,
+        ));
+    }
     if scores.per_split.len() > 1 {
         md.push_str(&per_split_markdown(&reports, &scores.per_split));
     }
@@ -280,8 +299,11 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
 }
 
 /// What [`score_crops`] returns: the reports in table order, the seconds per crop and the
-/// state signal of "Ours".
-type Scored = (Vec<(String, Report)>, f64, StateSignal);
+/// state signal of "Ours", and the same steps scored by the event header's maps.
+type Scored = (Vec<(String, Report)>, f64, StateSignal, Option<StateSignal>);
+
+/// Ours' event maps and their peaks (a model with the event header).
+type OursEvents = (EventMaps, Vec<EventPoint>);
 
 /// Every method's prediction for one crop, in table order, the evidence rule applied.
 fn crop_predictions(
@@ -291,8 +313,8 @@ fn crop_predictions(
     gt: &LaneGraph,
     base: &MapConfig,
     dev: &Device,
-) -> Result<Vec<LaneGraph>> {
-    let mut preds = predict_all(model, img, gt, base, dev)?;
+) -> Result<(Vec<LaneGraph>, Option<OursEvents>)> {
+    let (mut preds, maps) = predict_all(model, img, gt, base, dev)?;
     if let Some(m) = dt_model {
         let (grid, pixels) = downsample(img, m.config.train.metres_per_pixel);
         let dt = m.net.dt_on_grid(&pixels, &grid, dev)?;
@@ -311,16 +333,19 @@ fn crop_predictions(
             .map(|p| p.evidence_only(&evidence, ec))
             .collect::<std::result::Result<_, _>>()?;
     }
-    Ok(preds)
+    Ok((preds, maps))
 }
 
 /// `--predictions`: one crop's ground truth and predictions as GeoJSON. The first four come
-/// from `model`'s network and carry `made_by`; the DT network's row is another model.
+/// from `model`'s network and carry `made_by`; the DT network's row is another model. With
+/// the event header, `<crop>_event_peaks.json` lists Ours' event map peaks (kind, world
+/// position, probability), the points the attachment was anchored at.
 fn write_predictions(
     dir: &Path,
     id: &str,
     gt: &LaneGraph,
     preds: &[LaneGraph],
+    peaks: Option<&[EventPoint]>,
     made_by: &serde_json::Map<String, serde_json::Value>,
 ) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -332,6 +357,12 @@ fn write_predictions(
         } else {
             p.write_geojson(&path)?;
         }
+    }
+    if let Some(peaks) = peaks {
+        let path = dir.join(format!("{id}_event_peaks.json"));
+        let json = serde_json::to_vec_pretty(peaks)?;
+        write_atomically(&path, |w| std::io::Write::write_all(w, &json))
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }
@@ -349,6 +380,7 @@ fn score_crops(
 ) -> Result<Scored> {
     let mut methods: Vec<&str> = METHODS.to_vec();
     let mut signal = StateSignal::default();
+    let mut event_signal: Option<StateSignal> = None;
     if dt_model.is_some() {
         methods.push(DT_NET);
     }
@@ -371,13 +403,21 @@ fn score_crops(
     for c in crops {
         bar.set_message(c.id.clone());
         let (img, gt) = read_crop(&args.set.data, c)?;
-        let preds = crop_predictions(model, dt_model, &img, &gt, base, dev)?;
+        let (preds, maps) = crop_predictions(model, dt_model, &img, &gt, base, dev)?;
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
         }
         signal.add(&preds[3], &gt);
+        if let Some((maps, _)) = &maps {
+            event_signal
+                .get_or_insert_default()
+                .add_scored(&preds[3], &gt, |v| {
+                    f64::from(roi_event_probability(maps, &preds[3], v))
+                });
+        }
         if let Some(dir) = &args.predictions {
-            write_predictions(dir, &c.id, &gt, &preds, &made_by)?;
+            let peaks = maps.as_ref().map(|(_, peaks)| peaks.as_slice());
+            write_predictions(dir, &c.id, &gt, &preds, peaks, &made_by)?;
         }
         if let Some(dir) = &args.overlays {
             write_overlay(
@@ -396,7 +436,7 @@ fn score_crops(
         .zip(&evs)
         .map(|(m, e)| (m.to_string(), e.report()))
         .collect();
-    Ok((reports, secs, signal))
+    Ok((reports, secs, signal, event_signal))
 }
 
 /// What to tell the user about the data a model was trained on against the dataset it is
@@ -436,11 +476,28 @@ fn short(hash: &str) -> &str {
     }
 }
 
-/// A line on what Ours' state header says about the ground truth's events ([`StateSignal`]).
-fn state_signal_markdown(s: &StateSignal) -> String {
+/// The event maps' largest value in vertex `v`'s step RoI: the box [`StateSignal`] ranks,
+/// from its parent along its direction (from `v` itself for a first vertex).
+fn roi_event_probability(maps: &EventMaps, graph: &LaneGraph, v: usize) -> f32 {
+    let x = graph.vertex(v);
+    let from = graph
+        .parent(v)
+        .map_or(x.position, |p| graph.vertex(p).position);
+    maps.max_in_box(
+        from,
+        x.direction,
+        StateSignal::ROI_AHEAD_M,
+        StateSignal::ROI_ACROSS_M,
+    )
+}
+
+/// A line on what one of Ours' signals (`what`: the state header, or the event header read in
+/// the same RoIs; `of`: what its probability is of) says about the ground truth's events
+/// ([`StateSignal`]).
+fn state_signal_markdown(what: &str, of: &str, s: &StateSignal) -> String {
     let f = |m: Option<f64>| m.map_or("-".to_string(), |v| format!("{v:.3}"));
     format!(
-        "\nState header (Ours): mean probability of Fork or Terminate at the decoded vertices \
+        "\n{what} (Ours): mean probability {of} at the decoded vertices \
          within {} m of a ground-truth fork or merge {} ({} vertices), more than {} m from every \
          one {} ({} vertices); ratio {}; AUROC {} for \"this step's RoI ({} m ahead, {} m \
          wide) holds a ground-truth event\" ({} such steps of {}).\n",
@@ -470,7 +527,7 @@ fn predict_all(
     gt: &LaneGraph,
     base: &MapConfig,
     dev: &Device,
-) -> Result<Vec<LaneGraph>> {
+) -> Result<(Vec<LaneGraph>, Option<OursEvents>)> {
     let (grid, pixels): (BevGrid, Vec<f32>) = downsample(img, model.config.train.metres_per_pixel);
     let (feats, dt) = image_features(&model.net, &pixels, &grid, dev)?;
     let dt_graph = dt_baseline(
@@ -502,7 +559,11 @@ fn predict_all(
         || decode(&hran_cfg, Some(&starts)),
         || rayon::join(|| decode(&no_r, None), || decode(base, None)),
     );
-    Ok(vec![dt_graph, hran?.graph, ours_no_r?.graph, ours?.graph])
+    let ours = ours?;
+    Ok((
+        vec![dt_graph, hran?.graph, ours_no_r?.graph, ours.graph],
+        ours.event_maps.map(|maps| (maps, ours.events)),
+    ))
 }
 
 fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, secs: f64) -> String {
