@@ -441,13 +441,17 @@ fn decoded(near: f64, conf_near: f32) -> LaneGraph {
     b.build().expect("decoded line")
 }
 
-#[test]
-fn state_signal_compares_event_probability_near_and_far_from_events() {
-    // Ground truth: the line with an exit forking off at x = 60 m.
+/// Ground truth: a straight line with an exit forking off at x = 60 m.
+fn exit_at_60() -> LaneGraph {
     let mut exit = LaneBoundary::new(1, line(&[(60.0, 0.0), (100.0, -1.6), (160.0, -10.0)]));
     exit.parent = Some(BoundaryId(0));
     let main = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
-    let gt = LaneGraph::from_boundaries(&[main, exit], &AttachOptions::default()).unwrap();
+    LaneGraph::from_boundaries(&[main, exit], &AttachOptions::default()).unwrap()
+}
+
+#[test]
+fn state_signal_compares_event_probability_near_and_far_from_events() {
+    let gt = exit_at_60();
     assert_eq!(gt.forks().count(), 1);
     let mut s = StateSignal::default();
     s.add(&decoded(4.0, 0.6), &gt);
@@ -486,12 +490,9 @@ fn state_signal_compares_event_probability_near_and_far_from_events() {
 
 #[test]
 fn any_per_step_signal_is_ranked_in_the_same_rois() {
-    // The exit of the test above; a signal that is 1 exactly at the 4 steps whose RoI holds
-    // the fork (x = 56..62) ranks perfectly, its complement as badly as can be.
-    let mut exit = LaneBoundary::new(1, line(&[(60.0, 0.0), (100.0, -1.6), (160.0, -10.0)]));
-    exit.parent = Some(BoundaryId(0));
-    let main = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
-    let gt = LaneGraph::from_boundaries(&[main, exit], &AttachOptions::default()).unwrap();
+    // A signal that is 1 exactly at the 4 steps whose RoI holds the fork (x = 56..62) ranks
+    // perfectly, its complement as badly as can be.
+    let gt = exit_at_60();
     let pred = decoded(4.0, 0.97);
     let x = |v: usize| pred.vertex(v).position.x;
     let hit = |v: usize| (56.0..=62.0).contains(&x(v));
