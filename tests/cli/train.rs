@@ -292,4 +292,80 @@ fn the_event_header_trains_alone_on_a_frozen_model() {
         "{said}"
     );
     assert!(!without.join("area0000_0_event_peaks.json").exists());
+
+    state_header_reads_the_event_maps(dir.path(), &data, &cfg, &run.join("checkpoint"));
+}
+
+/// The third stage on the event model `events` (trained with `events_cfg`): `[net]
+/// state_events` widens the state header's input by the two event maps, starting at zero, and
+/// `[train] state_only` trains `state.*` alone.
+fn state_header_reads_the_event_maps(dir: &Path, data: &Path, events_cfg: &Path, events: &Path) {
+    use dagmap::nn::candle_core::{Device, IndexOp, Tensor, safetensors};
+    let base = std::fs::read_to_string(events_cfg).unwrap();
+    let stage = |name: &str, lr: &str| {
+        let cfg = dir.join(format!("{name}.toml"));
+        std::fs::write(
+            &cfg,
+            base.replace("[net]\n", "[net]\nstate_events = true\n")
+                .replace(
+                    "events_only = true\n",
+                    &format!("state_only = true\nlr = {lr}\n"),
+                ),
+        )
+        .unwrap();
+        let out = dir.join(name);
+        let o = dagmap(&[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--init",
+            events.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--steps",
+            "3",
+            "--no-calibrate",
+        ]);
+        assert!(o.status.success(), "{name}: {}", text(&o.stderr));
+        out.join("checkpoint")
+    };
+    let load = |d: &Path| safetensors::load(d.join("weights.safetensors"), &Device::Cpu).unwrap();
+    let zero = |t: Tensor| {
+        t.abs()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+            == 0.0
+    };
+    let before = load(events);
+    let (still, trained) = (
+        load(&stage("state-lr0", "0.0")),
+        load(&stage("state", "1e-2")),
+    );
+    // Only state.* may move, and only when trained.
+    for (name, t) in &before {
+        for (after, moves) in [(&still, false), (&trained, name.starts_with("state."))] {
+            if !moves && name != "state.rnn.wx.weight" {
+                assert!(zero((t - &after[name]).unwrap()), "{name} moved");
+            }
+        }
+    }
+    assert_eq!((still.len(), trained.len()), (before.len(), before.len()));
+    // Two input channels more: the event model's first, then zeros.
+    let (old, new) = (
+        &before["state.rnn.wx.weight"],
+        &still["state.rnn.wx.weight"],
+    );
+    let c = old.dim(1).unwrap();
+    assert_eq!(new.dim(1).unwrap(), c + 2);
+    assert!(zero((new.i((.., ..c)).unwrap() - old).unwrap()));
+    assert!(zero(new.i((.., c..)).unwrap()));
+    // Trained, the state header moves.
+    assert!(!zero(
+        (&before["state.out.weight"] - &trained["state.out.weight"]).unwrap()
+    ));
 }

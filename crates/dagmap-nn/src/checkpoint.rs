@@ -260,9 +260,11 @@ fn set_vars(
 
 /// Start a second training stage from the trained model in `dir` (a checkpoint folder):
 /// `varmap` (built for `expected`) takes every variable the checkpoint has. The network
-/// configurations must agree except for `events`, and only the event header's variables
-/// (`event.*`) may be missing from it (they keep their initialisation). Returns how many
-/// variables were set.
+/// configurations must agree except for `events` and `state_events`, and only the event
+/// header's variables (`event.*`) may be missing from it (they keep their initialisation).
+/// A model without `state_events` gives one with it its state header: the input convolution's
+/// two new channels (the event maps) start at zero, so the header starts out as it was.
+/// Returns how many variables were set.
 pub fn init_from_checkpoint(
     dir: &Path,
     varmap: &VarMap,
@@ -276,6 +278,8 @@ pub fn init_from_checkpoint(
     let cfg = read_checkpoint_config(dir)?;
     let mut theirs = cfg.net.clone();
     theirs.events = expected.net.events;
+    let widened = expected.net.state_events && !cfg.net.state_events;
+    theirs.state_events = expected.net.state_events;
     if theirs != expected.net {
         return Err(bad(format!(
             "it was trained with another network configuration ({:?}); this run extends {:?}",
@@ -290,8 +294,11 @@ pub fn init_from_checkpoint(
             .lock()
             .map_err(|_| bad("poisoned variable map".into()))?;
         let mut out = HashMap::new();
-        for name in data.keys() {
+        for (name, var) in data.iter() {
             match weights.get(name) {
+                Some(t) if widened && name == STATE_INPUT_WEIGHT => {
+                    out.insert(name.clone(), widened_input(t, var.dims()).map_err(bad)?);
+                }
                 Some(t) => {
                     out.insert(name.clone(), t.clone());
                 }
@@ -318,6 +325,31 @@ pub fn init_from_checkpoint(
     }
     set_vars(&sub, &present, bad)?;
     Ok(n)
+}
+
+/// The state header's input convolution: `[hidden, channels, 3, 3]`.
+const STATE_INPUT_WEIGHT: &str = "state.rnn.wx.weight";
+
+/// `t` (`[out, c, k, k]`) with zero input channels appended up to `dims` (`[out, c + n, k, k]`).
+fn widened_input(t: &Tensor, dims: &[usize]) -> std::result::Result<Tensor, String> {
+    let have = t.dims();
+    if have.len() != 4
+        || dims.len() != 4
+        || have[0] != dims[0]
+        || have[2..] != dims[2..]
+        || have[1] > dims[1]
+    {
+        return Err(format!(
+            "{STATE_INPUT_WEIGHT} is {have:?} in the checkpoint, {dims:?} here: not the same header with input channels added"
+        ));
+    }
+    let extra = Tensor::zeros(
+        (dims[0], dims[1] - have[1], dims[2], dims[3]),
+        t.dtype(),
+        t.device(),
+    )
+    .map_err(|e| e.to_string())?;
+    Tensor::cat(&[t, &extra], 1).map_err(|e| e.to_string())
 }
 
 /// Read a checkpoint's configuration (to build the network before loading weights).

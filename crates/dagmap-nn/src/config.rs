@@ -76,6 +76,11 @@ pub struct NetConfig {
     /// concat(F, D), whose peaks anchor the decoder's attachment of loose branches.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub events: bool,
+    /// The state header also reads the event header's two maps at its RoI points (ours; issue
+    /// 19's "fed as an extra channel into the RoIs"): two channels after the parent state.
+    /// Needs `events` and `state`.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub state_events: bool,
 }
 
 impl Default for NetConfig {
@@ -95,6 +100,7 @@ impl Default for NetConfig {
             state: true,
             state_labels: StateLabels::Vertex,
             events: false,
+            state_events: false,
         }
     }
 }
@@ -119,6 +125,12 @@ impl NetConfig {
             return Err(err(
                 "net.crop",
                 "crops and RoIs need at least 4 pixels a side",
+            ));
+        }
+        if self.state_events && !(self.events && self.state) {
+            return Err(err(
+                "net.state_events",
+                "the state header reads the event maps: needs events = true and state = true",
             ));
         }
         Ok(())
@@ -192,6 +204,12 @@ pub struct TrainConfig {
     /// --init`): the second stage of a model with `[net] events` ([`crate::train_event_step`]).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub events_only: bool,
+    /// Train the state header alone on the frozen weights of a trained model (`dagmap train
+    /// --init`): rollouts as in [`crate::train_step`], with F, D and the event maps detached
+    /// and only the state loss backpropagated (ours; the stage that gives a `[net]
+    /// state_events` header its new input).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub state_only: bool,
     /// Radius (metres) of the event target's disks around each fork and merge point.
     pub event_radius_m: f64,
     /// Weight of the event target's positive pixels in its cross-entropy (they are about 1 %
@@ -244,6 +262,7 @@ impl Default for TrainConfig {
             roi_weight: 1.0,
             event_share: 0.0,
             events_only: false,
+            state_only: false,
             event_radius_m: 2.0,
             event_pos_weight: 20.0,
             steps: 2000,

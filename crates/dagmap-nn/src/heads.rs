@@ -167,9 +167,10 @@ pub struct StateHeader {
 
 /// Build the state header.
 pub fn state_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<StateHeader> {
+    let events = if cfg.state_events { 2 } else { 0 };
     Ok(StateHeader {
         rnn: conv_rnn(
-            cfg.header_channels(),
+            cfg.header_channels() + events,
             cfg.rnn_hidden,
             cfg.memory,
             vb.pp("rnn"),

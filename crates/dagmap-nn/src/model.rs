@@ -7,7 +7,7 @@ use crate::heads::{
     DirectionHeader, DtHeader, PositionHeader, StateHeader, direction_header, dt_header,
     position_header, roi_input, state_header,
 };
-use crate::roi::roi_points;
+use crate::roi::{bilinear_sample, roi_points};
 use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 use dagmap_graph::VertexState;
@@ -57,6 +57,19 @@ pub struct Features {
     pub fd: Tensor,
     /// With the event header: its probabilities, fork and merge, `[1, 2, H/4, W/4]`.
     pub events: Option<Tensor>,
+}
+
+impl Features {
+    /// Every map detached from the autograd graph: a stage that trains only a recurrent
+    /// header on them ([`crate::TrainConfig::state_only`]).
+    pub fn detached(&self) -> Features {
+        Features {
+            f: self.f.detach(),
+            d: self.d.detach(),
+            fd: self.fd.detach(),
+            events: self.events.as_ref().map(Tensor::detach),
+        }
+    }
 }
 
 /// Build the network under `vb` (names: `backbone.*`, `dt.*`, `direction.*`, `position.*`,
@@ -171,6 +184,16 @@ impl DagMapperNet {
         hidden.position = Some(h);
         let logits = match &self.state {
             Some(state) => {
+                let x = if self.config.state_events {
+                    let Some(events) = &feats.events else {
+                        candle_core::bail!("[net] state_events: the features carry no event maps");
+                    };
+                    let e = bilinear_sample(&events.squeeze(0)?, &gx, &gy)?; // [2, h*w]
+                    let e = e.reshape((1, 2, rows, cols))?;
+                    Tensor::cat(&[&x, &e], 1)? // [1, C+6, h, w]
+                } else {
+                    x
+                };
                 let (l, h) = state.step(&x, hidden.state.as_ref())?; // [3]
                 hidden.state = Some(h);
                 Some(l)

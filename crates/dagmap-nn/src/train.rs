@@ -202,6 +202,12 @@ pub fn train_step(
 ) -> crate::Result<Losses> {
     let dev = sample.image.device().clone();
     let feats = net.features(&sample.image)?;
+    // The state header alone trains: nothing upstream of its RoIs gets a gradient.
+    let feats = if cfg.state_only {
+        feats.detached()
+    } else {
+        feats
+    };
     let (_, _, h4, w4) = feats.d.dims4()?;
     let target = dt_target(&sample.graph, h4, w4, &dev)?;
     let dt_loss = l2(&feats.d, &target)?;
@@ -371,10 +377,13 @@ pub fn train_step(
         out.direction = d.to_scalar::<f32>()? as f64;
         total = (total + d.affine(wd, 0.0)?)?;
     }
+    let mut state_term = None;
     if let Some(f) = focal_sum {
         let f = f.affine(1.0 / focal_w.max(1e-6), 0.0)?;
         out.state = f.to_scalar::<f32>()? as f64;
-        total = (total + f.affine(ws, 0.0)?)?;
+        let term = f.affine(ws, 0.0)?;
+        total = (total + &term)?;
+        state_term = Some(term);
     }
     if let Some(r) = roi_sum {
         let r = r.affine(1.0 / n_roi as f64, 0.0)?;
@@ -382,7 +391,16 @@ pub fn train_step(
         total = (total + r.affine(cfg.roi_weight, 0.0)?)?;
     }
     out.total = total.to_scalar::<f32>()? as f64;
-    let grads = total.backward()?;
+    let grads = if cfg.state_only {
+        // Only the state loss reaches the state header; a window without a state step
+        // leaves the weights as they are.
+        match state_term {
+            Some(t) => t.backward()?,
+            None => return Ok(out),
+        }
+    } else {
+        total.backward()?
+    };
     opt.step(&grads)?;
     Ok(out)
 }

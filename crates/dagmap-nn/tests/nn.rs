@@ -684,3 +684,60 @@ fn backbone_has_the_reference_parameter_count() {
         .sum();
     assert_eq!(n, 395_904);
 }
+
+#[test]
+fn the_state_header_reads_the_event_maps_only_with_both_headers() {
+    let small = NetConfig {
+        width: 4,
+        feature_channels: 4,
+        rnn_hidden: 4,
+        ..NetConfig::default()
+    };
+    // Refused, the field named, without the event header (or without the state header).
+    for cfg in [
+        NetConfig {
+            state_events: true,
+            ..small.clone()
+        },
+        NetConfig {
+            state_events: true,
+            events: true,
+            state: false,
+            ..small.clone()
+        },
+    ] {
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("net.state_events"), "{e}");
+    }
+    let cfg = NetConfig {
+        events: true,
+        state_events: true,
+        ..small.clone()
+    };
+    cfg.validate().unwrap();
+    let vm = VarMap::new();
+    let net = dagmapper(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    // Two input channels more than the other headers read: the fork and merge maps.
+    let wx = vm.data().lock().unwrap()["state.rnn.wx.weight"]
+        .as_tensor()
+        .dims()
+        .to_vec();
+    assert_eq!(wx[1], cfg.header_channels() + 2);
+    let img = image_tensor(&two_line_image(128, 64), 128, 64, &cpu()).unwrap();
+    let parent = Tensor::new(&[4.0f32, 8.0], &cpu()).unwrap();
+    let step = |feats: &Features| {
+        let mut hidden = Hidden::default();
+        net.position_and_state(
+            feats,
+            &parent,
+            0.0,
+            dagmap_graph::VertexState::Normal,
+            &mut hidden,
+        )
+    };
+    let (_, _, logits) = step(&net.features(&img).unwrap()).unwrap();
+    assert_eq!(logits.unwrap().dims(), &[3]);
+    // Features without the event maps cannot feed it.
+    let e = step(&net.features_without_events(&img).unwrap()).unwrap_err();
+    assert!(e.to_string().contains("state_events"), "{e}");
+}

@@ -163,6 +163,8 @@ fn build(cfg: &Config, init_from: &[PathBuf], dev: &Device) -> Result<(VarMap, N
     }
     let vars = if cfg.train.events_only {
         sorted_vars_under(&varmap, "event.")
+    } else if cfg.train.state_only {
+        sorted_vars_under(&varmap, "state.")
     } else {
         sorted_vars(&varmap)
     };
@@ -270,8 +272,22 @@ fn load_all_crops(args: &Args, cfg: &mut Config) -> Result<Vec<Crop>> {
 }
 
 /// `[train] events_only` needs a DAGMapper network with the event header and a model to
-/// start from (or a run to resume).
+/// start from (or a run to resume); `[train] state_only` one with the state header.
 fn check_events_only(args: &Args, cfg: &Config) -> Result<()> {
+    if cfg.train.state_only {
+        if cfg.train.events_only || !cfg.net.state || cfg.net.kind != NetKind::Dagmapper {
+            bail!(
+                "{}: [train] state_only needs a DAGMapper network with its state header, and not events_only",
+                args.config.display()
+            );
+        }
+        if args.init.is_empty() && !args.resume {
+            bail!(
+                "[train] state_only trains the state header on a trained model: pass --init MODEL/checkpoint"
+            );
+        }
+        return Ok(());
+    }
     if !cfg.train.events_only {
         return Ok(());
     }
