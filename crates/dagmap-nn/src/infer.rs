@@ -50,6 +50,13 @@ pub struct MapConfig {
     pub fork_min_prob: Option<f32>,
     /// The same for Terminate (checked after Fork).
     pub terminate_min_prob: Option<f32>,
+    /// The most likely state counts only when it is Normal or has at least this probability;
+    /// a weaker Fork or Terminate is read as Normal (ours: a header that reads the event maps
+    /// gives events a share of the probability near every event, on the through line too;
+    /// chosen on a dev set, docs/inference.md). Applied before `fork_min_prob` and
+    /// `terminate_min_prob`. `None`: the most likely state, however likely.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub event_min_prob: Option<f32>,
     /// "No evidence, no line" (issue 24, docs/inference.md): after everything else, cut every
     /// boundary where it runs more than `max_gap_m` from a LiDAR return of the input
     /// ([`evidence_filtered`]). `None`: keep lines across gaps.
@@ -72,6 +79,7 @@ impl Default for MapConfig {
             max_turn_rad: 0.35,
             fork_min_prob: None,
             terminate_min_prob: None,
+            event_min_prob: None,
             evidence: Some(EvidenceConfig::default()),
             road_surface: Some(RoadSurfaceConfig::default()),
         }
@@ -116,6 +124,7 @@ impl MapConfig {
         for (field, p) in [
             ("fork_min_prob", self.fork_min_prob),
             ("terminate_min_prob", self.terminate_min_prob),
+            ("event_min_prob", self.event_min_prob),
         ] {
             if let Some(p) = p
                 && !(0.0..=1.0).contains(&p)
@@ -270,25 +279,13 @@ impl VertexPredictor for NetPredictor<'_> {
         let pos: Vec<f32> = pos.to_vec1()?;
         // The most likely state and its probability (a model without state: Normal, 1), or
         // Fork / Terminate above their thresholds.
-        let (mut k, mut best) = (0usize, 1f32);
-        if let (true, Some(logits)) = (use_state, &logits) {
-            best = f32::MIN;
-            let probs: Vec<f32> = candle_nn::ops::softmax(logits, D::Minus1)?.to_vec1()?;
-            for (i, &v) in probs.iter().enumerate() {
-                if v > best {
-                    (k, best) = (i, v);
-                }
+        let (k, best) = match (use_state, &logits) {
+            (true, Some(logits)) => {
+                let probs: Vec<f32> = candle_nn::ops::softmax(logits, D::Minus1)?.to_vec1()?;
+                chosen_state(&probs, self.cfg)
             }
-            if let Some(t) = self.cfg.fork_min_prob
-                && probs[1] >= t
-            {
-                (k, best) = (1, probs[1]);
-            } else if let Some(t) = self.cfg.terminate_min_prob
-                && probs[2] >= t
-            {
-                (k, best) = (2, probs[2]);
-            }
-        }
+            _ => (0, 1.0),
+        };
         let state = match k {
             0 => VertexState::Normal,
             1 => VertexState::Fork,
@@ -467,4 +464,68 @@ fn map_features_on_worker(
         },
         dt,
     })
+}
+
+/// The state a step takes from the state header's probabilities `[Normal, Fork, Terminate]`
+/// and its probability: the most likely one, read as Normal when it is an event weaker than
+/// `cfg.event_min_prob`; then Fork at `cfg.fork_min_prob` or more, else Terminate at
+/// `cfg.terminate_min_prob` or more, however likely Normal is.
+fn chosen_state(probs: &[f32], cfg: &MapConfig) -> (usize, f32) {
+    let (mut k, mut best) = (0usize, f32::MIN);
+    for (i, &v) in probs.iter().enumerate() {
+        if v > best {
+            (k, best) = (i, v);
+        }
+    }
+    if let Some(m) = cfg.event_min_prob
+        && k != 0
+        && best < m
+    {
+        (k, best) = (0, probs[0]);
+    }
+    if let Some(t) = cfg.fork_min_prob
+        && probs[1] >= t
+    {
+        (k, best) = (1, probs[1]);
+    } else if let Some(t) = cfg.terminate_min_prob
+        && probs[2] >= t
+    {
+        (k, best) = (2, probs[2]);
+    }
+    (k, best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `probs` under the three settings (`None` where absent) give state `k` at `p`.
+    fn check(probs: [f32; 3], settings: [Option<f32>; 3], (k, p): (usize, f32)) {
+        let [event_min_prob, fork_min_prob, terminate_min_prob] = settings;
+        let cfg = MapConfig {
+            event_min_prob,
+            fork_min_prob,
+            terminate_min_prob,
+            ..MapConfig::default()
+        };
+        assert_eq!(chosen_state(&probs, &cfg), (k, p), "{probs:?} {settings:?}");
+    }
+
+    #[test]
+    fn the_state_of_a_step() {
+        // The most likely, by default.
+        check([0.5, 0.3, 0.2], [None; 3], (0, 0.5));
+        check([0.3, 0.45, 0.25], [None; 3], (1, 0.45));
+        check([0.3, 0.25, 0.45], [None; 3], (2, 0.45));
+        // A weak event is read as Normal; a strong one stays.
+        check([0.3, 0.45, 0.25], [Some(0.5), None, None], (0, 0.3));
+        check([0.3, 0.25, 0.45], [Some(0.5), None, None], (0, 0.3));
+        check([0.2, 0.7, 0.1], [Some(0.5), None, None], (1, 0.7));
+        // A likelier Normal is never changed by it.
+        check([0.6, 0.3, 0.1], [Some(0.9), None, None], (0, 0.6));
+        // Fork (then Terminate) from its threshold on, however likely Normal is, after it.
+        check([0.7, 0.2, 0.1], [None, Some(0.15), None], (1, 0.2));
+        check([0.7, 0.1, 0.2], [None, Some(0.15), Some(0.15)], (2, 0.2));
+        check([0.3, 0.45, 0.25], [Some(0.5), Some(0.4), None], (1, 0.45));
+    }
 }
