@@ -88,9 +88,10 @@ datasets-events: datasets-roi
 train-events: datasets-roi
     cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --init models/cpu-roi --out runs/cpu-roi-events --no-calibrate {{ if path_exists("runs/cpu-roi-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
-# Issue 19's third stage (configs/cpu-roi-state-events.toml): the state header, reading the event maps too, trained alone on the frozen models/cpu-roi-events for 55 minutes; resumes from runs/cpu-roi-state-events/checkpoint
+# Issue 19's third stage tried in session 18 and not bundled (configs/cpu-roi-state-events.toml, docs/training.md): the state header, reading the event maps too, trained alone on the frozen models/cpu-roi-events for 9234 steps (55 minutes); resumes from runs/cpu-roi-state-events/checkpoint
 train-state-events: datasets-roi
-    cargo run --release -- train --config configs/cpu-roi-state-events.toml --data datasets/synth-r0 --init models/cpu-roi-events --out runs/cpu-roi-state-events --no-calibrate --max-minutes 55 {{ if path_exists("runs/cpu-roi-state-events/checkpoint") == "true" { "--resume" } else { "" } }}
+    cargo run --release -- train --config configs/cpu-roi-state-events.toml --data datasets/synth-r0 --init models/cpu-roi-events --out runs/cpu-roi-state-events --no-calibrate --steps 9234 {{ if path_exists("runs/cpu-roi-state-events/checkpoint") == "true" { "--resume" } else { "" } }}
+    cp models/cpu-roi-events/map.json runs/cpu-roi-state-events/checkpoint/
 
 # The second stage tried and not bundled (docs/training.md): on to step 16000 with the real-map event crops too
 train-events-more: datasets-events train-events
