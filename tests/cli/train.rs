@@ -346,6 +346,20 @@ fn state_header_reads_the_event_maps(dir: &Path, data: &Path, events_cfg: &Path,
         load(&stage("state-lr0", "0.0")),
         load(&stage("state", "1e-2")),
     );
+    // Without a model to start from there is nothing to freeze.
+    let o = dagmap(&[
+        "train",
+        "--config",
+        dir.join("state.toml").to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        dir.join("state-alone").to_str().unwrap(),
+        "--steps",
+        "1",
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("--init"), "{}", text(&o.stderr));
     // Only state.* may move, and only when trained.
     for (name, t) in &before {
         for (after, moves) in [(&still, false), (&trained, name.starts_with("state."))] {

@@ -273,7 +273,7 @@ fn load_all_crops(args: &Args, cfg: &mut Config) -> Result<Vec<Crop>> {
 
 /// `[train] events_only` needs a DAGMapper network with the event header and a model to
 /// start from (or a run to resume); `[train] state_only` one with the state header.
-fn check_events_only(args: &Args, cfg: &Config) -> Result<()> {
+fn check_stage(args: &Args, cfg: &Config) -> Result<()> {
     if cfg.train.state_only {
         if cfg.train.events_only || !cfg.net.state || cfg.net.kind != NetKind::Dagmapper {
             bail!(
@@ -310,7 +310,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut cfg = Config::read(&args.config)?;
     let crops = load_all_crops(args, &mut cfg)?;
     let dev = crate::device::open(&args.device)?;
-    check_events_only(args, &cfg)?;
+    check_stage(args, &cfg)?;
     let init: &[PathBuf] = if args.resume { &[] } else { &args.init };
     let (varmap, net, mut opt) = build(&cfg, init, &dev)?;
     std::fs::create_dir_all(&args.out)
