@@ -432,25 +432,40 @@ pub fn decode<P: VertexPredictor>(
             });
         }
     }
-    // A boundary that ends in Terminate merges into the nearest other boundary, if close.
+    // A boundary that ends in Terminate merges into the nearest other boundary, if close, and
+    // if that one does not, through its own merges, end on this one (two traces that stop
+    // beside each other's ends would otherwise each end on the other).
     let lines: Vec<Option<Polyline>> = trace_points
         .iter()
         .map(|p| Polyline::new(p.clone()).ok())
         .collect();
+    let mut merges: Vec<Option<usize>> = vec![None; trace_tail.len()];
     for (t, &tail) in trace_tail.iter().enumerate() {
         if builder.vertex(tail).state != VertexState::Terminate {
             continue;
         }
         let end = builder.vertex(tail).position;
-        let target = lines
+        let mut near: Vec<(usize, f64)> = lines
             .iter()
             .enumerate()
             .filter(|&(o, _)| o != t)
             .filter_map(|(o, l)| l.as_ref().map(|l| (o, l.nearest(end).distance)))
             .filter(|&(_, d)| d <= config.merge_tolerance_m)
-            .min_by(|a, b| a.1.total_cmp(&b.1));
-        if let (Some((o, _)), Some(meta)) = (target, builder.boundary_mut(t)) {
+            .collect();
+        near.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let ends_on_me = |mut o: usize| {
+            while let Some(next) = merges[o] {
+                if next == t {
+                    return true;
+                }
+                o = next;
+            }
+            false
+        };
+        let target = near.into_iter().map(|(o, _)| o).find(|&o| !ends_on_me(o));
+        if let (Some(o), Some(meta)) = (target, builder.boundary_mut(t)) {
             meta.merges_into = Some(BoundaryId(o as u32));
+            merges[t] = Some(o);
         }
     }
     let graph = builder.build()?;

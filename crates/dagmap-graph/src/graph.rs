@@ -593,6 +593,20 @@ impl LaneGraph {
                 ));
             }
         }
+        // Merge links may not cycle: a boundary that ends on one that, through merges, ends on
+        // it has no downstream line to end on (the vertex edges cannot show this: a merge is a
+        // Terminate vertex and a link, not an edge).
+        for m in &self.boundaries {
+            let mut cur = m.merges_into;
+            let mut steps = 0;
+            while let Some(next) = cur {
+                steps += 1;
+                if steps > self.boundaries.len() {
+                    return Err(GraphError::MergeCycle { boundary: m.id });
+                }
+                cur = self.boundaries[ids[&next]].merges_into;
+            }
+        }
         for (f, cs) in self.children.iter().enumerate() {
             if self.vertices[f].state == VertexState::Fork {
                 let b = self.boundary_of[f];

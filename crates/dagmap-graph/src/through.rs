@@ -20,7 +20,7 @@
 //! upstream part ends there instead, as a merge into it.
 
 use crate::error::Result;
-use crate::{BoundaryMeta, GraphBuilder, LaneGraph, Vertex, VertexId, VertexState};
+use crate::{BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Vertex, VertexId, VertexState};
 use dagmap_geom::{Point2, Polyline, heading_of, wrap_angle};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -269,9 +269,20 @@ impl Edit {
         for &v in &branch_vs {
             self.boundary_of[v] = p;
         }
+        // The two lines trade their tails, and with them their merge targets. A target that is
+        // one of the pair trades names too: a branch that rejoined its parent's continuation now
+        // ends on the line that holds that continuation (a fork and merge back, a diamond).
+        let (ip, ic) = (self.metas[p].id, self.metas[c].id);
+        let swapped = |t: Option<BoundaryId>| {
+            t.map(|t| match t {
+                t if t == ip => ic,
+                t if t == ic => ip,
+                t => t,
+            })
+        };
         let (mp, mc) = (self.metas[p].merges_into, self.metas[c].merges_into);
-        self.metas[p].merges_into = mc;
-        self.metas[c].merges_into = mp;
+        self.metas[p].merges_into = swapped(mc);
+        self.metas[c].merges_into = swapped(mp);
         self.retarget([p, c]);
         Some(true)
     }
@@ -379,7 +390,7 @@ impl LaneGraph {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{AttachOptions, BoundaryId, LaneBoundary};
+    use crate::{AttachOptions, LaneBoundary};
 
     /// Points every 2 m of `f(x)` for `x` from `x0` to `x1`.
     fn line(x0: f64, x1: f64, f: impl Fn(f64) -> f64) -> Polyline {
@@ -551,6 +562,33 @@ mod tests {
                 (0, (300.0, 0.0), None, None),
                 (1, (220.0, -36.0), Some(0), None),
                 (2, (250.0, 0.0), None, Some(0)),
+            ],
+        );
+    }
+
+    #[test]
+    fn a_branch_that_rejoins_its_parent_keeps_a_valid_merge_when_the_lines_trade() {
+        // The trace followed a loop that leaves y = 0 at x = 100 and rejoins it at x = 250,
+        // ending on the road's line, which was traced as the branch. At the gore the straight
+        // line goes on: the loop becomes the branch, and it now merges into the line that holds
+        // the road (before, the traded links made boundary 1 merge into itself, and the trade
+        // was refused).
+        let up = line(0.0, 100.0, |_| 0.0);
+        let out_and_back = |x: f64| -(x - 100.0).powi(2) * (250.0 - x) / 20_000.0;
+        let boundaries = vec![
+            boundary(
+                0,
+                joined(&up, &line(100.0, 250.0, out_and_back)),
+                None,
+                Some(1),
+            ),
+            boundary(1, line(100.0, 300.0, |_| 0.0), Some(0), None),
+        ];
+        check(
+            boundaries,
+            &[
+                (0, (300.0, 0.0), None, None),
+                (1, (250.0, 0.0), Some(0), Some(0)),
             ],
         );
     }

@@ -302,3 +302,44 @@ fn one_branch_per_run_of_fork_steps() {
     assert_eq!(run(vec![10, 12], true).forks().count(), 1);
     assert_eq!(run(vec![10, 13], true).forks().count(), 2);
 }
+
+#[test]
+fn two_traces_that_stop_beside_each_other_do_not_end_on_each_other() {
+    // Two traces 0.3 m apart walk +x and stop at x = 10, each within the merge tolerance of
+    // the other's line: the first ends on the second, the second then has nothing to end on
+    // (ending on the first would close a merge cycle: the graph would have no valid reading).
+    struct Stopping;
+    impl VertexPredictor for Stopping {
+        type Error = String;
+        fn begin(&mut self, _: &Vertex, _: TraceStart) -> Result<(), String> {
+            Ok(())
+        }
+        fn step(&mut self, parent: &Vertex) -> Result<Step, String> {
+            let position = parent.position + dagmap_geom::Vector2::new(1.0, 0.0);
+            let state = if position.x >= 10.0 {
+                VertexState::Terminate
+            } else {
+                VertexState::Normal
+            };
+            Ok(Step::Vertex(Prediction {
+                direction: 0.0,
+                position,
+                state,
+                confidence: 1.0,
+            }))
+        }
+    }
+    let grid = BevGrid::covering(Point2::new(-1.0, -2.0), Point2::new(20.0, 2.0), 0.05, 0.0)
+        .expect("grid");
+    let starts = [
+        Vertex::new(Point2::new(0.0, 0.0), 0.0, VertexState::Normal),
+        Vertex::new(Point2::new(0.0, 0.3), 0.0, VertexState::Normal),
+    ];
+    let d = decode(&mut Stopping, &grid, &starts, &DecoderConfig::default()).expect("decode");
+    let bs = d.graph.to_boundaries();
+    assert_eq!(bs.len(), 2);
+    let targets: Vec<Option<BoundaryId>> = bs.iter().map(|b| b.merges_into).collect();
+    assert_eq!(targets, vec![Some(bs[1].id), None], "{bs:?}");
+    // The output reads back: the boundaries rebuild a graph.
+    LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("valid graph");
+}

@@ -176,6 +176,27 @@ fn bad_input_gets_typed_errors() {
         LaneGraph::from_boundaries(&bs, &opts),
         Err(GraphError::ParentCycle { .. })
     ));
+    // Two lines that each end on the other: the builder refuses it as from_boundaries does
+    // (a merge is a Terminate vertex and a link, so the vertex edges alone cannot show it).
+    let mut b = GraphBuilder::new();
+    for (id, target, y) in [(0u32, 1u32, 0.0), (1, 0, 1.0)] {
+        let bi = b.add_boundary(BoundaryMeta {
+            id: BoundaryId(id),
+            marking: Marking::Unknown,
+            parent: None,
+            merges_into: Some(BoundaryId(target)),
+        });
+        let v0 = b.add_vertex(
+            Vertex::new(Point2::new(0.0, y), 0.0, VertexState::Normal),
+            bi,
+        );
+        let v1 = b.add_vertex(
+            Vertex::new(Point2::new(10.0, 0.5), 0.0, VertexState::Terminate),
+            bi,
+        );
+        b.add_edge(v0, v1);
+    }
+    assert!(matches!(b.build(), Err(GraphError::MergeCycle { .. })));
 }
 
 #[test]
