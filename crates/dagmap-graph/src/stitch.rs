@@ -573,6 +573,7 @@ impl LaneGraph {
                 };
                 if let Some((a, near, anchor)) = found
                     && !below(a, b)
+                    && !reaches(&metas_new, a, b, |m| m.parent)
                 {
                     forks.push((a, near.segment, near.point, near.arc, b));
                     metas_new[b].parent = Some(metas[a].id);
@@ -590,6 +591,7 @@ impl LaneGraph {
             if metas[b].merges_into.is_none()
                 && t.state == VertexState::Normal
                 && let Some((a, near, extended, anchor)) = found
+                && !reaches(&metas_new, a, b, |m| m.merges_into)
             {
                 // The merge ends on its target (a reader of the graph's GeoJSON checks it):
                 // the point reached is appended unless the tail is already there.
@@ -767,4 +769,25 @@ impl LaneGraph {
         }
         builder.build()
     }
+}
+
+/// Whether following `link` (a boundary's parent, or its merge target) from boundary index
+/// `from` reaches index `to`: a new link from `to` to `from` would then close a cycle (two loose
+/// ends that each attach to the other).
+fn reaches(
+    metas: &[BoundaryMeta],
+    mut from: usize,
+    to: usize,
+    link: impl Fn(&BoundaryMeta) -> Option<BoundaryId>,
+) -> bool {
+    for _ in 0..=metas.len() {
+        if from == to {
+            return true;
+        }
+        match link(&metas[from]).and_then(|id| metas.iter().position(|m| m.id == id)) {
+            Some(next) => from = next,
+            None => return false,
+        }
+    }
+    true
 }
