@@ -261,6 +261,15 @@ pub fn decode<P: VertexPredictor>(
     while let Some(job) = queue.pop_front() {
         if trace_points.len() >= config.max_boundaries {
             stats.boundary_limit_hit = true;
+            // The forks whose branches are left undrawn become plain vertices: a Fork needs
+            // two children.
+            for left in std::iter::once(job).chain(queue.drain(..)) {
+                if let Some((f, _)) = left.fork
+                    && let Some(fv) = builder.vertex_mut(f)
+                {
+                    fv.state = VertexState::Normal;
+                }
+            }
             break;
         }
         let trace = trace_points.len();

@@ -227,20 +227,32 @@ impl LaneGraph {
             let c = chain_of[b];
             keep[c].then(|| metas[chains[c][0]].id)
         };
-        let mut builder = GraphBuilder::new();
         let mut new_index = vec![usize::MAX; chains.len()];
+        let mut new_metas = Vec::new();
         for (ci, c) in chains.iter().enumerate() {
             if !keep[ci] {
                 continue;
             }
             let first = &metas[c[0]];
             let last = &metas[c[c.len() - 1]];
-            new_index[ci] = builder.add_boundary(BoundaryMeta {
+            new_index[ci] = new_metas.len();
+            new_metas.push(BoundaryMeta {
                 id: first.id,
                 marking: first.marking,
                 parent: first.parent.and_then(rename),
                 merges_into: last.merges_into.and_then(rename),
             });
+        }
+        // A chain whose last piece ended on a piece of its own chain, or on a chain that ends on
+        // it, would merge into itself: that end becomes a plain end.
+        for i in 0..new_metas.len() {
+            if reaches_through_merges(&new_metas, i) {
+                new_metas[i].merges_into = None;
+            }
+        }
+        let mut builder = GraphBuilder::new();
+        for m in new_metas {
+            builder.add_boundary(m);
         }
         let mut new_id = vec![usize::MAX; self.num_vertices()];
         for (b, vs) in own.iter().enumerate() {
@@ -790,4 +802,15 @@ fn reaches(
         }
     }
     true
+}
+
+/// Whether following merge targets from boundary index `me` comes back to it.
+fn reaches_through_merges(metas: &[BoundaryMeta], me: usize) -> bool {
+    match metas[me]
+        .merges_into
+        .and_then(|id| metas.iter().position(|m| m.id == id))
+    {
+        Some(next) => reaches(metas, next, me, |m| m.merges_into),
+        None => false,
+    }
 }

@@ -52,6 +52,65 @@ fn random_boundaries() -> impl Strategy<Value = Vec<LaneBoundary>> {
         })
 }
 
+/// A predictor that wanders: each step about `step_m` along a heading that drifts, a Fork or a
+/// Terminate now and then, a branch leaving at an angle. Its traces run close to each other,
+/// cross, stop beside each other's ends and fork off and back: what a poorly trained network
+/// decodes on clutter (the decoder's guards may fire).
+struct Wanderer {
+    rng: u64,
+    heading: f64,
+    steps: usize,
+    fork_p: f64,
+    stop_p: f64,
+    step_m: f64,
+}
+
+impl Wanderer {
+    fn uniform(&mut self) -> f64 {
+        // SplitMix64: deterministic per case.
+        self.rng = self.rng.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.rng;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (z ^ (z >> 31)) as f64 / u64::MAX as f64
+    }
+}
+
+impl VertexPredictor for Wanderer {
+    type Error = String;
+    fn begin(&mut self, start: &Vertex, why: TraceStart) -> Result<(), String> {
+        self.steps = 0;
+        self.heading = start.direction;
+        if why == TraceStart::ForkBranch {
+            let side = if self.uniform() < 0.5 { -1.0 } else { 1.0 };
+            self.heading += side * (0.1 + 0.4 * self.uniform());
+        }
+        Ok(())
+    }
+    fn step(&mut self, parent: &Vertex) -> Result<Step, String> {
+        self.steps += 1;
+        if self.steps > 60 {
+            return Ok(Step::End);
+        }
+        self.heading = (self.heading + 0.3 * (self.uniform() - 0.5)).clamp(-0.8, 0.8);
+        let r = self.uniform();
+        let state = if r < self.stop_p {
+            VertexState::Terminate
+        } else if r < self.stop_p + self.fork_p {
+            VertexState::Fork
+        } else {
+            VertexState::Normal
+        };
+        let d = dagmap_geom::Vector2::new(self.heading.cos(), self.heading.sin()) * self.step_m;
+        Ok(Step::Vertex(Prediction {
+            direction: self.heading,
+            position: parent.position + d,
+            state,
+            confidence: self.uniform() as f32,
+        }))
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 128, failure_persistence: None, ..ProptestConfig::default() })]
 
@@ -149,6 +208,85 @@ proptest! {
         if let Ok(g) = b.build() {
             prop_assert!(g.validate().is_ok());
             prop_assert!(g.roots().count() >= 1);
+        }
+    }
+}
+
+proptest! {
+    // Each case decodes and runs the whole chain: fewer cases.
+    #![proptest_config(ProptestConfig { cases: 200, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn the_clean_up_chain_keeps_any_decoded_graph_valid(
+        seed in any::<u64>(),
+        gaps in prop::collection::vec(0.2..4.0f64, 1..6),
+        fork_p in 0.0..0.15f64,
+        stop_p in 0.0..0.1f64,
+        step_m in 0.5..3.0f64,
+        events in prop::collection::vec((0.0..80.0f64, -10.0..20.0f64, any::<bool>(), 0.3..1.0f32), 0..6),
+        band in 0.0..80.0f64,
+        max_boundaries in 4usize..60,
+        ridge in any::<bool>(),
+    ) {
+        // Starts in a column, some close enough for their traces to touch.
+        let mut y = 0.0;
+        let starts: Vec<Vertex> = gaps
+            .iter()
+            .map(|g| {
+                y += g;
+                Vertex::new(Point2::new(0.0, y), 0.0, VertexState::Normal)
+            })
+            .collect();
+        let grid = dagmap_geom::BevGrid::covering(Point2::new(-1.0, -40.0), Point2::new(120.0, 60.0), 0.2, 0.0).expect("grid");
+        let mut w = Wanderer { rng: seed, heading: 0.0, steps: 0, fork_p, stop_p, step_m };
+        // Few boundaries allowed, so the limit is often hit with branches still queued.
+        let cfg = DecoderConfig { max_boundaries, ..DecoderConfig::default() };
+        let decoded = decode(&mut w, &grid, &starts, &cfg).expect("decode");
+        let events: Vec<EventPoint> = events
+            .into_iter()
+            .map(|(x, y, fork, probability)| EventPoint {
+                kind: if fork { EventKind::Fork } else { EventKind::Merge },
+                position_in_world: Point2::new(x, y),
+                probability,
+            })
+            .collect();
+        // The chain of `extract_topology`'s clean-up, then the evidence rule over a raster
+        // with returns everywhere but a 6 m band.
+        let g = decoded.graph.without_duplicate_runs(&DuplicateConfig::default()).expect("dedupe");
+        let g = g.stitched(&StitchConfig::default()).expect("stitch");
+        let g = g.attached_at_events(&AttachLooseConfig::default(), &events).expect("attach");
+        let g = g.with_through_lines(&ThroughConfig::default()).expect("through lines");
+        // The end of the chain as `extract_topology` runs it: ridge snapping on a D with
+        // ridges every 1.7 m across (or, without a ridge step, the merges landed).
+        let field = dagmap_geom::Raster::from_vec(
+            grid,
+            (0..grid.height)
+                .flat_map(|r| (0..grid.width).map(move |c| {
+                    let y = grid.world_from_pixel_centre(c, r).y;
+                    (10.0 * (y * std::f64::consts::TAU / 1.7).cos().max(0.0)) as f32
+                }))
+                .collect(),
+        ).expect("field");
+        let g = if ridge {
+            g.snapped_to_ridge(&field, &RidgeConfig::default()).expect("ridge")
+        } else {
+            g.with_merges_on_target().expect("merges landed")
+        };
+        let img = dagmap_geom::Raster::from_vec(
+            grid,
+            (0..grid.height)
+                .flat_map(|_| (0..grid.width).map(move |c| {
+                    let x = grid.world_from_pixel_centre(c, 0).x;
+                    if (band..band + 6.0).contains(&x) { 0u8 } else { 20 }
+                }))
+                .collect(),
+        ).expect("raster");
+        let cut = g.evidence_only(&Evidence::from_intensity(&img), &EvidenceConfig::default()).expect("evidence rule");
+        for graph in [&g, &cut] {
+            prop_assert!(graph.validate().is_ok());
+            let text = serde_json::to_string(&graph.to_geojson()).expect("geojson");
+            let back = LaneGraph::from_geojson_str(&text, "prop", &AttachOptions::default());
+            prop_assert!(back.is_ok(), "{:?}", back.err());
         }
     }
 }
