@@ -84,7 +84,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
         ];
         for c in &crops {
             bar.set_message(format!("{} {}", model.origin(), c.id));
-            let (img, gt) = read_crop(&args.set.data, c)?;
+            let (img, gt) = read_crop(&args.set.data, c, args.set.observed)?;
             let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
             let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
             for (ev, recovery) in evs.iter_mut().zip([false, true]) {

@@ -46,6 +46,7 @@ pub fn run(args: &Args) -> Result<()> {
         split: args.split,
         part: args.part.clone(),
         limit: args.limit,
+        observed: crate::datasets::ObservedRule::Dense,
     };
     crate::models::calibrate(&args.model, &set, args.config.as_deref(), args.write)
 }

@@ -402,7 +402,7 @@ fn score_crops(
     let t0 = std::time::Instant::now();
     for c in crops {
         bar.set_message(c.id.clone());
-        let (img, gt) = read_crop(&args.set.data, c)?;
+        let (img, gt) = read_crop(&args.set.data, c, args.set.observed)?;
         let (preds, maps) = crop_predictions(model, dt_model, &img, &gt, base, dev)?;
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
@@ -574,10 +574,11 @@ fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, sec
         args.set.data.display(),
         args.set.split,
         args.set.part,
-        if args.set.limit > 0 {
-            format!(" --limit {}", args.set.limit)
-        } else {
-            String::new()
+        match (args.set.limit, args.set.observed) {
+            (0, crate::datasets::ObservedRule::Dense) => String::new(),
+            (0, crate::datasets::ObservedRule::Sparse) => " --observed sparse".to_string(),
+            (n, crate::datasets::ObservedRule::Dense) => format!(" --limit {n}"),
+            (n, crate::datasets::ObservedRule::Sparse) => format!(" --limit {n} --observed sparse"),
         },
         args.dt_model
             .iter()

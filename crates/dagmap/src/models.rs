@@ -119,7 +119,7 @@ pub fn calibrate(
     let bar = indicatif::ProgressBar::new(crops.len() as u64);
     for c in &crops {
         bar.set_message(c.id.clone());
-        let (img, gt) = read_crop(&set.data, c)?;
+        let (img, gt) = read_crop(&set.data, c, set.observed)?;
         let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
         let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
         let out = map_features(&model.net, &feats, dt, &grid, &cfg, None)?;

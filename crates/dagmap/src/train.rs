@@ -235,6 +235,7 @@ fn calibrate_trained(args: &Args, ckpt: &Path) {
         split: args.split,
         part: "train".into(),
         limit: 0,
+        observed: crate::datasets::ObservedRule::Dense,
     };
     if let Err(e) = crate::models::calibrate(ckpt, &set, None, true) {
         eprintln!("not calibrated (the defaults apply): {e:#}");
