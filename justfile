@@ -133,13 +133,21 @@ train-urban-events: train-urban
 datasets-sweeps:
     test -f datasets/synth-sweeps/manifest.json || cargo run --release -- synth --out datasets/synth-sweeps --areas 40 --seed 60 --config configs/synth-sweeps.json
 
-# Session 19's training mix, stage 1: models/cpu-roi-urban fine-tuned on synth-r0, synth-urban and synth-sweeps (65 minutes, about half the windows sparse); resumes from runs/cpu-roi-sweeps/checkpoint
+# Session 19's first try (not bundled, docs/training.md): models/cpu-roi-urban fine-tuned on synth-r0, synth-urban and synth-sweeps for 65 minutes; resumes from runs/cpu-roi-sweeps/checkpoint
 train-sweeps: datasets-roi datasets-urban datasets-sweeps
     cargo run --release -- train --config configs/cpu-roi-urban.toml --data datasets/synth-r0 --also-data datasets/synth-urban --also-data datasets/synth-sweeps --init models/cpu-roi-urban --out runs/cpu-roi-sweeps --no-calibrate --max-minutes 65 {{ if path_exists("runs/cpu-roi-sweeps/checkpoint") == "true" { "--resume" } else { "" } }}
 
-# Stage 2: the event header, started from models/cpu-roi-urban's and trained on the frozen stage-1 network (15 minutes)
-train-sweeps-events: train-sweeps
-    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban --also-data datasets/synth-sweeps --init models/cpu-roi-urban --init runs/cpu-roi-sweeps/checkpoint --out runs/cpu-roi-sweeps-events --no-calibrate --max-minutes 15 {{ if path_exists("runs/cpu-roi-sweeps-events/checkpoint") == "true" { "--resume" } else { "" } }}
+# synth-sweeps' scans with whole ground-truth lines (configs/synth-sweeps-whole.json: observed_ground_truth off)
+datasets-sweeps-whole:
+    test -f datasets/synth-sweeps-whole/manifest.json || cargo run --release -- synth --out datasets/synth-sweeps-whole --areas 40 --seed 60 --config configs/synth-sweeps-whole.json
+
+# Session 19's second try, stage 1: models/cpu-roi-urban fine-tuned on synth-r0, synth-urban and synth-sweeps-whole for 40 minutes; resumes from runs/cpu-roi-sweeps-whole/checkpoint
+train-sweeps-whole: datasets-roi datasets-urban datasets-sweeps-whole
+    cargo run --release -- train --config configs/cpu-roi-urban.toml --data datasets/synth-r0 --also-data datasets/synth-urban --also-data datasets/synth-sweeps-whole --init models/cpu-roi-urban --out runs/cpu-roi-sweeps-whole --no-calibrate --max-minutes 40 {{ if path_exists("runs/cpu-roi-sweeps-whole/checkpoint") == "true" { "--resume" } else { "" } }}
+
+# Stage 2: the event header, started from models/cpu-roi-urban's and trained on the frozen stage-1 network (10 minutes)
+train-sweeps-whole-events: train-sweeps-whole
+    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban --also-data datasets/synth-sweeps-whole --init models/cpu-roi-urban --init runs/cpu-roi-sweeps-whole/checkpoint --out runs/cpu-roi-sweeps-whole-events --no-calibrate --max-minutes 10 {{ if path_exists("runs/cpu-roi-sweeps-whole-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
 # Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth: with the evidence rule and the road surface, with the evidence rule only, with neither (issue 24; docs/results.md)
 eval-av2 model="models/cpu-roi-events":
