@@ -469,19 +469,6 @@ impl LaneGraph {
         let n = metas.len();
         let index_of = |id: BoundaryId| metas.iter().position(|m| m.id == id);
         let lines = self.path_lines(&paths);
-        // Whether `a` hangs (through forks) below `b`.
-        let below = |mut a: usize, b: usize| {
-            for _ in 0..n {
-                if a == b {
-                    return true;
-                }
-                match metas[a].parent.and_then(index_of) {
-                    Some(p) => a = p,
-                    None => return false,
-                }
-            }
-            false
-        };
         // The boundary whose interior `me`'s loose end (its start when `at_start`) attaches to,
         // the attachment point on it, and whether that point is the fitted meeting point
         // (the end extended) rather than the point nearest the end.
@@ -584,7 +571,7 @@ impl LaneGraph {
                     None => beside(b, true).map(|(a, near, _)| (a, near, false)),
                 };
                 if let Some((a, near, anchor)) = found
-                    && !below(a, b)
+                    // Not if `a` hangs, through forks (old or made in this pass), below `b`.
                     && !reaches(&metas_new, a, b, |m| m.parent)
                 {
                     forks.push((a, near.segment, near.point, near.arc, b));

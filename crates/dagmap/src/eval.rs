@@ -574,12 +574,14 @@ fn section_markdown(args: &Args, reports: &[(String, Report)], crops: usize, sec
         args.set.data.display(),
         args.set.split,
         args.set.part,
-        match (args.set.limit, args.set.observed) {
-            (0, crate::datasets::ObservedRule::Dense) => String::new(),
-            (0, crate::datasets::ObservedRule::Sparse) => " --observed sparse".to_string(),
-            (n, crate::datasets::ObservedRule::Dense) => format!(" --limit {n}"),
-            (n, crate::datasets::ObservedRule::Sparse) => format!(" --limit {n} --observed sparse"),
-        },
+        [
+            (args.set.limit > 0).then(|| format!(" --limit {}", args.set.limit)),
+            (args.set.observed == crate::datasets::ObservedRule::Sparse)
+                .then(|| " --observed sparse".to_string()),
+        ]
+        .into_iter()
+        .flatten()
+        .collect::<String>(),
         args.dt_model
             .iter()
             .enumerate()
