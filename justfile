@@ -69,12 +69,12 @@ train-all data="datasets/synth-s0":
     for s in 1 2; do RAYON_NUM_THREADS=1 cargo run --release -- train --config configs/cpu.toml --data {{data}} --split $s --out runs/cv-s$s; done
     for s in 0 1 2; do RAYON_NUM_THREADS=1 cargo run --release -- train --config configs/dt-baseline.toml --data {{data}} --split $s --out runs/dt-s$s; done
 
-# The datasets of issue 19: 86 training areas (60 in split 0's train part), the dev set, 24 unseen procedural areas, and crops centred on every fork and merge of the five exiD maps
+# The datasets of issue 19: 86 training areas (60 in split 0's train part), the dev set, 24 unseen procedural areas, and one crop of every fork/merge area of the five exiD maps, three scans of each
 datasets-roi:
     test -f datasets/synth-r0/manifest.json || cargo run --release -- synth --out datasets/synth-r0 --areas 86 --seed 20
     test -f datasets/synth-dev/manifest.json || cargo run --release -- synth --out datasets/synth-dev --areas 10 --seed 5 --passes 2
     test -f datasets/synth-u24/manifest.json || cargo run --release -- synth --out datasets/synth-u24 --areas 24 --seed 31 --passes 2
-    test -f datasets/synth-exid-events/manifest.json || cargo run --release -- synth --out datasets/synth-exid-events --areas 0 --seed 3 --passes 2 --event-crops {{ EXID_MAPS }}
+    test -f datasets/synth-exid-events/manifest.json || cargo run --release -- synth --out datasets/synth-exid-events --areas 0 --seed 3 --passes 2 --event-crops --scans-per-map 3 {{ EXID_MAPS }}
 
 CR := "../shared/data/commonroad"
 # Real maps with forks and merges that no test set uses (the exiD maps are the test set of real geometry)
@@ -115,7 +115,7 @@ train-dt-r0: datasets-roi
 # Score the event-header model (models/cpu-roi-events) and the DT network on the issue-19 test sets, into docs/results.md (score once; settings come from the dev set)
 eval-events model="models/cpu-roi-events" dt="models/dt-baseline/r0": datasets-roi
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section through-u24 --json runs/eval/through-u24.json --overlays runs/eval/through-u24
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section through-exid-events --json runs/eval/through-exid-events.json --overlays runs/eval/through-exid-events
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section exid-scans --json runs/eval/exid-scans.json --overlays runs/eval/exid-scans
 
 # Issue 24's sparse, cluttered synthetic scans (configs/synth-urban.json: 32 beams, 1-2 passes keeping one sweep in 1-20, roadside clutter, sensor gain, ground truth cut to observed road)
 datasets-urban:

@@ -139,3 +139,53 @@ fn synth_refuses_bad_configs_and_unpainted_maps() {
     let e = text(&o.stderr);
     assert!(e.contains("blank.geojson") && e.contains("painted"), "{e}");
 }
+
+/// `--scans-per-map 2 --event-crops`: the map's drive is one window, so each scan is one crop
+/// (not one copy per event), and the two scans are two drives, not one image twice.
+#[test]
+fn each_scan_of_a_map_is_one_event_crop_of_its_own() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg = dir.path().join("small.json");
+    std::fs::write(&cfg, SMALL_SYNTH).expect("write config");
+    let out = dir.path().join("ds");
+    let a9 = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fixtures/commonroad/DEU_A9-3_1_T-1.xml");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--areas",
+        "0",
+        "--seed",
+        "5",
+        "--config",
+        cfg.to_str().expect("utf-8"),
+        "--map",
+        a9.to_str().expect("utf-8"),
+        "--scans-per-map",
+        "2",
+        "--event-crops",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let m = dagmap::synth_lib::Manifest::read(&out).expect("manifest");
+    assert_eq!(m.crops.len(), 2);
+    assert_ne!(m.crops[0].area, m.crops[1].area);
+    for c in &m.crops {
+        assert!(matches!(
+            &c.source,
+            dagmap::synth_lib::WorldSource::Map { name } if name == "DEU_A9-3_1_T-1.xml"
+        ));
+    }
+    let png = |k: usize| std::fs::read(out.join(&m.crops[k].raster)).expect("png");
+    assert_ne!(png(0), png(1), "two scans gave the same image");
+    let o = dagmap(&[
+        "synth",
+        "--out",
+        dir.path().join("none").to_str().expect("utf-8"),
+        "--map",
+        a9.to_str().expect("utf-8"),
+        "--scans-per-map",
+        "0",
+    ]);
+    assert!(!o.status.success());
+}

@@ -69,7 +69,8 @@ pub fn make_area(
                 reason: "the world has no fork or merge within 30 m of the drive".into(),
             });
         }
-        crops_centred_at(&world.crop_path, &road, &config.crop, &arcs)?
+        let centres = event_area_centres(arcs, config.crop.length_m, world.crop_path.length());
+        crops_centred_at(&world.crop_path, &road, &config.crop, &centres)?
     } else {
         crops_along(&world.crop_path, &road, &config.crop)?
     };
@@ -147,6 +148,43 @@ pub fn make_area(
     })
 }
 
+/// Centres (arc lengths along the drive) of the crops of fork/merge areas: one per area, not
+/// one per event. Events within a quarter crop length of the first event of their area share
+/// its crop, centred on their mean, so each lies in the crop's middle half. A drive shorter than
+/// a crop has one window only: every event is in it, and it is cut once. Before, every event
+/// got its own crop, and on a real map's drive (one lane of at most a crop's length) all of
+/// them were the same window scanned once: copies of one image, each counted again.
+fn event_area_centres(mut arcs: Vec<f64>, crop_m: f64, drive_m: f64) -> Vec<f64> {
+    arcs.sort_by(f64::total_cmp);
+    let length = crop_m.min(drive_m);
+    let mut centres: Vec<f64> = Vec::new();
+    let mut group: Vec<f64> = Vec::new();
+    let close = |group: &mut Vec<f64>, centres: &mut Vec<f64>| {
+        if group.is_empty() {
+            return;
+        }
+        let mean = group.iter().sum::<f64>() / group.len() as f64;
+        group.clear();
+        // The start of the window `crops_centred_at` cuts: windows that start at the same
+        // place (a drive shorter than a crop, or both at one end) are one crop.
+        let start = |c: f64| (c - length / 2.0).clamp(0.0, (drive_m - length).max(0.0));
+        if centres
+            .last()
+            .is_none_or(|&c| (start(c) - start(mean)).abs() > 1e-6)
+        {
+            centres.push(mean);
+        }
+    };
+    for a in arcs {
+        if group.first().is_some_and(|&g| a - g > crop_m / 4.0) {
+            close(&mut group, &mut centres);
+        }
+        group.push(a);
+    }
+    close(&mut group, &mut centres);
+    centres
+}
+
 /// The trajectory as CSV (`t,x,y,z,qw,qx,qy,qz`), the format `dagmap-cloud` reads.
 pub fn trajectory_csv(poses: &[TimedPose]) -> String {
     let mut s = String::from("t,x,y,z,qw,qx,qy,qz\n");
@@ -158,4 +196,26 @@ pub fn trajectory_csv(poses: &[TimedPose]) -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::event_area_centres;
+
+    #[test]
+    fn events_close_together_share_one_crop_and_far_ones_get_their_own() {
+        // A fork and its merge 60 m apart are one area; an event 300 m on is another.
+        assert_eq!(
+            event_area_centres(vec![560.0, 200.0, 260.0], 400.0, 1000.0),
+            vec![230.0, 560.0]
+        );
+        // Every event of a drive shorter than a crop lies in its single window: one crop.
+        assert_eq!(
+            event_area_centres(vec![50.0, 300.0, 120.0], 400.0, 384.0).len(),
+            1
+        );
+        // Two areas whose windows are both pushed to the drive's start are one crop too.
+        assert_eq!(event_area_centres(vec![10.0, 150.0], 400.0, 600.0).len(), 1);
+        assert!(event_area_centres(Vec::new(), 400.0, 600.0).is_empty());
+    }
 }

@@ -531,9 +531,10 @@ pub struct SynthConfig {
     pub observed_ground_truth: bool,
     /// The crops (the paper's: 400 m by at most 60 m at 5 cm/px).
     pub crop: CropConfig,
-    /// Cut one crop centred on every fork and merge within 30 m of the drive instead of
+    /// Cut one crop centred on every fork/merge area within 30 m of the drive instead of
     /// consecutive crops along it (test sets that hold every event, as the paper crops "at
-    /// every fork/merge area"); crops of nearby events overlap.
+    /// every fork/merge area"). Events within a quarter crop length share one crop, and no
+    /// window is cut twice: a real map's drive, shorter than a crop, gives one crop per scan.
     pub event_crops: bool,
 }
 

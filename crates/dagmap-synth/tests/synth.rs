@@ -177,7 +177,7 @@ fn ground_truth_in_the_crop_is_the_visible_world_graph() {
 }
 
 #[test]
-fn event_crops_are_centred_on_every_fork_and_merge() {
+fn event_crops_hold_every_fork_and_merge_once() {
     let mut cfg = small();
     cfg.highway.length_m = 400.0;
     cfg.crop.length_m = 100.0;
@@ -192,19 +192,23 @@ fn event_crops_are_centred_on_every_fork_and_merge() {
         .collect();
     assert!(!events.is_empty());
     let out = make_area(&world, &cfg, 4, None).unwrap();
-    assert_eq!(out.crops.len(), events.len());
-    for (c, e) in out.crops.iter().zip(&events) {
-        // The event lies in its crop, in the middle half along the drive unless the crop was
+    // One crop per fork/merge area, not per event: never two crops of the same window.
+    assert!(!out.crops.is_empty() && out.crops.len() <= events.len());
+    for (i, a) in out.crops.iter().enumerate() {
+        for b in &out.crops[i + 1..] {
+            assert_ne!(a.grid, b.grid, "two crops of one window");
+        }
+    }
+    for e in &events {
+        // Every event lies in a crop, in the middle half along the drive unless the crop was
         // shifted to stay on the road's ends.
-        let px = c.grid.pixel_from_world(*e);
-        assert!(c.grid.contains_world(*e), "{e:?} outside its crop");
-        let u = px.x / c.grid.width as f64;
         let arc = world.crop_path.nearest(*e).arc;
         let near_end = arc < 50.0 || arc > world.crop_path.length() - 50.0;
-        assert!(
-            near_end || (0.25..=0.75).contains(&u),
-            "event at {u:.2} of its crop"
-        );
+        let placed = out.crops.iter().any(|c| {
+            let u = c.grid.pixel_from_world(*e).x / c.grid.width as f64;
+            c.grid.contains_world(*e) && (near_end || (0.25..=0.75).contains(&u))
+        });
+        assert!(placed, "{e:?} is in no crop's middle half");
     }
     // Without events near the drive the option is a clear error, not an empty area.
     let mut plain = small();

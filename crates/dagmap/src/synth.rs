@@ -21,6 +21,12 @@ pub struct Args {
     /// A real map (any format `dagmap convert` reads) to make one more area from; repeat.
     #[arg(long)]
     pub map: Vec<PathBuf>,
+    /// Scan each `--map` this many times, each scan an area of its own with its own seed:
+    /// other drives of the same roads (passes, traffic, pose error, paint wear), as the paper
+    /// has many images of each fork/merge area. The scans of one map are separate areas for
+    /// the splits, so use them as a test set with `--part all`.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub scans_per_map: u32,
     /// A JSON configuration (`SynthConfig`; missing fields take their defaults).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -99,8 +105,11 @@ pub fn run(args: &Args) -> Result<()> {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| m.display().to_string());
-        maps.push((name, graph));
+        for _ in 0..args.scans_per_map {
+            maps.push((name.clone(), graph.clone()));
+        }
     }
+    let maps_len = maps.len();
     let options = DatasetOptions {
         out: args.out.clone(),
         areas: args.areas,
@@ -110,7 +119,7 @@ pub fn run(args: &Args) -> Result<()> {
         resume: args.resume,
         config,
     };
-    let total = args.areas + args.map.len();
+    let total = args.areas + maps_len;
     let bar = indicatif::ProgressBar::new(total as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} {bar:40} {pos}/{len} areas ({eta})")
