@@ -150,7 +150,9 @@ pub fn scan_world(
             let mut batch = PointBatch::default();
             for (b, pose, s) in results {
                 batch.append(&b);
-                trajectory.extend(pose);
+                if stride == 1 {
+                    trajectory.extend(pose);
+                }
                 stats.sweeps += s.sweeps;
                 stats.rays += s.rays;
                 stats.ground += s.ground;
@@ -160,6 +162,13 @@ pub fn scan_world(
             if !batch.is_empty() {
                 sink(&batch)?;
             }
+        }
+        if stride > 1 {
+            // A sparse scan keeps few sweeps, but the vehicle's pose system logs every one, as
+            // a sensor log's does: the drive's trajectory stays continuous.
+            trajectory.extend(
+                (0..sweeps).filter_map(|j| sweep_start_pose(world, surface, config, pass, j)),
+            );
         }
     }
     Ok((trajectory, stats))
@@ -299,6 +308,44 @@ impl AzimuthBuffer {
     }
 }
 
+/// Pose error at time `t`: the pass's offset plus a slow drift.
+fn pose_error(config: &SynthConfig, pass: &Pass, t: f64) -> Vector3<f64> {
+    let dm = config.drive.drift_m;
+    let phase = pass.t0 * 0.37;
+    Vector3::new(
+        pass.offset[0] + dm * (t / 37.0 + phase).sin(),
+        pass.offset[1] + dm * (t / 53.0 + 2.0 * phase).cos(),
+        pass.offset[2] + 0.5 * dm * (t / 41.0 + phase).sin(),
+    )
+}
+
+/// The sensor pose, as the pose system believes it, at the start of sweep `j` of `pass`
+/// (`None` where that sweep is not scanned: off the paved surface or past the lane's end).
+fn sweep_start_pose(
+    world: &World,
+    surface: &Surface,
+    config: &SynthConfig,
+    pass: &Pass,
+    j: usize,
+) -> Option<TimedPose> {
+    let lane = &world.lanes[pass.lane].centre;
+    let period = 1.0 / config.sensor.rate_hz;
+    let t = j as f64 * period;
+    let s = pass.speed * t;
+    let mid = lane.point_at(pass.speed * (t + period / 2.0));
+    if surface.material_at(mid).is_none() || s > lane.length() {
+        return None;
+    }
+    let pos = lane.point_at(s);
+    let zs = surface.height_at(pos) + config.sensor.mount_height_m;
+    let err = pose_error(config, pass, pass.t0 + t);
+    Some(TimedPose {
+        t: pass.t0 + t,
+        translation: Vector3::new(pos.x + err.x, pos.y + err.y, zs + err.z),
+        rotation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), lane.heading_at(s)),
+    })
+}
+
 #[allow(clippy::too_many_arguments)]
 fn sweep(
     world: &World,
@@ -330,16 +377,7 @@ fn sweep(
     if surface.material_at(mid).is_none() {
         return (out, None, stats);
     }
-    // Pose error: the pass's offset plus a slow drift.
-    let dm = config.drive.drift_m;
-    let error = |t: f64| -> Vector3<f64> {
-        let phase = pass.t0 * 0.37;
-        Vector3::new(
-            pass.offset[0] + dm * (t / 37.0 + phase).sin(),
-            pass.offset[1] + dm * (t / 53.0 + 2.0 * phase).cos(),
-            pass.offset[2] + 0.5 * dm * (t / 41.0 + phase).sin(),
-        )
-    };
+    let error = |t: f64| pose_error(config, pass, t);
     // Occluders for this sweep, seen from its middle.
     let props = surface.props();
     let mut buffer = AzimuthBuffer::new(steps, if props.is_empty() { 1 } else { 2 });
@@ -417,12 +455,7 @@ fn sweep(
         let zs = ground_here + sensor.mount_height_m;
         let err = error(pass.t0 + t);
         if i == 0 {
-            let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading);
-            first_pose = Some(TimedPose {
-                t: pass.t0 + t,
-                translation: Vector3::new(pos.x + err.x, pos.y + err.y, zs + err.z),
-                rotation: q,
-            });
+            first_pose = sweep_start_pose(world, surface, config, pass, j);
         }
         let azimuth = heading + std::f64::consts::TAU * i as f64 / steps as f64;
         let dir = unit_from_heading(azimuth);

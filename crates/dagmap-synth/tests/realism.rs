@@ -113,6 +113,10 @@ fn sparse_scans_keep_fewer_sweeps_and_cut_the_ground_truth_to_observed_road() {
             .sum::<f64>()
     };
     assert!(total(&s) < total(&d), "{} against {}", total(&s), total(&d));
+    // The pose system logs every sweep, kept or not: the sparse scan's trajectory is the dense
+    // one, continuous enough for `dagmap map --along` (no jump over 20 m within a pass).
+    assert_eq!(s.trajectory, d.trajectory);
+    assert!(s.trajectory.len() as u64 >= 20 * s.stats.sweeps);
 }
 
 #[test]
