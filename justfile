@@ -149,6 +149,15 @@ train-sweeps-whole: datasets-roi datasets-urban datasets-sweeps-whole
 train-sweeps-whole-events: train-sweeps-whole
     cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban --also-data datasets/synth-sweeps-whole --init models/cpu-roi-urban --init runs/cpu-roi-sweeps-whole/checkpoint --out runs/cpu-roi-sweeps-whole-events --no-calibrate --max-minutes 10 {{ if path_exists("runs/cpu-roi-sweeps-whole-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
+# Sparse synthetic drives with their clouds, trajectories and world ground truth: a development set scored like a sensor log (issue 24)
+datasets-drives-dev:
+    test -f datasets/synth-drives-dev/manifest.json || cargo run --release -- synth --out datasets/synth-drives-dev --areas 8 --seed 90 --config configs/synth-sweeps-whole.json --clouds
+
+# Map each synthetic drive along its trajectory (road surface and evidence rule as on a log), score it with the sensor-log rule, pool by length
+eval-drives model="models/cpu-roi-sweeps" *flags="": datasets-drives-dev
+    cargo build --release
+    bash tools/eval_drives.sh {{model}} datasets/synth-drives-dev runs/eval/drives {{flags}}
+
 # Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth: with the evidence rule and the road surface, with the evidence rule only, with neither (issue 24; docs/results.md)
 eval-av2 model="models/cpu-roi-events":
     mkdir -p runs/av2

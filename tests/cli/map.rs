@@ -251,6 +251,53 @@ fn map_a_point_cloud_along_its_trajectory() {
             "overlay {k}"
         );
     }
+    // Scored on the area's own ground truth (`synth --clouds` writes it in the cloud's frame),
+    // with each observed-road rule: the sparse one (a single return per cell) keeps at least
+    // as much of it as the dense one.
+    let gt = data.join("clouds/area0000_gt.geojson");
+    let gt_length = |rule: &str| -> f64 {
+        let json = dir.path().join(format!("along-{rule}.json"));
+        let o = dagmap(&[
+            "map",
+            "--model",
+            model.to_str().unwrap(),
+            laz.to_str().unwrap(),
+            "--along",
+            traj.to_str().unwrap(),
+            "--crop-length",
+            "80",
+            "--crop-width",
+            "40",
+            "-o",
+            geo.to_str().unwrap(),
+            "--gt",
+            gt.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+            "--observed",
+            rule,
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        r["gt_length_m"].as_f64().expect("gt length")
+    };
+    let (dense, sparse) = (gt_length("dense"), gt_length("sparse"));
+    assert!(dense > 0.0 && sparse >= dense, "{sparse} against {dense}");
+    let o = dagmap(&[
+        "map",
+        "--model",
+        model.to_str().unwrap(),
+        laz.to_str().unwrap(),
+        "--along",
+        traj.to_str().unwrap(),
+        "-o",
+        geo.to_str().unwrap(),
+        "--observed",
+        "sparse",
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("needs --along and --gt"));
     // A trajectory that never moves, and one that is no CSV of numbers.
     let still = dir.path().join("still.csv");
     std::fs::write(

@@ -314,6 +314,10 @@ pub fn write_dataset(
             let p = out.join("clouds").join(format!("{id}_trajectory.csv"));
             let csv = trajectory_csv(&area.trajectory);
             write_atomically(&p, |w| w.write_all(csv.as_bytes())).map_err(io(&p))?;
+            // The visible ground truth in the cloud's frame, so a drive can be mapped and
+            // scored like a sensor log: `dagmap map CLOUD --along TRAJECTORY --gt GT`.
+            let p = out.join("clouds").join(format!("{id}_gt.geojson"));
+            area.ground_truth_world.write_geojson(&p)?;
         }
         let mut crops = Vec::new();
         for (k, c) in area.crops.iter().enumerate() {

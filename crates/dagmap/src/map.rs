@@ -84,6 +84,11 @@ pub struct Args {
     /// With `--along`: crop width across the drive, metres (the paper's at most 60).
     #[arg(long, default_value_t = 60.0)]
     pub crop_width: f64,
+    /// With `--along` and `--gt`: which ground truth counts as observed, as `dagmap eval
+    /// --observed` (default `dense`). `sparse` is the rule an Argoverse 2 log is always scored
+    /// with: use it for a cloud of a few sweeps.
+    #[arg(long, value_enum)]
+    pub observed: Option<crate::datasets::ObservedRule>,
     /// Where the network runs: `cpu`, `cuda` or `cuda:N` (CUDA needs a binary built with
     /// `--features cuda`).
     #[arg(long, default_value = "cpu")]
@@ -116,6 +121,9 @@ fn drive_request<'a>(args: &'a Args, trajectory: &'a std::path::Path) -> Result<
         res: args.res,
         crop_length: args.crop_length,
         crop_width: args.crop_width,
+        observed: args
+            .observed
+            .unwrap_or(crate::datasets::ObservedRule::Dense),
     })
 }
 
@@ -168,6 +176,11 @@ pub fn run(args: &Args) -> Result<()> {
             bail!("--along applies to LAS/LAZ clouds; an Argoverse 2 log carries its own poses");
         }
         return run_av2(args, &model, &cfg);
+    }
+    if args.observed.is_some() && (args.along.is_none() || args.gt.is_none()) {
+        bail!(
+            "--observed chooses how a drive's ground truth is cut: it needs --along and --gt (an Argoverse 2 log is always scored with the sparse rule, a raster by its --gt as given)"
+        );
     }
     if let Some(trajectory) = &args.along {
         return drive::run(&drive_request(args, trajectory)?, &model, &cfg);

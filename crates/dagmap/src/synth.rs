@@ -36,7 +36,8 @@ pub struct Args {
     /// Write PNGs of the crops with the ground truth drawn over them to `OUT/preview/`.
     #[arg(long)]
     pub preview: bool,
-    /// Also write each area's aggregated cloud (LAZ, GPS time) and trajectory (CSV): about
+    /// Also write each area's aggregated cloud (LAZ, GPS time), trajectory (CSV) and visible
+    /// ground truth in the cloud's frame (GeoJSON, metres), for `dagmap map --along`: about
     /// 100 MB per area.
     #[arg(long)]
     pub clouds: bool,

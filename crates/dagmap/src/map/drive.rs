@@ -38,6 +38,8 @@ pub struct Drive<'a> {
     pub crop_length: f64,
     /// Crop width across it (metres).
     pub crop_width: f64,
+    /// Which ground truth counts as observed when scoring.
+    pub observed: crate::datasets::ObservedRule,
 }
 
 /// Map a LAS/LAZ drive crop by crop along its trajectory.
@@ -150,8 +152,9 @@ fn map_with_progress(
 }
 
 /// Each crop's core scored on its own, pooled: the ground truth on the road its returns
-/// cover, as `dagmap eval` restricts a synthetic crop's.
+/// cover (by `args.observed`), as `dagmap eval` restricts a synthetic crop's.
 fn score_drive(args: &Drive<'_>, drive: &DriveMap, gt: &LaneGraph) -> Result<()> {
+    let (min_share, bridge) = args.observed.thresholds();
     let mut ev = Evaluator::new(MetricsConfig {
         metres_per_pixel: args.res,
         ..MetricsConfig::default()
@@ -162,7 +165,7 @@ fn score_drive(args: &Drive<'_>, drive: &DriveMap, gt: &LaneGraph) -> Result<()>
             .as_ref()
             .context("crop images are kept for scoring")?;
         let gt_core = gt.clipped_in_world(&c.core)?.observed_only(
-            dagmap_graph::observed_cells(img, 0.1, 1),
+            dagmap_graph::observed_cells(img, min_share, bridge),
             0.5,
             dagmap_graph::MIN_GT_PIECE_M,
         )?;
