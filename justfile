@@ -80,9 +80,9 @@ CR := "../shared/data/commonroad"
 # Real maps with forks and merges that no test set uses (the exiD maps are the test set of real geometry)
 REAL_EVENT_MAPS := "--map " + CR + "/mona/DEU_MONAEast-2.xml --map " + CR + "/mona/DEU_MONAWest-2.xml --map " + CR + "/mona/DEU_MONAMerge-2.xml --map " + CR + "/commonroad-io/DEU_A9-3_1_T-1.xml --map " + CR + "/commonroad-io/USA_US101-3_3_T-1.xml --map " + CR + "/commonroad-io/USA_US101-4_1_T-1.xml --map " + CR + "/interaction/DEU_Merging-1.xml --map " + CR + "/interaction/CHN_Merging-1.xml --map " + CR + "/route-planner/ZAM_Merge-1_1_T-1.xml --map " + CR + "/route-planner/USA_US101-22_2_T-1.xml --map " + CR + "/route-planner/USA_US101-24_2_T-1.xml --map " + CR + "/route-planner/USA_US101-14_4_T-1.xml --map " + CR + "/route-planner/USA_US101-9_2_T-1.xml --map " + CR + "/route-planner/USA_US101-33_1_T-1.xml --map " + CR + "/route-planner/USA_US101-10_2_T-1.xml --map " + CR + "/route-planner/USA_US101-27_2_T-1.xml"
 
-# Event crops of the real non-exiD maps (training data of the event header; synthetic scans of real geometry)
+# Event crops of the real non-exiD maps, three scans each (training data of the event header; synthetic scans of real geometry)
 datasets-events: datasets-roi
-    test -f datasets/synth-real-events/manifest.json || cargo run --release -- synth --out datasets/synth-real-events --areas 0 --seed 7 --passes 2 --event-crops {{ REAL_EVENT_MAPS }}
+    test -f datasets/synth-real-events/manifest.json || cargo run --release -- synth --out datasets/synth-real-events --areas 0 --seed 7 --passes 2 --event-crops --scans-per-map 3 {{ REAL_EVENT_MAPS }}
 
 # Train the event header of issue 19 (configs/cpu-roi-events.toml, 6602 steps) on the frozen models/cpu-roi, as models/cpu-roi-events was; resumes from runs/cpu-roi-events/checkpoint
 train-events: datasets-roi
