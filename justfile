@@ -149,6 +149,18 @@ train-sweeps-whole: datasets-roi datasets-urban datasets-sweeps-whole
 train-sweeps-whole-events: train-sweeps-whole
     cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban --also-data datasets/synth-sweeps-whole --init models/cpu-roi-urban --init runs/cpu-roi-sweeps-whole/checkpoint --out runs/cpu-roi-sweeps-whole-events --no-calibrate --max-minutes 10 {{ if path_exists("runs/cpu-roi-sweeps-whole-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
+# synth-urban's scans with whole ground-truth lines (configs/synth-urban-whole.json: observed_ground_truth off)
+datasets-urban-whole:
+    test -f datasets/synth-urban-whole/manifest.json || cargo run --release -- synth --out datasets/synth-urban-whole --areas 48 --seed 40 --config configs/synth-urban-whole.json
+
+# Session 20's try, stage 1: the second try with synth-urban-whole for synth-urban (no ground truth cut to observed road anywhere), 4850 steps; resumes from runs/cpu-roi-sweeps-uw/checkpoint
+train-sweeps-uw: datasets-roi datasets-urban-whole datasets-sweeps-whole
+    cargo run --release -- train --config configs/cpu-roi-urban.toml --data datasets/synth-r0 --also-data datasets/synth-urban-whole --also-data datasets/synth-sweeps-whole --init models/cpu-roi-urban --out runs/cpu-roi-sweeps-uw --no-calibrate --steps 4850 {{ if path_exists("runs/cpu-roi-sweeps-uw/checkpoint") == "true" { "--resume" } else { "" } }}
+
+# Stage 2: the event header, started from models/cpu-roi-urban's and trained for 6602 steps on the frozen stage-1 network
+train-sweeps-uw-events: train-sweeps-uw
+    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-urban-whole --also-data datasets/synth-sweeps-whole --init models/cpu-roi-urban --init runs/cpu-roi-sweeps-uw/checkpoint --out runs/cpu-roi-sweeps-uw-events --no-calibrate --steps 6602 {{ if path_exists("runs/cpu-roi-sweeps-uw-events/checkpoint") == "true" { "--resume" } else { "" } }}
+
 # Sparse synthetic drives with their clouds, trajectories and world ground truth: a development set scored like a sensor log (issue 24)
 datasets-drives-dev:
     test -f datasets/synth-drives-dev/manifest.json || cargo run --release -- synth --out datasets/synth-drives-dev --areas 8 --seed 90 --config configs/synth-sweeps-whole.json --clouds
