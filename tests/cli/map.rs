@@ -216,7 +216,7 @@ fn map_a_point_cloud_along_its_trajectory() {
     let traj = data.join("clouds/area0000_trajectory.csv");
     let geo = dir.path().join("along.geojson");
     let png = dir.path().join("along.png");
-    let o = dagmap(&[
+    let along = [
         "map",
         "--model",
         model.to_str().unwrap(),
@@ -229,9 +229,8 @@ fn map_a_point_cloud_along_its_trajectory() {
         "40",
         "-o",
         geo.to_str().unwrap(),
-        "--overlay",
-        png.to_str().unwrap(),
-    ]);
+    ];
+    let o = dagmap(&[&along[..], &["--overlay", png.to_str().unwrap()]].concat());
     assert!(o.status.success(), "{}", text(&o.stderr));
     let said = text(&o.stdout);
     let crops: usize = said
@@ -257,26 +256,15 @@ fn map_a_point_cloud_along_its_trajectory() {
     let gt = data.join("clouds/area0000_gt.geojson");
     let gt_length = |rule: &str| -> f64 {
         let json = dir.path().join(format!("along-{rule}.json"));
-        let o = dagmap(&[
-            "map",
-            "--model",
-            model.to_str().unwrap(),
-            laz.to_str().unwrap(),
-            "--along",
-            traj.to_str().unwrap(),
-            "--crop-length",
-            "80",
-            "--crop-width",
-            "40",
-            "-o",
-            geo.to_str().unwrap(),
+        let scoring = [
             "--gt",
             gt.to_str().unwrap(),
             "--json",
             json.to_str().unwrap(),
             "--observed",
             rule,
-        ]);
+        ];
+        let o = dagmap(&[&along[..], &scoring[..]].concat());
         assert!(o.status.success(), "{}", text(&o.stderr));
         let r: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -284,18 +272,7 @@ fn map_a_point_cloud_along_its_trajectory() {
     };
     let (dense, sparse) = (gt_length("dense"), gt_length("sparse"));
     assert!(dense > 0.0 && sparse >= dense, "{sparse} against {dense}");
-    let o = dagmap(&[
-        "map",
-        "--model",
-        model.to_str().unwrap(),
-        laz.to_str().unwrap(),
-        "--along",
-        traj.to_str().unwrap(),
-        "-o",
-        geo.to_str().unwrap(),
-        "--observed",
-        "sparse",
-    ]);
+    let o = dagmap(&[&along[..], &["--observed", "sparse"]].concat());
     assert!(!o.status.success());
     assert!(text(&o.stderr).contains("needs --along and --gt"));
     // A trajectory that never moves, and one that is no CSV of numbers.

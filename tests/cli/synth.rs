@@ -3,6 +3,11 @@
 use crate::common::{SMALL_SYNTH, dagmap, text};
 use std::path::Path;
 
+/// The committed CommonRoad fixture (a stretch of the A9).
+fn a9_fixture() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/commonroad/DEU_A9-3_1_T-1.xml")
+}
+
 /// A short road (180 m, one 100 m crop), one pass of a 32-beam head: a dataset in seconds.
 #[test]
 fn synth_writes_a_dataset_with_manifest_splits_and_previews() {
@@ -10,8 +15,7 @@ fn synth_writes_a_dataset_with_manifest_splits_and_previews() {
     let cfg = dir.path().join("small.json");
     std::fs::write(&cfg, SMALL_SYNTH).expect("write config");
     let out = dir.path().join("ds");
-    let a9 = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/fixtures/commonroad/DEU_A9-3_1_T-1.xml");
+    let a9 = a9_fixture();
     let o = dagmap(&[
         "synth",
         "--out",
@@ -148,8 +152,7 @@ fn each_scan_of_a_map_is_one_event_crop_of_its_own() {
     let cfg = dir.path().join("small.json");
     std::fs::write(&cfg, SMALL_SYNTH).expect("write config");
     let out = dir.path().join("ds");
-    let a9 = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/fixtures/commonroad/DEU_A9-3_1_T-1.xml");
+    let a9 = a9_fixture();
     let o = dagmap(&[
         "synth",
         "--out",

@@ -130,7 +130,7 @@ pub fn scan_world(
         let phase = (srng.next_u64() as usize) % stride;
         let kept: Vec<usize> = (0..sweeps).filter(|j| j % stride == phase).collect();
         for chunk in kept.chunks(SWEEPS_PER_CHUNK) {
-            let results: Vec<(PointBatch, Option<TimedPose>, ScanStats)> = chunk
+            let results: Vec<(PointBatch, ScanStats)> = chunk
                 .par_iter()
                 .map(|&j| {
                     let mut rng = prng.derive(2, j as u64);
@@ -148,11 +148,8 @@ pub fn scan_world(
                 })
                 .collect();
             let mut batch = PointBatch::default();
-            for (b, pose, s) in results {
+            for (b, s) in results {
                 batch.append(&b);
-                if stride == 1 {
-                    trajectory.extend(pose);
-                }
                 stats.sweeps += s.sweeps;
                 stats.rays += s.rays;
                 stats.ground += s.ground;
@@ -163,13 +160,10 @@ pub fn scan_world(
                 sink(&batch)?;
             }
         }
-        if stride > 1 {
-            // A sparse scan keeps few sweeps, but the vehicle's pose system logs every one, as
-            // a sensor log's does: the drive's trajectory stays continuous.
-            trajectory.extend(
-                (0..sweeps).filter_map(|j| sweep_start_pose(world, surface, config, pass, j)),
-            );
-        }
+        // The pose system logs every sweep, also those a sparse scan does not keep, as a
+        // sensor log's does: the drive's trajectory stays continuous.
+        trajectory
+            .extend((0..sweeps).filter_map(|j| sweep_start_pose(world, surface, config, pass, j)));
     }
     Ok((trajectory, stats))
 }
@@ -357,7 +351,7 @@ fn sweep(
     calibration: &Calibration,
     j: usize,
     rng: &mut Rng,
-) -> (PointBatch, Option<TimedPose>, ScanStats) {
+) -> (PointBatch, ScanStats) {
     let sensor = &config.sensor;
     let im = &config.intensity;
     let lane = &world.lanes[pass.lane].centre;
@@ -375,7 +369,7 @@ fn sweep(
     let s_mid = pass.speed * (t_start + period / 2.0);
     let mid = lane.point_at(s_mid);
     if surface.material_at(mid).is_none() {
-        return (out, None, stats);
+        return (out, stats);
     }
     let error = |t: f64| pose_error(config, pass, t);
     // Occluders for this sweep, seen from its middle.
@@ -442,7 +436,6 @@ fn sweep(
             * calibration.beams[beam];
         v.round().clamp(0.0, 255.0) as u16
     };
-    let mut first_pose = None;
     for i in 0..steps {
         let t = t_start + (i as f64 / steps as f64) * period;
         let s = pass.speed * t;
@@ -454,9 +447,6 @@ fn sweep(
         let ground_here = surface.height_at(pos);
         let zs = ground_here + sensor.mount_height_m;
         let err = error(pass.t0 + t);
-        if i == 0 {
-            first_pose = sweep_start_pose(world, surface, config, pass, j);
-        }
         let azimuth = heading + std::f64::consts::TAU * i as f64 / steps as f64;
         let dir = unit_from_heading(azimuth);
         let occ = buffer.bins[buffer.bin(azimuth)];
@@ -521,5 +511,5 @@ fn sweep(
             }
         }
     }
-    (out, first_pose, stats)
+    (out, stats)
 }

@@ -148,6 +148,11 @@ fn check_flags(args: &Args, model: &Model) -> Result<()> {
             path.display()
         );
     }
+    if args.observed.is_some() && (args.along.is_none() || args.gt.is_none()) {
+        bail!(
+            "--observed chooses how a drive's ground truth is cut: it needs --along and --gt (an Argoverse 2 log is always scored with the sparse rule, a raster by its --gt as given)"
+        );
+    }
     Ok(())
 }
 
@@ -176,11 +181,6 @@ pub fn run(args: &Args) -> Result<()> {
             bail!("--along applies to LAS/LAZ clouds; an Argoverse 2 log carries its own poses");
         }
         return run_av2(args, &model, &cfg);
-    }
-    if args.observed.is_some() && (args.along.is_none() || args.gt.is_none()) {
-        bail!(
-            "--observed chooses how a drive's ground truth is cut: it needs --along and --gt (an Argoverse 2 log is always scored with the sparse rule, a raster by its --gt as given)"
-        );
     }
     if let Some(trajectory) = &args.along {
         return drive::run(&drive_request(args, trajectory)?, &model, &cfg);

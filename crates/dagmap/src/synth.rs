@@ -110,7 +110,6 @@ pub fn run(args: &Args) -> Result<()> {
             maps.push((name.clone(), graph.clone()));
         }
     }
-    let maps_len = maps.len();
     let options = DatasetOptions {
         out: args.out.clone(),
         areas: args.areas,
@@ -120,7 +119,7 @@ pub fn run(args: &Args) -> Result<()> {
         resume: args.resume,
         config,
     };
-    let total = args.areas + maps_len;
+    let total = args.areas + options.maps.len();
     let bar = indicatif::ProgressBar::new(total as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} {bar:40} {pos}/{len} areas ({eta})")
