@@ -157,7 +157,7 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
         ],
         "no road",
     );
-    // The road surface needs a sensor log's poses, not a PNG.
+    // The road surface needs poses (a sensor log, or a cloud --along its trajectory), not a PNG.
     refuse(
         &[
             "map",
@@ -167,7 +167,7 @@ fn map_and_eval_run_end_to_end_and_refuse_bad_input() {
             "--road-overlay",
             dir.path().join("road.png").to_str().unwrap(),
         ],
-        "sensor log's poses",
+        "grown from the poses",
     );
     // A PNG without its sidecar.
     let bare = dir.path().join("bare.png");
@@ -230,7 +230,16 @@ fn map_a_point_cloud_along_its_trajectory() {
         "-o",
         geo.to_str().unwrap(),
     ];
-    let o = dagmap(&[&along[..], &["--overlay", png.to_str().unwrap()]].concat());
+    let (dt_png, road_png) = (dir.path().join("dt.png"), dir.path().join("road.png"));
+    let pictures = [
+        "--overlay",
+        png.to_str().unwrap(),
+        "--dt-overlay",
+        dt_png.to_str().unwrap(),
+        "--road-overlay",
+        road_png.to_str().unwrap(),
+    ];
+    let o = dagmap(&[&along[..], &pictures[..]].concat());
     assert!(o.status.success(), "{}", text(&o.stderr));
     let said = text(&o.stdout);
     let crops: usize = said
@@ -244,12 +253,22 @@ fn map_a_point_cloud_along_its_trajectory() {
     let fc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&geo).unwrap()).unwrap();
     assert_eq!(fc["type"], "FeatureCollection");
+    // One picture of each kind per crop (every crop of this drive has returns and the road
+    // it drives on), at the crop's size.
     for k in 0..crops {
-        assert!(
-            dir.path().join(format!("along_{k:02}.png")).exists(),
-            "overlay {k}"
-        );
+        let size = |stem: &str| {
+            let p = dir.path().join(format!("{stem}_{k:02}.png"));
+            let im = image::open(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            (im.width(), im.height())
+        };
+        assert_eq!(size("along"), size("dt"), "crop {k}");
+        assert_eq!(size("along"), size("road"), "crop {k}");
     }
+    // The road picture is not the plain overlay: the road surface is drawn in it.
+    assert_ne!(
+        std::fs::read(dir.path().join("road_00.png")).unwrap(),
+        std::fs::read(dir.path().join("along_00.png")).unwrap()
+    );
     // Scored on the area's own ground truth (`synth --clouds` writes it in the cloud's frame),
     // with each observed-road rule: the sparse one (a single return per cell) keeps at least
     // as much of it as the dense one.

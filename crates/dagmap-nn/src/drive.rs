@@ -82,6 +82,11 @@ pub enum DriveProgress<'a> {
         /// What mapping it gave, before the core was cut out of it (world frame; stage
         /// times, decoder statistics); `None` for a crop with no return (nothing mapped).
         output: Option<&'a MapOutput>,
+        /// The crop's 8-bit image, as the network saw it (for per-crop pictures).
+        image: &'a Raster<u8>,
+        /// The road surface the crop's graph was cut to (`None`: no cut, see
+        /// [`DriveMapOptions::trajectory_in_world`]).
+        road: Option<&'a RoadSurface>,
     },
 }
 
@@ -140,16 +145,23 @@ impl Model {
                 if mapped {
                     progress(DriveProgress::Mapping { crop: k });
                     let mut out = self.map_raster(&img, cfg, &format!("{name} crop {k}"))?;
-                    out.graph = on_road_surface(out.graph, &image, cfg, options)?;
+                    let road = road_surface(&image, cfg, options)?;
+                    if let Some(road) = &road {
+                        out.graph = cut_to_road(&out.graph, road, cfg)?;
+                    }
                     join.add(&out.graph, &core, observed_cells(&img, 0.0, 2))?;
                     progress(DriveProgress::Mapped {
                         crop: k,
                         output: Some(&out),
+                        image: &img,
+                        road: road.as_ref(),
                     });
                 } else {
                     progress(DriveProgress::Mapped {
                         crop: k,
                         output: None,
+                        image: &img,
+                        road: None,
                     });
                 }
                 crops.push(DriveCropMap {
@@ -180,17 +192,16 @@ pub fn cut_to_road(graph: &LaneGraph, road: &RoadSurface, cfg: &MapConfig) -> Re
     )?)
 }
 
-/// `graph` cut to the road surface grown over `image` from the trajectory positions on (or
-/// within 10 m of) its grid; unchanged without `cfg.road_surface`, without a trajectory or when
-/// none of it is near the crop.
-fn on_road_surface(
-    graph: LaneGraph,
+/// The road surface grown over `image` from the trajectory positions on (or within 10 m of)
+/// its grid; `None` without `cfg.road_surface`, without a trajectory, when none of it is near
+/// the crop or nothing was scanned near it.
+fn road_surface(
     image: &BevImage,
     cfg: &MapConfig,
     options: &DriveMapOptions,
-) -> Result<LaneGraph> {
+) -> Result<Option<RoadSurface>> {
     let Some(rc) = &cfg.road_surface else {
-        return Ok(graph);
+        return Ok(None);
     };
     let grid = image.min_z.grid();
     let reach_px = 10.0 / grid.metres_per_pixel;
@@ -207,16 +218,29 @@ fn on_road_surface(
         .copied()
         .collect();
     if near.is_empty() {
-        return Ok(graph);
+        return Ok(None);
     }
-    let road = match RoadSurface::grow(image, &near, rc) {
-        Ok(road) => road,
+    match RoadSurface::grow(image, &near, rc) {
+        Ok(road) => Ok(Some(road)),
         // The drive passes the crop but nothing was scanned near it: the evidence rule
         // already cut what lies far from returns.
-        Err(dagmap_cloud::CloudError::NoRoadSeed { .. }) => return Ok(graph),
-        Err(e) => return Err(e.into()),
-    };
-    cut_to_road(&graph, &road, cfg)
+        Err(dagmap_cloud::CloudError::NoRoadSeed { .. }) => Ok(None),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// `graph` cut to [`road_surface`]'s road, unchanged where there is none.
+#[cfg(test)]
+fn on_road_surface(
+    graph: LaneGraph,
+    image: &BevImage,
+    cfg: &MapConfig,
+    options: &DriveMapOptions,
+) -> Result<LaneGraph> {
+    match road_surface(image, cfg, options)? {
+        Some(road) => cut_to_road(&graph, &road, cfg),
+        None => Ok(graph),
+    }
 }
 
 #[cfg(test)]

@@ -221,9 +221,18 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
 
 /// Area-disjoint 70:15:15 splits, three of them, each a different shuffle.
 pub fn splits(areas: &[String], seed: u64) -> Vec<Split> {
+    let groups: Vec<Vec<String>> = areas.iter().map(|a| vec![a.clone()]).collect();
+    splits_of_groups(&groups, seed)
+}
+
+/// Road-disjoint 70:15:15 splits: like [`splits`], but the shares count `groups` (the scans of
+/// one road, `dagmap synth --scans-per-map`) and a group's areas always share a part, so a
+/// model never meets, in its validation or test part, another scan of a road it trained on.
+/// With one area per group this is [`splits`], to the byte.
+pub fn splits_of_groups(groups: &[Vec<String>], seed: u64) -> Vec<Split> {
     (0..3)
         .map(|index| {
-            let mut ids = areas.to_vec();
+            let mut ids = groups.to_vec();
             let mut rng = Rng::new(seed).derive(40, index as u64);
             for i in (1..ids.len()).rev() {
                 let j = (rng.next_u64() % (i as u64 + 1)) as usize;
@@ -240,9 +249,9 @@ pub fn splits(areas: &[String], seed: u64) -> Vec<Split> {
             let val = ids.split_off(ids.len() - n_val);
             Split {
                 index,
-                train: ids,
-                val,
-                test,
+                train: ids.concat(),
+                val: val.concat(),
+                test: test.concat(),
             }
         })
         .collect()
@@ -283,10 +292,20 @@ pub fn write_dataset(
     let total = options.areas + options.maps.len();
     let root = Rng::new(options.seed);
     let mut all: Vec<ManifestCrop> = Vec::new();
-    let mut area_ids = Vec::new();
+    // The splits' groups: a procedural area alone, every scan of one real map together.
+    let mut groups: Vec<(Option<&str>, Vec<String>)> = Vec::new();
     for a in 0..total {
         let id = format!("area{a:04}");
-        area_ids.push(id.clone());
+        let road = a
+            .checked_sub(options.areas)
+            .map(|m| options.maps[m].0.as_str());
+        match groups
+            .iter_mut()
+            .find(|(r, _)| road.is_some() && *r == road)
+        {
+            Some((_, ids)) => ids.push(id.clone()),
+            None => groups.push((road, vec![id.clone()])),
+        }
         let done = out.join("areas").join(format!("{id}.json"));
         if options.resume && done.exists() {
             let text = std::fs::read_to_string(&done).map_err(io(&done))?;
@@ -361,7 +380,10 @@ pub fn write_dataset(
         seed: options.seed,
         config: cfg.clone(),
         crops: all,
-        splits: splits(&area_ids, options.seed),
+        splits: splits_of_groups(
+            &groups.into_iter().map(|(_, ids)| ids).collect::<Vec<_>>(),
+            options.seed,
+        ),
         simulator: SIMULATOR.into(),
         content_sha256: content,
     };

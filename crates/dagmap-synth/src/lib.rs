@@ -64,7 +64,7 @@ pub use config::{
 };
 pub use dataset::{
     DatasetOptions, MANIFEST_FORMAT, Manifest, ManifestCrop, SIMULATOR, Split, content_sha256,
-    splits, write_dataset,
+    splits, splits_of_groups, write_dataset,
 };
 pub use error::{Result, SynthError};
 pub use rng::{Rng, value_noise};

@@ -379,3 +379,33 @@ fn lanelet2_and_argoverse2_maps_give_worlds_and_crops() {
         );
     }
 }
+
+#[test]
+fn scans_of_one_road_share_a_part_of_every_split() {
+    // Ten roads scanned three times each, and four procedural areas alone.
+    let mut groups: Vec<Vec<String>> = (0..10)
+        .map(|r| (0..3).map(|s| format!("area{:04}", r * 3 + s)).collect())
+        .collect();
+    groups.extend((30..34).map(|k| vec![format!("area{k:04}")]));
+    let s = splits_of_groups(&groups, 3);
+    for sp in &s {
+        for g in &groups {
+            let parts: Vec<usize> = [&sp.train, &sp.val, &sp.test]
+                .iter()
+                .map(|part| g.iter().filter(|a| part.contains(a)).count())
+                .collect();
+            assert!(
+                parts.contains(&g.len()) && parts.iter().sum::<usize>() == g.len(),
+                "split {}: {g:?} across parts {parts:?}",
+                sp.index
+            );
+        }
+        // 15 % of the 14 roads each for val and test: two roads.
+        let roads = |part: &[String]| groups.iter().filter(|g| part.contains(&g[0])).count();
+        assert_eq!((roads(&sp.val), roads(&sp.test)), (2, 2));
+    }
+    // One area per group is the area splits, to the byte.
+    let ids: Vec<String> = (0..20).map(|k| format!("area{k:04}")).collect();
+    let singles: Vec<Vec<String>> = ids.iter().map(|a| vec![a.clone()]).collect();
+    assert_eq!(splits_of_groups(&singles, 9), splits(&ids, 9));
+}

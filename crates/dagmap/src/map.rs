@@ -51,9 +51,10 @@ pub struct Args {
     /// and the prediction, here.
     #[arg(long)]
     pub events_overlay: Option<PathBuf>,
-    /// With an Argoverse 2 sensor log: write the rasterized input with the road surface grown
-    /// from the log's poses (returns on it cyan, off it red; docs/inference.md "Road surface")
-    /// and the prediction, cut to it, here.
+    /// With an Argoverse 2 sensor log, or a LAS/LAZ cloud mapped `--along` its trajectory
+    /// (then one picture per crop, `STEM_NN.png`): write the rasterized input with the road
+    /// surface grown from the poses (returns on it cyan, off it red; docs/inference.md "Road
+    /// surface") and the prediction, cut to it, here.
     #[arg(long)]
     pub road_overlay: Option<PathBuf>,
     /// A ground-truth lane map (any format `dagmap convert` reads) to score against and draw.
@@ -116,6 +117,9 @@ fn drive_request<'a>(args: &'a Args, trajectory: &'a std::path::Path) -> Result<
         lanelet2: args.lanelet2.as_deref(),
         origin: origin(args)?,
         overlay: args.overlay.as_deref(),
+        dt_overlay: args.dt_overlay.as_deref(),
+        events_overlay: args.events_overlay.as_deref(),
+        road_overlay: args.road_overlay.as_deref(),
         gt: args.gt.as_deref(),
         json: args.json.as_deref(),
         res: args.res,
@@ -128,7 +132,7 @@ fn drive_request<'a>(args: &'a Args, trajectory: &'a std::path::Path) -> Result<
 }
 
 /// Flags that contradict the model or each other, refused before any work.
-fn check_flags(args: &Args, model: &Model) -> Result<()> {
+fn check_flags(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
     if let Some(path) = &args.events_overlay
         && !model.config.net.events
     {
@@ -140,13 +144,19 @@ fn check_flags(args: &Args, model: &Model) -> Result<()> {
     if args.json.is_some() && args.gt.is_none() {
         bail!("--json writes the scores against --gt: give --gt too");
     }
-    if let Some(path) = &args.road_overlay
-        && !args.input.is_dir()
-    {
-        bail!(
-            "--road-overlay {}: the road surface is grown from a sensor log's poses; give an Argoverse 2 log directory",
-            path.display()
-        );
+    if let Some(path) = &args.road_overlay {
+        if !args.input.is_dir() && args.along.is_none() {
+            bail!(
+                "--road-overlay {}: the road surface is grown from the poses; give an Argoverse 2 log directory, or a LAS/LAZ cloud with --along TRAJECTORY",
+                path.display()
+            );
+        }
+        if cfg.road_surface.is_none() {
+            bail!(
+                "--road-overlay {}: the map settings turn the road surface off (\"road_surface\": null)",
+                path.display()
+            );
+        }
     }
     if args.observed.is_some() && (args.along.is_none() || args.gt.is_none()) {
         bail!(
@@ -164,7 +174,7 @@ pub fn run(args: &Args) -> Result<()> {
     if args.no_recovery {
         cfg.extract.recovery = false;
     }
-    check_flags(args, &model)?;
+    check_flags(args, &model, &cfg)?;
     // Every output must be writable, and --origin on the globe, before any work starts.
     origin(args)?;
     crate::check_outputs([
@@ -311,12 +321,6 @@ pub const AV2_CROP_WIDTH_M: f64 = 60.0;
 /// training). The ground truth (`--gt`) is cut to the crop and to its scanned road.
 fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
     use dagmap_cloud::{Av2Cloud, RasterizeConfig, RasterizeOptions};
-    if let (Some(path), None) = (&args.road_overlay, &cfg.road_surface) {
-        bail!(
-            "--road-overlay {}: the map settings turn the road surface off (\"road_surface\": null)",
-            path.display()
-        );
-    }
     let mut src = Av2Cloud::open(&args.input)?;
     let log = src.log();
     if log.sweeps.is_empty() {
@@ -380,7 +384,7 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
 }
 
 /// `--road-overlay`: the scan, the road surface, the poses on the crop and the cut graph.
-fn write_road_picture(
+pub(crate) fn write_road_picture(
     path: &std::path::Path,
     scan: &Raster<u8>,
     road: &dagmap_cloud::RoadSurface,

@@ -23,8 +23,8 @@ pub struct Args {
     pub map: Vec<PathBuf>,
     /// Scan each `--map` this many times, each scan an area of its own with its own seed:
     /// other drives of the same roads (passes, traffic, pose error, paint wear), as the paper
-    /// has many images of each fork/merge area. The scans of one map are separate areas for
-    /// the splits, so use them as a test set with `--part all`.
+    /// has many images of each fork/merge area. The scans of one map always share a part of
+    /// each split (`splits_of_groups`), so no model validates on a road it trained on.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub scans_per_map: u32,
     /// A JSON configuration (`SynthConfig`; missing fields take their defaults).

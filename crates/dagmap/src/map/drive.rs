@@ -4,7 +4,9 @@
 //! progress, scores and writes.
 
 use crate::models::{Model, provenance};
-use crate::outputs::{report_times, write_graph, write_overlay};
+use crate::outputs::{
+    report_times, write_dt_overlay, write_events_overlay, write_graph, write_overlay,
+};
 use anyhow::{Context, Result, bail};
 use dagmap_cloud::{DriveConfig, DrivePlan, LasCloud, LasSource, RasterizeConfig, Trajectory};
 use dagmap_graph::LaneGraph;
@@ -28,6 +30,12 @@ pub struct Drive<'a> {
     pub origin: Option<(f64, f64)>,
     /// Per-crop overlays, `STEM_NN.png` beside this path.
     pub overlay: Option<&'a Path>,
+    /// Per-crop pictures of D (`dagmap map --dt-overlay`), `STEM_NN.png` beside this path.
+    pub dt_overlay: Option<&'a Path>,
+    /// Per-crop pictures of the event maps (`--events-overlay`), `STEM_NN.png` beside it.
+    pub events_overlay: Option<&'a Path>,
+    /// Per-crop pictures of the road surface (`--road-overlay`), `STEM_NN.png` beside it.
+    pub road_overlay: Option<&'a Path>,
     /// A ground-truth map to score against.
     pub gt: Option<&'a Path>,
     /// The scores as JSON.
@@ -88,10 +96,11 @@ pub fn run(args: &Drive<'_>, model: &Model, cfg: &MapConfig) -> Result<()> {
         z_floor_m: zmin - 1.0,
         ..RasterizeConfig::default()
     };
+    // Every output lands together at the end, or none does (the per-crop pictures are
+    // written while mapping, into this stage).
+    let stage = dagmap_geom::OutputStage::begin();
     let drive = map_with_progress(model, args, &plan, cfg, &options)?;
     let graph = &drive.graph;
-    // Every output lands together at the end, or none does.
-    let stage = dagmap_geom::OutputStage::begin();
     let lanelet2_note = write_graph(
         graph,
         args.output,
@@ -136,19 +145,79 @@ fn map_with_progress(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut cloud = LasCloud::open(args.cloud)?;
+    // A picture that fails stops the drive (after the crop); its error is kept here, as the
+    // progress callback cannot return one.
+    let mut failed: Option<anyhow::Error> = None;
     let drive = model.map_drive(&mut cloud, plan, cfg, options, &mut |p| match p {
         DriveProgress::Reading { .. } => bar.set_message("reading the cloud"),
         DriveProgress::Mapping { crop } => bar.set_message(format!("mapping crop {}", crop + 1)),
-        DriveProgress::Mapped { crop, output } => {
+        DriveProgress::Mapped {
+            crop,
+            output,
+            image,
+            road,
+        } => {
             match output {
-                Some(out) => report_times(&args.cloud.with_extension(format!("crop{crop}")), out),
+                Some(out) => {
+                    report_times(&args.cloud.with_extension(format!("crop{crop}")), out);
+                    if failed.is_none()
+                        && let Err(e) =
+                            write_crop_pictures(args, crop, (image, out, road), options, cfg)
+                    {
+                        failed = Some(e);
+                    }
+                }
                 None => tracing::warn!(crop, "no return in this crop: nothing mapped"),
             }
             bar.inc(1);
         }
     })?;
     bar.finish_and_clear();
+    if let Some(e) = failed {
+        return Err(e);
+    }
     Ok(drive)
+}
+
+/// `path`'s `STEM_NN.png` for crop `k`.
+fn crop_picture(path: &Path, k: usize) -> std::path::PathBuf {
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("overlay");
+    path.with_file_name(format!("{stem}_{k:02}.png"))
+}
+
+/// One mapped crop's `--dt-overlay`, `--events-overlay` and `--road-overlay` pictures (the
+/// crop's own graph, before its core is cut out; a crop without a road surface, as one the
+/// drive only grazes, gets no road picture).
+fn write_crop_pictures(
+    args: &Drive<'_>,
+    k: usize,
+    (img, out, road): (
+        &dagmap_geom::Raster<u8>,
+        &dagmap_nn::MapOutput,
+        Option<&dagmap_cloud::RoadSurface>,
+    ),
+    options: &DriveMapOptions,
+    cfg: &MapConfig,
+) -> Result<()> {
+    if let Some(path) = args.dt_overlay {
+        write_dt_overlay(img, out, &crop_picture(path, k), cfg.extract.dt_threshold)?;
+    }
+    if let Some(path) = args.events_overlay {
+        write_events_overlay(img, out, &crop_picture(path, k))?;
+    }
+    if let (Some(path), Some(road)) = (args.road_overlay, road) {
+        crate::map::write_road_picture(
+            &crop_picture(path, k),
+            img,
+            road,
+            &options.trajectory_in_world,
+            &out.graph,
+        )?;
+    }
+    Ok(())
 }
 
 /// Each crop's core scored on its own, pooled: the ground truth on the road its returns
@@ -183,16 +252,12 @@ fn score_drive(args: &Drive<'_>, drive: &DriveMap, gt: &LaneGraph) -> Result<()>
 
 /// One overlay per crop, `STEM_NN.png` beside `path`.
 fn write_drive_overlays(path: &Path, drive: &DriveMap, gt: Option<&LaneGraph>) -> Result<()> {
-    let stem = path
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("overlay");
     for (k, c) in drive.crops.iter().enumerate() {
         let img = c
             .image
             .as_ref()
             .context("crop images are kept for overlays")?;
-        let p = path.with_file_name(format!("{stem}_{k:02}.png"));
+        let p = crop_picture(path, k);
         let gt = match gt {
             Some(g) => Some(g.clipped_in_world(&c.core)?),
             None => None,
@@ -202,7 +267,9 @@ fn write_drive_overlays(path: &Path, drive: &DriveMap, gt: Option<&LaneGraph>) -
     println!(
         "wrote {} overlays {}_NN.png beside {}",
         drive.crops.len(),
-        stem,
+        path.file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("overlay"),
         path.display()
     );
     Ok(())
