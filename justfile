@@ -97,6 +97,11 @@ train-state-events: datasets-roi
 train-events-more: datasets-events train-events
     cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --out runs/cpu-roi-events --no-calibrate --resume --steps 16000
 
+# Train the default model's event header (session 21; configs/cpu-roi-events-real.toml, docs/training.md): from models/cpu-roi-events' header, 4000 more steps with the real-map event crops beside synth-r0 (9 minutes), as models/cpu-roi-events-real was; resumes from runs/cpu-roi-events-real/checkpoint
+train-events-real: datasets-events
+    cargo run --release -- train --config configs/cpu-roi-events-real.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi-events --out runs/cpu-roi-events-real --no-calibrate {{ if path_exists("runs/cpu-roi-events-real/checkpoint") == "true" { "--resume" } else { "" } }}
+    cp models/cpu-roi-events/map.json runs/cpu-roi-events-real/checkpoint/
+
 # Train the RoI-labelled model of issue 19 (configs/cpu-roi.toml) on datasets/synth-r0; resumes from runs/cpu-roi/checkpoint
 train-roi: datasets-roi
     cargo run --release -- train --config configs/cpu-roi.toml --data datasets/synth-r0 --out runs/cpu-roi {{ if path_exists("runs/cpu-roi/checkpoint") == "true" { "--resume" } else { "" } }}
@@ -112,10 +117,18 @@ eval-roi model="models/cpu-roi" old="models/cpu-s0" dt="models/dt-baseline/s0": 
 train-dt-r0: datasets-roi
     cargo run --release -- train --config configs/dt-baseline-r0.toml --data datasets/synth-r0 --out runs/dt-r0 --no-calibrate --max-minutes 75 {{ if path_exists("runs/dt-r0/checkpoint") == "true" { "--resume" } else { "" } }}
 
-# Score the event-header model (models/cpu-roi-events) and the DT network on the issue-19 test sets, into docs/results.md (score once; settings come from the dev set)
-eval-events model="models/cpu-roi-events" dt="models/dt-baseline/r0": datasets-roi
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section through-u24 --json runs/eval/through-u24.json --overlays runs/eval/through-u24
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section exid-scans --json runs/eval/exid-scans.json --overlays runs/eval/exid-scans
+# The development sets of issue 19 (choose models and settings here, never on the test sets): the procedural dev set, and the four real roads held out of synth-real-events (its split-0 val and test parts); tables in runs/eval/dev-*.txt
+eval-dev model="models/cpu-roi-events-real": datasets-events
+    mkdir -p runs/eval
+    cargo run --release -- eval --model {{model}} --data datasets/synth-dev --part all --json runs/eval/dev-procedural.json > runs/eval/dev-procedural.txt
+    cargo run --release -- eval --model {{model}} --data datasets/synth-real-events --part val --json runs/eval/dev-real-val.json > runs/eval/dev-real-val.txt
+    cargo run --release -- eval --model {{model}} --data datasets/synth-real-events --part test --json runs/eval/dev-real-test.json > runs/eval/dev-real-test.txt
+    grep -h "^| Ours |\|Event header" runs/eval/dev-procedural.txt runs/eval/dev-real-val.txt runs/eval/dev-real-test.txt
+
+# Score the default model (models/cpu-roi-events-real) and the DT network on the issue-19 test sets, into docs/results.md's session-21 sections (score once; settings come from the dev set; the older sections' own Command lines rerun them)
+eval-events model="models/cpu-roi-events-real" dt="models/dt-baseline/r0": datasets-roi
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section s21-u24 --json runs/eval/s21-u24.json --overlays runs/eval/s21-u24
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section s21-exid --json runs/eval/s21-exid.json --overlays runs/eval/s21-exid
 
 # Issue 24's sparse, cluttered synthetic scans (configs/synth-urban.json: 32 beams, 1-2 passes keeping one sweep in 1-20, roadside clutter, sensor gain, ground truth cut to observed road)
 datasets-urban:
@@ -171,7 +184,7 @@ eval-drives model="models/cpu-roi-sweeps" *flags="": datasets-drives-dev
     bash tools/eval_drives.sh {{model}} datasets/synth-drives-dev runs/eval/drives {{flags}}
 
 # Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth: with the evidence rule and the road surface, with the evidence rule only, with neither (issue 24; docs/results.md)
-eval-av2 model="models/cpu-roi-events":
+eval-av2 model="models/cpu-roi-events-real":
     mkdir -p runs/av2
     python3 -c 'import json; m = json.load(open("{{model}}/map.json")); m["road_surface"] = None; json.dump(m, open("runs/av2/no-road.json", "w")); m["evidence"] = None; json.dump(m, open("runs/av2/no-evidence.json", "w"))'
     for log in adcf7d18-0510-35b0-a2fa-b4cea13a6d76 7fab2350-7eaf-3b7e-a39d-6937a4c1bede; do \

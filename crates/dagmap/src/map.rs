@@ -5,7 +5,7 @@ use crate::bundled::Provenance;
 use crate::models::{Model, load_chosen_model, map_raster, model_map_config, provenance};
 use crate::outputs::{
     load_gt, read_bev, report_json, report_times, score_one, write_dt_overlay,
-    write_events_overlay, write_graph, write_overlay, write_road_overlay,
+    write_events_overlay, write_graph, write_overlay, write_road_picture,
 };
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster};
@@ -21,7 +21,7 @@ pub mod drive;
 pub struct Args {
     /// The model: a checkpoint directory (`weights.safetensors`, `config.toml`, ...), for
     /// example a run's `checkpoint/`. Default: `$DAGMAP_MODEL`, else the model embedded in the
-    /// binary (`models/cpu-roi-events`).
+    /// binary (`models/cpu-roi-events-real`).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// A BEV intensity PNG with its `.json` sidecar (from `dagmap rasterize` or a synthetic
@@ -381,23 +381,6 @@ fn run_av2(args: &Args, model: &Model, cfg: &MapConfig) -> Result<()> {
         gt,
         road.as_ref().map(|r| (r, poses_in_world.as_slice())),
     )
-}
-
-/// `--road-overlay`: the scan, the road surface, the poses on the crop and the cut graph.
-pub(crate) fn write_road_picture(
-    path: &std::path::Path,
-    scan: &Raster<u8>,
-    road: &dagmap_cloud::RoadSurface,
-    poses_in_world: &[nalgebra::Point3<f64>],
-    graph: &LaneGraph,
-) -> Result<()> {
-    let grid = scan.grid();
-    let in_crop: Vec<dagmap_geom::Point2> = poses_in_world
-        .iter()
-        .map(|p| dagmap_geom::Point2::new(p.x, p.y))
-        .filter(|&p| grid.cell_of_pixel(grid.pixel_from_world(p)).is_some())
-        .collect();
-    write_road_overlay(scan, road, &in_crop, graph, path)
 }
 
 /// The road surface grown over a sensor log's scan from its poses (`None` when the model's

@@ -46,6 +46,23 @@ pub fn write_overlay(
     o.write_png(path)
 }
 
+/// `--road-overlay`: the scan, the road surface, the poses on the crop and the cut graph.
+pub fn write_road_picture(
+    path: &std::path::Path,
+    scan: &Raster<u8>,
+    road: &dagmap_cloud::RoadSurface,
+    poses_in_world: &[nalgebra::Point3<f64>],
+    graph: &LaneGraph,
+) -> Result<()> {
+    let grid = scan.grid();
+    let in_crop: Vec<dagmap_geom::Point2> = poses_in_world
+        .iter()
+        .map(|p| dagmap_geom::Point2::new(p.x, p.y))
+        .filter(|&p| grid.cell_of_pixel(grid.pixel_from_world(p)).is_some())
+        .collect();
+    write_road_overlay(scan, road, &in_crop, graph, path)
+}
+
 /// Draw the rasterized input with the road surface grown from the trajectory: returns on it
 /// in cyan, returns off it (lines there are cut) in red, road without returns dark cyan, the
 /// trajectory positions white and the prediction magenta.

@@ -209,7 +209,7 @@ fn write_crop_pictures(
         write_events_overlay(img, out, &crop_picture(path, k))?;
     }
     if let (Some(path), Some(road)) = (args.road_overlay, road) {
-        crate::map::write_road_picture(
+        crate::outputs::write_road_picture(
             &crop_picture(path, k),
             img,
             road,
