@@ -9,7 +9,9 @@
 //! pass's crops already hold the road around the later one.
 
 use crate::{CloudError, Result, Trajectory};
-use dagmap_geom::{BevGrid, CropConfig, DEFAULT_METRES_PER_PIXEL, Point2, Polyline, crops_along};
+use dagmap_geom::{
+    BevGrid, CropConfig, DEFAULT_METRES_PER_PIXEL, Point2, Polyline, Vector2, crops_along,
+};
 use serde::{Deserialize, Serialize};
 
 /// Settings of [`plan_drive`].
@@ -29,6 +31,12 @@ pub struct DriveConfig {
     pub min_pose_spacing_m: f64,
     /// A jump of more than this between consecutive poses starts a new pass.
     pub pass_jump_m: f64,
+    /// A turn of more than this (degrees) from one step to the next starts a new pass: the
+    /// drive reverses at once, as a log that goes on with the return on the other carriageway
+    /// does (or a pose glitch). Without it a crop straddling the reversal is cut along the
+    /// chord between the two carriageways, askew to both. A U-turn driven through, a few
+    /// degrees a step, stays one pass.
+    pub pass_turn_deg: f64,
     /// A pass with at least this share of its poses within a third of the crop width of an
     /// earlier kept pass repeats it and is dropped.
     pub repeat_share: f64,
@@ -43,6 +51,7 @@ impl Default for DriveConfig {
             metres_per_pixel: DEFAULT_METRES_PER_PIXEL,
             min_pose_spacing_m: 0.5,
             pass_jump_m: 20.0,
+            pass_turn_deg: 90.0,
             repeat_share: 0.9,
         }
     }
@@ -71,6 +80,14 @@ impl DriveConfig {
                     reason: format!("drive {what} = {v}: must be a finite number >= 0"),
                 });
             }
+        }
+        if !(self.pass_turn_deg > 0.0 && self.pass_turn_deg <= 180.0) {
+            return Err(CloudError::Config {
+                reason: format!(
+                    "drive pass_turn_deg = {}: must be in (0, 180]",
+                    self.pass_turn_deg
+                ),
+            });
         }
         if !(0.0..=1.0).contains(&self.repeat_share) {
             return Err(CloudError::Config {
@@ -112,16 +129,26 @@ impl DrivePlan {
 }
 
 /// A trajectory's positions in the plane split into passes where it jumps more than
-/// [`DriveConfig::pass_jump_m`], standing still skipped; passes of fewer than two points go.
+/// [`DriveConfig::pass_jump_m`] or turns more than [`DriveConfig::pass_turn_deg`] from one
+/// step to the next, standing still skipped; passes of fewer than two points go.
 pub fn split_passes(traj: &Trajectory, cfg: &DriveConfig) -> Result<Vec<Polyline>> {
     cfg.validate()?;
+    let min_cos = cfg.pass_turn_deg.to_radians().cos();
     let mut passes: Vec<Vec<Point2>> = vec![Vec::new()];
     for p in &traj.poses {
         let q = Point2::new(p.translation.x, p.translation.y);
         let cur = passes.last_mut().expect("never empty");
+        let turns = |step: Vector2| match cur.as_slice() {
+            [.., a, b] => {
+                let before = b - a;
+                before.dot(&step) < min_cos * before.norm() * step.norm()
+            }
+            _ => false,
+        };
         match cur.last() {
             Some(l) if (q - l).norm() > cfg.pass_jump_m => passes.push(vec![q]),
             Some(l) if (q - l).norm() < cfg.min_pose_spacing_m => {}
+            Some(&l) if turns(q - l) => passes.push(vec![q]),
             _ => cur.push(q),
         }
     }
@@ -269,6 +296,39 @@ mod tests {
         let e = drive_passes(&traj(&[(1.0, 1.0), (1.1, 1.0)]), &cfg).unwrap_err();
         assert!(e.to_string().contains("moves less than"), "{e}");
         assert!(e.to_string().contains("t.csv"), "{e}");
+    }
+
+    #[test]
+    fn a_drive_that_reverses_at_once_is_two_passes() {
+        // East along y = 0 for 200 m, then at once back west on the other carriageway, 10.5 m
+        // over (a step shorter than the jump limit): two passes, the second a repeat of the
+        // first in a 60 m crop. A U-turn driven through, 10 degrees a step, stays one pass.
+        let mut xy: Vec<(f64, f64)> = (0..=50).map(|k| (k as f64 * 4.0, 0.0)).collect();
+        xy.extend((0..=50).map(|k| (200.0 - k as f64 * 4.0, 10.5)));
+        let cfg = DriveConfig::default();
+        let passes = split_passes(&traj(&xy), &cfg).unwrap();
+        assert_eq!(passes.len(), 2);
+        assert!((passes[0].length() - 200.0).abs() < 1e-9);
+        assert!((passes[1].start().y - 10.5).abs() < 1e-9);
+        assert_eq!(drive_passes(&traj(&xy), &cfg).unwrap().len(), 1);
+        // Every crop of the plan lies along the road (yaw 0 or 180 degrees), none askew.
+        let plan = plan_drive(&traj(&xy), &cfg).unwrap();
+        for c in &plan.crops {
+            assert!(c.grid.yaw.sin().abs() < 1e-6, "yaw {}", c.grid.yaw);
+        }
+        let mut u_turn: Vec<(f64, f64)> = (0..=50).map(|k| (k as f64 * 4.0, 0.0)).collect();
+        u_turn.extend((1..18).map(|k| {
+            let a = (k as f64 * 10.0).to_radians();
+            (200.0 + 5.25 * a.sin(), 5.25 - 5.25 * a.cos())
+        }));
+        u_turn.extend((0..=50).map(|k| (200.0 - k as f64 * 4.0, 10.5)));
+        assert_eq!(split_passes(&traj(&u_turn), &cfg).unwrap().len(), 1);
+        // The setting is checked.
+        let bad = DriveConfig {
+            pass_turn_deg: 0.0,
+            ..cfg
+        };
+        assert!(split_passes(&traj(&xy), &bad).is_err());
     }
 
     #[test]
