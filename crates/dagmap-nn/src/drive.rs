@@ -145,10 +145,8 @@ impl Model {
                 if mapped {
                     progress(DriveProgress::Mapping { crop: k });
                     let mut out = self.map_raster(&img, cfg, &format!("{name} crop {k}"))?;
-                    let road = road_surface(&image, cfg, options)?;
-                    if let Some(road) = &road {
-                        out.graph = cut_to_road(&out.graph, road, cfg)?;
-                    }
+                    let road;
+                    (out.graph, road) = on_road_surface(out.graph, &image, cfg, options)?;
                     join.add(&out.graph, &core, observed_cells(&img, 0.0, 2))?;
                     progress(DriveProgress::Mapped {
                         crop: k,
@@ -229,17 +227,16 @@ fn road_surface(
     }
 }
 
-/// `graph` cut to [`road_surface`]'s road, unchanged where there is none.
-#[cfg(test)]
+/// `graph` cut to [`road_surface`]'s road (unchanged where there is none), and that road.
 fn on_road_surface(
     graph: LaneGraph,
     image: &BevImage,
     cfg: &MapConfig,
     options: &DriveMapOptions,
-) -> Result<LaneGraph> {
+) -> Result<(LaneGraph, Option<RoadSurface>)> {
     match road_surface(image, cfg, options)? {
-        Some(road) => cut_to_road(&graph, &road, cfg),
-        None => Ok(graph),
+        Some(road) => Ok((cut_to_road(&graph, &road, cfg)?, Some(road))),
+        None => Ok((graph, None)),
     }
 }
 
@@ -297,7 +294,8 @@ mod tests {
             ..DriveMapOptions::default()
         };
         let cfg = MapConfig::default();
-        let cut = on_road_surface(graph.clone(), &img, &cfg, &options).unwrap();
+        let (cut, road) = on_road_surface(graph.clone(), &img, &cfg, &options).unwrap();
+        assert!(road.is_some());
         let ys: Vec<f64> = cut
             .to_boundaries()
             .iter()
@@ -310,13 +308,15 @@ mod tests {
             road_surface: None,
             ..MapConfig::default()
         };
-        let kept = on_road_surface(graph.clone(), &img, &off, &options).unwrap();
+        let (kept, road) = on_road_surface(graph.clone(), &img, &off, &options).unwrap();
+        assert!(road.is_none());
         assert_eq!(kept.to_boundaries().len(), 3);
         let far = DriveMapOptions {
             trajectory_in_world: vec![Point3::new(500.0, 5.0, 1.5)],
             ..DriveMapOptions::default()
         };
-        let kept = on_road_surface(graph, &img, &cfg, &far).unwrap();
+        let (kept, road) = on_road_surface(graph, &img, &cfg, &far).unwrap();
+        assert!(road.is_none());
         assert_eq!(kept.to_boundaries().len(), 3);
     }
 }

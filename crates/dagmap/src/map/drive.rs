@@ -179,13 +179,16 @@ fn map_with_progress(
     Ok(drive)
 }
 
+/// `path`'s file stem (`overlay` when it has none).
+fn picture_stem(path: &Path) -> &str {
+    path.file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("overlay")
+}
+
 /// `path`'s `STEM_NN.png` for crop `k`.
 fn crop_picture(path: &Path, k: usize) -> std::path::PathBuf {
-    let stem = path
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("overlay");
-    path.with_file_name(format!("{stem}_{k:02}.png"))
+    path.with_file_name(format!("{}_{k:02}.png", picture_stem(path)))
 }
 
 /// One mapped crop's `--dt-overlay`, `--events-overlay` and `--road-overlay` pictures (the
@@ -267,9 +270,7 @@ fn write_drive_overlays(path: &Path, drive: &DriveMap, gt: Option<&LaneGraph>) -
     println!(
         "wrote {} overlays {}_NN.png beside {}",
         drive.crops.len(),
-        path.file_stem()
-            .and_then(|s| s.to_str())
-            .unwrap_or("overlay"),
+        picture_stem(path),
         path.display()
     );
     Ok(())
