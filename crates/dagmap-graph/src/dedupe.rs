@@ -22,6 +22,11 @@ pub struct DuplicateConfig {
     pub radius_m: f64,
     /// Leading or trailing runs shorter than this stay.
     pub min_run_m: f64,
+    /// A run that reaches to within this of a boundary's start (end) counts as leading
+    /// (trailing): two traces of one line rarely start or stop at the same vertex, so the
+    /// longer one's last vertex or two lie past the other's end, more than `radius_m` from it.
+    /// The stub goes with the run.
+    pub end_slack_m: f64,
 }
 
 impl Default for DuplicateConfig {
@@ -29,6 +34,7 @@ impl Default for DuplicateConfig {
         Self {
             radius_m: 1.0,
             min_run_m: 8.0,
+            end_slack_m: 4.0,
         }
     }
 }
@@ -139,21 +145,44 @@ impl LaneGraph {
             let is_fork = |k: usize| self.vertex(vs[k]).state == VertexState::Fork;
             let first_fork = (0..vs.len()).find(|&k| is_fork(k));
             let last_fork = (0..vs.len()).rev().find(|&k| is_fork(k));
-            // Leading run: roots only, and before the first Fork.
-            let mut lead = 0;
+            // Leading run: roots only, and before the first Fork; a stub of `end_slack_m`
+            // before it goes with it.
+            let (mut lead, mut lead_stub) = (0, 0);
             if metas[b].parent.is_none() {
                 let limit = first_fork.unwrap_or(vs.len());
-                while lead < limit && dup[lead] {
-                    lead += 1;
+                let mut stub = 0;
+                // The stub's length counts the segment to the run's first vertex.
+                while stub + 1 < limit && !dup[stub] && length(&vs[..=stub + 1]) <= cfg.end_slack_m
+                {
+                    stub += 1;
+                }
+                let mut run = stub;
+                while run < limit && dup[run] {
+                    run += 1;
+                }
+                if run > stub {
+                    (lead, lead_stub) = (run, stub);
                 }
             }
-            // Trailing run: after the vertex that follows the last Fork.
+            // Trailing run: after the vertex that follows the last Fork; a stub of
+            // `end_slack_m` after it goes with it.
             let floor = last_fork.map_or(0, |k| k + 2).max(lead);
-            let mut tail = vs.len();
+            let mut stub = vs.len();
+            while stub > floor + 1 && !dup[stub - 1] && length(&vs[stub - 2..]) <= cfg.end_slack_m {
+                stub -= 1;
+            }
+            let mut tail = stub;
             while tail > floor && dup[tail - 1] {
                 tail -= 1;
             }
-            let whole = lead == vs.len() || tail <= lead;
+            let tail_stub = if tail == stub { vs.len() } else { stub };
+            if tail == stub {
+                tail = vs.len();
+            }
+            // What would be left is too short to be a boundary of its own: the whole boundary
+            // retraces others.
+            let whole =
+                lead == vs.len() || tail <= lead + 1 || length(&vs[lead..tail]) < cfg.min_run_m;
             if whole {
                 if metas[b].parent.is_none()
                     && first_fork.is_none()
@@ -168,12 +197,12 @@ impl LaneGraph {
                 continue;
             }
             // Keep at least two vertices, and cut only runs of `min_run_m`.
-            if lead > 0 && length(&vs[..=lead.min(vs.len() - 1)]) >= cfg.min_run_m {
+            if lead > 0 && length(&vs[lead_stub..=lead.min(vs.len() - 1)]) >= cfg.min_run_m {
                 for &v in &vs[..lead] {
                     alive[v] = false;
                 }
             }
-            if tail < vs.len() && tail >= 1 && length(&vs[tail - 1..]) >= cfg.min_run_m {
+            if tail < vs.len() && tail >= 1 && length(&vs[tail - 1..tail_stub]) >= cfg.min_run_m {
                 for &v in &vs[tail..] {
                     alive[v] = false;
                 }
@@ -278,5 +307,64 @@ mod tests {
             .without_duplicate_runs(&DuplicateConfig::default())
             .unwrap();
         assert_eq!(again, out);
+    }
+
+    /// A merging ramp line that ran on over its target to the crop's end (`synth-dev`
+    /// `area0000_0`, session 22): two traces of the target and the ramp line on top of them.
+    /// The traces start and stop a vertex apart, so each has an end vertex more than
+    /// `radius_m` from the others.
+    #[test]
+    fn runs_reaching_a_stub_from_the_end_are_cut_and_near_whole_duplicates_dropped() {
+        // A: the target, x = 0 to 200. B: the ramp line, converging onto A at x = 60, then on
+        // it to x = 201.5, 1.5 m past A's end. C: a trace of B from its second vertex on, whose
+        // first vertex lies 2 m off B's (it started beside it).
+        let a = line(0, (0..=100).map(|k| (2.0 * f64::from(k), 0.0)));
+        let ramp = |x: f64| {
+            if x < 60.0 {
+                0.002 * (60.0 - x).powi(2)
+            } else {
+                0.0
+            }
+        };
+        let b = line(
+            1,
+            (0..=90)
+                .map(|k| 20.0 + 2.0 * f64::from(k))
+                .chain([201.5])
+                .map(|x| (x, ramp(x))),
+        );
+        let c = line(
+            2,
+            std::iter::once((20.0, ramp(20.0) + 2.0)).chain(
+                (1..=90)
+                    .map(|k| 20.0 + 2.0 * f64::from(k))
+                    .map(|x| (x, ramp(x))),
+            ),
+        );
+        let g = LaneGraph::from_boundaries(&[a, b, c], &AttachOptions::default()).unwrap();
+        let out = g
+            .without_duplicate_runs(&DuplicateConfig::default())
+            .unwrap();
+        let lines = out.to_boundaries();
+        let ids: Vec<u32> = lines.iter().map(|l| l.id.0).collect();
+        assert_eq!(
+            ids,
+            [0, 1],
+            "C retraces B all but its first vertex: dropped"
+        );
+        // B now ends where it comes within 1 m of A (x = 60 - sqrt(500) = 37.6), its stub
+        // past A's end cut with the run.
+        let end = lines[1].polyline.end();
+        assert!((36.0..=40.0).contains(&end.x), "{end:?}");
+        assert!((lines[0].polyline.length() - 200.0).abs() < 1e-9);
+        // Without the slack, B's stub keeps its run on A (C still goes: what is left of it is
+        // one vertex).
+        let strict = DuplicateConfig {
+            end_slack_m: 0.0,
+            ..DuplicateConfig::default()
+        };
+        let old = g.without_duplicate_runs(&strict).unwrap().to_boundaries();
+        assert_eq!(old.len(), 2);
+        assert!(old[1].polyline.end().x > 200.0);
     }
 }
