@@ -588,7 +588,7 @@ impl LaneGraph {
                 None => beside(b, false).map(|(a, near, ext)| (a, near, ext, false)),
             };
             if metas[b].merges_into.is_none()
-                && t.state == VertexState::Normal
+                && matches!(t.state, VertexState::Normal | VertexState::Terminate)
                 && let Some((a, near, extended, anchor)) = found
                 && !reaches(&metas_new, a, b, |m| m.merges_into)
             {
@@ -627,6 +627,12 @@ impl LaneGraph {
             let mut x = *self.vertex(v);
             if terminate.contains(&v) {
                 x.state = VertexState::Terminate;
+            } else if x.state == VertexState::Terminate
+                && merge_at.iter().any(|m| paths[m.0].last() == Some(&v))
+            {
+                // A trace the state header ended early: the merge moves to the vertex appended
+                // on the target.
+                x.state = VertexState::Normal;
             }
             new_id[v] = builder.add_vertex(x, owner[v]);
         }

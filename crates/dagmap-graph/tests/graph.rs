@@ -704,6 +704,69 @@ fn event_points_anchor_forks_and_merges() {
     check_anchored(&[weak, event(Fork, 62.0, 0.0)], Some((62.0, 0.0)), None);
 }
 
+/// The entry of `check_anchored`, its trace ended by the state header (a Terminate vertex at
+/// x = 210 m, 2.25 m off the edge, 30 m before the merge at x = 240 m): the attachment carries
+/// it on to its target like a loose end, and the merge moves to the vertex on the target.
+#[test]
+fn a_trace_the_state_header_ended_early_merges_at_its_target() {
+    let mut b = GraphBuilder::new();
+    let meta = |id| BoundaryMeta {
+        id: BoundaryId(id),
+        marking: Marking::Unknown,
+        parent: None,
+        merges_into: None,
+    };
+    let edge = b.add_boundary(meta(0));
+    let entry = b.add_boundary(meta(1));
+    let mut chain = |pts: &[(f64, f64)], boundary: usize, last: VertexState| {
+        let ids: Vec<VertexId> = pts
+            .iter()
+            .enumerate()
+            .map(|(k, &(x, y))| {
+                let state = if k + 1 == pts.len() {
+                    last
+                } else {
+                    VertexState::Normal
+                };
+                b.add_vertex(Vertex::new(Point2::new(x, y), 0.0, state), boundary)
+            })
+            .collect();
+        for w in ids.windows(2) {
+            b.add_edge(w[0], w[1]);
+        }
+    };
+    chain(
+        &[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)],
+        edge,
+        VertexState::Normal,
+    );
+    chain(
+        &departing(240.0, 170..212, -1.0),
+        entry,
+        VertexState::Terminate,
+    );
+    let ended = b.build().unwrap();
+    for (events, x) in [
+        // Anchored at the merge peak.
+        (vec![event(EventKind::Merge, 239.0, -0.3)], 239.0),
+        // No peak: the end's fitted departure meets the edge at 240 m.
+        (vec![], 240.0),
+    ] {
+        let g = ended
+            .attached_at_events(&AttachLooseConfig::default(), &events)
+            .unwrap();
+        let merges: Vec<Point2> = g.merges().map(|v| g.vertex(v).position).collect();
+        assert_eq!(merges.len(), 1, "one merge, the old Terminate is Normal");
+        assert!(
+            (merges[0] - Point2::new(x, 0.0)).norm() < 0.5,
+            "merge at {:?}, expected ({x}, 0)",
+            merges[0]
+        );
+        let entry = &g.boundary_metas()[1];
+        assert_eq!(entry.merges_into, Some(BoundaryId(0)));
+    }
+}
+
 #[test]
 fn an_anchored_branch_leaves_its_parent_tangentially() {
     let edge = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
