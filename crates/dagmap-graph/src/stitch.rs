@@ -315,6 +315,10 @@ pub struct AttachLooseConfig {
     pub min_arc_m: f64,
     /// Largest angle (radians) between the two boundaries at the attachment.
     pub max_angle_rad: f64,
+    /// The loose end's heading for that angle is its chord over this many metres (ours,
+    /// session 22): a trace's first vertex is a skeleton end point and can sit a metre off
+    /// its line, so its first segment may point anywhere. 0: the end segment's heading.
+    pub heading_chord_m: f64,
     /// How far (metres) a loose end may be extended along the other boundary to the point
     /// where it meets it; 0 turns the extension off. A branch leaves its parent tangentially
     /// (a taper, a ramp's curve: the offset grows with the square of the distance), so
@@ -344,6 +348,7 @@ impl Default for AttachLooseConfig {
             tolerance_m: 2.0,
             min_arc_m: 3.0,
             max_angle_rad: 0.8,
+            heading_chord_m: 4.0,
             extend_m: 60.0,
             fit_m: 30.0,
             max_offset_m: 3.5,
@@ -361,6 +366,23 @@ pub const MERGE_LANDED_M: f64 = 0.05;
 /// Slowest departure (d(sqrt(offset)) per metre along, in m^-1/2) counted as converging: a
 /// ramp of radius R departs at `1 / sqrt(2 R)` (0.045 for R = 250 m); a parallel line at 0.
 const MIN_DEPARTURE_SLOPE: f64 = 0.015;
+
+/// The heading of `line` at its start (`at_start`) or end, along the line: the chord over
+/// [`AttachLooseConfig::heading_chord_m`] (the whole line if shorter), or the end segment's
+/// heading when that is 0.
+fn end_heading(line: &Polyline, at_start: bool, cfg: &AttachLooseConfig) -> f64 {
+    let len = line.length();
+    let chord = cfg.heading_chord_m.min(len);
+    if chord <= 0.0 {
+        return line.heading_at(if at_start { 0.0 } else { len });
+    }
+    let (a, b) = if at_start {
+        (line.point_at(0.0), line.point_at(chord))
+    } else {
+        (line.point_at(len - chord), line.point_at(len))
+    };
+    heading_of(b - a)
+}
 
 /// Where the loose end of `branch` (its start when `at_start`, else its end) meets `other`,
 /// as an arc length along `other`: the offset d from `other` is sampled every metre over the
@@ -477,7 +499,7 @@ impl LaneGraph {
         let anchored = |me: usize, at_start: bool| -> Option<(usize, Nearest)> {
             let mine = lines[me].as_ref()?;
             let s_end = if at_start { 0.0 } else { mine.length() };
-            let (p, heading) = (mine.point_at(s_end), mine.heading_at(s_end));
+            let (p, heading) = (mine.point_at(s_end), end_heading(mine, at_start, cfg));
             let kind = if at_start {
                 EventKind::Fork
             } else {
@@ -518,7 +540,7 @@ impl LaneGraph {
         let beside = |me: usize, at_start: bool| -> Option<(usize, Nearest, bool)> {
             let mine = lines[me].as_ref()?;
             let s_end = if at_start { 0.0 } else { mine.length() };
-            let (p, heading) = (mine.point_at(s_end), mine.heading_at(s_end));
+            let (p, heading) = (mine.point_at(s_end), end_heading(mine, at_start, cfg));
             (0..n)
                 .filter(|&o| o != me)
                 .filter_map(|o| {

@@ -767,6 +767,33 @@ fn a_trace_the_state_header_ended_early_merges_at_its_target() {
     }
 }
 
+/// A branch whose first vertex (a skeleton end point) sits off its line: its first segment
+/// turns 66 degrees from its parent, more than `max_angle_rad`, but its chord over 4 m does
+/// not (`synth-dev` `area0001_0`, session 22: such a start was never attached).
+#[test]
+fn a_loose_start_with_a_kinked_first_vertex_still_forks() {
+    let edge = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
+    let mut xy = vec![(89.5, -3.4)];
+    xy.extend(departing(60.0, 90..160, -1.0));
+    let exit = LaneBoundary::new(1, line(&xy));
+    let loose = LaneGraph::from_boundaries(&[edge, exit], &AttachOptions::default()).unwrap();
+    let forks = |cfg: &AttachLooseConfig| {
+        let g = loose.attached(cfg).unwrap();
+        g.forks().map(|v| g.vertex(v).position).collect::<Vec<_>>()
+    };
+    let got = forks(&AttachLooseConfig::default());
+    assert_eq!(got.len(), 1);
+    assert!(
+        (got[0].x - 60.0).abs() < 5.0 && got[0].y.abs() < 1e-6,
+        "{got:?}"
+    );
+    let first_segment = AttachLooseConfig {
+        heading_chord_m: 0.0,
+        ..AttachLooseConfig::default()
+    };
+    assert!(forks(&first_segment).is_empty());
+}
+
 #[test]
 fn an_anchored_branch_leaves_its_parent_tangentially() {
     let edge = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));
