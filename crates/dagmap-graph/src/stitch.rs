@@ -609,10 +609,17 @@ impl LaneGraph {
                 Some((a, at)) => Some((a, at, true, true)),
                 None => beside(b, false).map(|(a, near, ext)| (a, near, ext, false)),
             };
-            if metas[b].merges_into.is_none()
-                && matches!(t.state, VertexState::Normal | VertexState::Terminate)
+            // A loose end, or one the state header ended; or a merge the decoder made (a trace
+            // that ran onto its target, cut back by the loop guard) with a merge point on that
+            // target downstream of its end: it moves there.
+            let open = metas[b].merges_into.is_none()
+                && matches!(t.state, VertexState::Normal | VertexState::Terminate);
+            let re_anchored = metas[b].merges_into.is_some()
+                && t.state == VertexState::Terminate
+                && matches!(found, Some((a, _, _, true)) if Some(metas[a].id) == metas[b].merges_into);
+            if (open || re_anchored)
                 && let Some((a, near, extended, anchor)) = found
-                && !reaches(&metas_new, a, b, |m| m.merges_into)
+                && (re_anchored || !reaches(&metas_new, a, b, |m| m.merges_into))
             {
                 // The merge ends on its target (a reader of the graph's GeoJSON checks it):
                 // the point reached is appended unless the tail is already there.

@@ -794,6 +794,65 @@ fn a_loose_start_with_a_kinked_first_vertex_still_forks() {
     assert!(forks(&first_segment).is_empty());
 }
 
+/// A merge the decoder made where the entry's trace ran onto the edge 20 m before the true
+/// merge (x = 220 m, 1 m off): a merge point on that edge downstream moves it there; a merge
+/// point on another boundary does not.
+#[test]
+fn a_decoder_merge_moves_to_a_merge_point_downstream_on_its_target() {
+    let meta = |id, merges_into| BoundaryMeta {
+        id: BoundaryId(id),
+        marking: Marking::Unknown,
+        parent: None,
+        merges_into,
+    };
+    let mut b = GraphBuilder::new();
+    let edge = b.add_boundary(meta(0, None));
+    let other = b.add_boundary(meta(2, None));
+    let entry = b.add_boundary(meta(1, Some(BoundaryId(0))));
+    let mut chain = |pts: &[(f64, f64)], boundary: usize, last: VertexState| {
+        let ids: Vec<VertexId> = pts
+            .iter()
+            .enumerate()
+            .map(|(k, &(x, y))| {
+                let state = if k + 1 == pts.len() {
+                    last
+                } else {
+                    VertexState::Normal
+                };
+                b.add_vertex(Vertex::new(Point2::new(x, y), 0.0, state), boundary)
+            })
+            .collect();
+        for w in ids.windows(2) {
+            b.add_edge(w[0], w[1]);
+        }
+    };
+    chain(
+        &[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)],
+        edge,
+        VertexState::Normal,
+    );
+    chain(&[(0.0, 3.5), (300.0, 3.5)], other, VertexState::Normal);
+    chain(
+        &departing(240.0, 170..222, -1.0),
+        entry,
+        VertexState::Terminate,
+    );
+    let merged = b.build().unwrap();
+    let merge_at = |events: &[EventPoint]| {
+        let g = merged
+            .attached_at_events(&AttachLooseConfig::default(), events)
+            .unwrap();
+        let m: Vec<Point2> = g.merges().map(|v| g.vertex(v).position).collect();
+        assert_eq!(m.len(), 1, "{m:?}");
+        assert_eq!(g.boundary_metas()[2].merges_into, Some(BoundaryId(0)));
+        m[0]
+    };
+    let moved = merge_at(&[event(EventKind::Merge, 239.0, -0.3)]);
+    assert!((moved - Point2::new(239.0, 0.0)).norm() < 0.05, "{moved:?}");
+    let kept = merge_at(&[event(EventKind::Merge, 239.0, 3.4)]);
+    assert!((kept.x - 220.0).abs() < 1e-9, "{kept:?}");
+}
+
 #[test]
 fn an_anchored_branch_leaves_its_parent_tangentially() {
     let edge = LaneBoundary::new(0, line(&[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)]));

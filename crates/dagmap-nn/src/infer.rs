@@ -10,7 +10,7 @@ use crate::train::grid_image_tensor;
 use crate::{NnError, Result};
 use candle_core::{D, Device, Tensor};
 use dagmap_cloud::RoadSurfaceConfig;
-use dagmap_geom::{BevGrid, Point2, Raster, heading_of, wrap_angle};
+use dagmap_geom::{BevGrid, Point2, Raster, Vector2, heading_of, wrap_angle};
 use dagmap_graph::{
     DecodeStats, EventMaps, EventPoint, Evidence, EvidenceConfig, ExtractConfig, GraphError,
     LaneGraph, Prediction, Step, TraceStart, Vertex, VertexPredictor, VertexState,
@@ -41,6 +41,20 @@ pub struct MapConfig {
     /// after its first two: a lane boundary does not bend 20 degrees in a vertex spacing, a
     /// trace that has lost its line does (it hooks before a false Terminate).
     pub max_turn_rad: f64,
+    /// Where the position header's vertex would turn more than `max_turn_rad` but D holds a
+    /// line straight ahead, the trace goes on there instead of ending (ours, session 22): up
+    /// to this many such vertices in a row, each at D's maximum across the parent's heading
+    /// one step on (within the turn limit), where D is at least `coast_min_dt`. On faint
+    /// lines far from the sensor the position header wavers while D still sees the line.
+    /// 0: every such turn ends the trace.
+    pub coast_steps: usize,
+    /// See `coast_steps` (D is `8 - distance` in feature pixels: 6 is within 0.8 m).
+    pub coast_min_dt: f32,
+    /// With the event header: no vertex goes on so where its maps reach this probability
+    /// within a lane's width (3.5 m) from 5 m behind the parent to 10 m ahead of it. There
+    /// the wavering is a fork or merge, which the attachment handles better than a trace
+    /// running on across it.
+    pub coast_max_event: f32,
     /// The ConvRNNs' memory is cleared every this many steps: training rolls out at most
     /// `TrainConfig::max_steps`, and a ReLU RNN run far past its training horizon can blow up.
     pub memory_steps: usize,
@@ -77,6 +91,9 @@ impl Default for MapConfig {
             end_dt: 2.0,
             memory_steps: 30,
             max_turn_rad: 0.35,
+            coast_steps: 1,
+            coast_min_dt: 6.0,
+            coast_max_event: 0.3,
             fork_min_prob: None,
             terminate_min_prob: None,
             event_min_prob: None,
@@ -105,6 +122,12 @@ impl MapConfig {
             return Err(bad(
                 "end_dt",
                 format!("{} must be a finite number >= 0", self.end_dt),
+            ));
+        }
+        if !(self.coast_min_dt.is_finite() && self.coast_min_dt >= 0.0) {
+            return Err(bad(
+                "coast_min_dt",
+                format!("{} must be a finite number >= 0", self.coast_min_dt),
             ));
         }
         if !(self.max_turn_rad.is_finite() && self.max_turn_rad > 0.0) {
@@ -190,6 +213,8 @@ pub struct NetPredictor<'a> {
     low: usize,
     steps: usize,
     traced: usize,
+    coasted: usize,
+    events: Option<&'a EventMaps>,
     cfg: &'a MapConfig,
 }
 
@@ -212,8 +237,79 @@ impl<'a> NetPredictor<'a> {
             low: 0,
             steps: 0,
             traced: 0,
+            coasted: 0,
+            events: None,
             cfg,
         }
+    }
+
+    /// The event header's maps, which stop a trace going on across a fork or merge
+    /// ([`MapConfig::coast_max_event`]).
+    pub fn with_event_maps(mut self, maps: Option<&'a EventMaps>) -> Self {
+        self.events = maps;
+        self
+    }
+
+    /// The three headers from `parent` (Algorithm 1's step, fed `state_in`), advancing
+    /// `hidden`: the position in input pixels, the RoI's direction in pixels, the state and
+    /// its probability.
+    fn headers(
+        &self,
+        parent: &Vertex,
+        state_in: VertexState,
+        use_state: bool,
+        hidden: &mut Hidden,
+    ) -> Result<(Point2, f64, VertexState, f32)> {
+        let p = self.feature_px(parent.position)?;
+        let d: Vec<f32> = self
+            .net
+            .direction(self.feats, &p, state_in, hidden)?
+            .to_vec1()?;
+        let mut theta_in_pixel = f64::from(d[1]).atan2(f64::from(d[0]));
+        // A boundary never reverses: a predicted direction more than 90 degrees from the
+        // parent's (for a trace's first vertex, the skeleton's heading into its path) gives way
+        // to the parent's. Which way a painted line runs is not visible in it; the first step
+        // of a fresh trace is where the headers guess wrong.
+        let prior = self.grid.heading_in_pixel_from_world(parent.direction);
+        if (theta_in_pixel - prior).cos() < 0.0 {
+            theta_in_pixel = prior;
+        }
+        let (pos, _, logits) =
+            self.net
+                .position_and_state(self.feats, &p, theta_in_pixel, state_in, hidden)?;
+        let pos: Vec<f32> = pos.to_vec1()?;
+        // The most likely state and its probability (a model without state: Normal, 1), or
+        // Fork / Terminate above their thresholds.
+        let (k, best) = match (use_state, &logits) {
+            (true, Some(logits)) => {
+                let probs: Vec<f32> = candle_nn::ops::softmax(logits, D::Minus1)?.to_vec1()?;
+                chosen_state(&probs, self.cfg)
+            }
+            _ => (0, 1.0),
+        };
+        let state = match k {
+            0 => VertexState::Normal,
+            1 => VertexState::Fork,
+            _ => VertexState::Terminate,
+        };
+        let p_in_pixel = Point2::new(
+            f64::from(pos[0]) * FEATURE_STRIDE,
+            f64::from(pos[1]) * FEATURE_STRIDE,
+        );
+        Ok((p_in_pixel, theta_in_pixel, state, best))
+    }
+
+    /// Where a trace goes on instead of turning too sharply ([`MapConfig::coast_steps`]):
+    /// [`coast_vertex`], unless the event maps see a fork or merge around `parent`.
+    fn coast(&self, parent: &Vertex, step_m: f64) -> Option<Point2> {
+        let along = Vector2::new(parent.direction.cos(), parent.direction.sin());
+        if let Some(maps) = self.events
+            && maps.max_in_box(parent.position - along * 5.0, parent.direction, 15.0, 3.5)
+                >= self.cfg.coast_max_event
+        {
+            return None;
+        }
+        coast_vertex(self.dt, parent, step_m, self.cfg)
     }
 
     fn feature_px(&self, p_in_world: Point2) -> Result<Tensor> {
@@ -238,6 +334,7 @@ impl VertexPredictor for NetPredictor<'_> {
         self.low = 0;
         self.steps = 0;
         self.traced = 0;
+        self.coasted = 0;
         Ok(())
     }
 
@@ -255,46 +352,10 @@ impl VertexPredictor for NetPredictor<'_> {
             self.hidden = Hidden::default();
             self.steps = 1;
         }
-        let p = self.feature_px(parent.position)?;
-        let d: Vec<f32> = self
-            .net
-            .direction(self.feats, &p, state_in, &mut self.hidden)?
-            .to_vec1()?;
-        let mut theta_in_pixel = f64::from(d[1]).atan2(f64::from(d[0]));
-        // A boundary never reverses: a predicted direction more than 90 degrees from the
-        // parent's (for a trace's first vertex, the skeleton's heading into its path) gives way
-        // to the parent's. Which way a painted line runs is not visible in it; the first step
-        // of a fresh trace is where the headers guess wrong.
-        let prior = self.grid.heading_in_pixel_from_world(parent.direction);
-        if (theta_in_pixel - prior).cos() < 0.0 {
-            theta_in_pixel = prior;
-        }
-        let (pos, _, logits) = self.net.position_and_state(
-            self.feats,
-            &p,
-            theta_in_pixel,
-            state_in,
-            &mut self.hidden,
-        )?;
-        let pos: Vec<f32> = pos.to_vec1()?;
-        // The most likely state and its probability (a model without state: Normal, 1), or
-        // Fork / Terminate above their thresholds.
-        let (k, best) = match (use_state, &logits) {
-            (true, Some(logits)) => {
-                let probs: Vec<f32> = candle_nn::ops::softmax(logits, D::Minus1)?.to_vec1()?;
-                chosen_state(&probs, self.cfg)
-            }
-            _ => (0, 1.0),
-        };
-        let state = match k {
-            0 => VertexState::Normal,
-            1 => VertexState::Fork,
-            _ => VertexState::Terminate,
-        };
-        let p_in_pixel = Point2::new(
-            f64::from(pos[0]) * FEATURE_STRIDE,
-            f64::from(pos[1]) * FEATURE_STRIDE,
-        );
+        let mut hidden = std::mem::take(&mut self.hidden);
+        let heads = self.headers(parent, state_in, use_state, &mut hidden);
+        self.hidden = hidden;
+        let (p_in_pixel, theta_in_pixel, state, best) = heads?;
         let position = self.grid.world_from_pixel(p_in_pixel);
         if self.dt.sample_bilinear(p_in_pixel) < self.cfg.end_dt {
             self.low += 1;
@@ -312,8 +373,37 @@ impl VertexPredictor for NetPredictor<'_> {
         };
         if self.traced > 2 && wrap_angle(direction - parent.direction).abs() > self.cfg.max_turn_rad
         {
+            let step_m = step.norm().clamp(1.0, 2.5);
+            if self.coasted < self.cfg.coast_steps
+                && let Some(q) = self.coast(parent, step_m)
+            {
+                let on = Vertex {
+                    confidence: best,
+                    ..Vertex::new(q, heading_of(q - parent.position), VertexState::Normal)
+                };
+                // Only if the headers pick the line up again from there: a look one step
+                // ahead on a copy of the memory (the next step computes the same).
+                let mut hidden = self.hidden.clone();
+                let (next_px, _, _, _) = self.headers(&on, on.state, use_state, &mut hidden)?;
+                let next = self.grid.world_from_pixel(next_px);
+                if self.dt.sample_bilinear(next_px) >= self.cfg.end_dt
+                    && (next - q).norm() > 1e-9
+                    && wrap_angle(heading_of(next - q) - on.direction).abs()
+                        <= self.cfg.max_turn_rad
+                {
+                    self.coasted += 1;
+                    self.low = 0;
+                    return Ok(Step::Vertex(Prediction {
+                        direction: on.direction,
+                        position: q,
+                        state: VertexState::Normal,
+                        confidence: best,
+                    }));
+                }
+            }
             return Ok(Step::End);
         }
+        self.coasted = 0;
         Ok(Step::Vertex(Prediction {
             direction,
             position,
@@ -321,6 +411,39 @@ impl VertexPredictor for NetPredictor<'_> {
             confidence: best,
         }))
     }
+}
+
+/// The vertex one step of `step_m` on along `parent`'s heading, moved across it to the
+/// maximum of `dt` (D on the input grid) within the turn limit (`cfg.max_turn_rad`), when that
+/// maximum is at least `cfg.coast_min_dt`; `None` otherwise ([`MapConfig::coast_steps`]).
+fn coast_vertex(dt: &Raster<f32>, parent: &Vertex, step_m: f64, cfg: &MapConfig) -> Option<Point2> {
+    let along = Vector2::new(parent.direction.cos(), parent.direction.sin());
+    let across = Vector2::new(-along.y, along.x);
+    let ahead = parent.position + along * step_m;
+    let half_m = step_m * cfg.max_turn_rad.min(1.0).tan();
+    let n = (half_m / 0.05).ceil().max(1.0) as i32;
+    let (d, q) = (-n..=n)
+        .map(|i| {
+            let q = ahead + across * (half_m * f64::from(i) / f64::from(n));
+            (dt.sample_bilinear(dt.grid().pixel_from_world(q)), q)
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0))?;
+    if d < cfg.coast_min_dt {
+        return None;
+    }
+    // A second line within 1.5 m across (two lines converging or parting): not one line to
+    // follow. Its ridge is a local maximum of D at least `coast_min_dt`, 0.6 m or more from q.
+    let profile: Vec<(f32, f64)> = (-30..=30)
+        .map(|i| {
+            let off = 0.05 * f64::from(i);
+            let p = q + across * off;
+            (dt.sample_bilinear(dt.grid().pixel_from_world(p)), off)
+        })
+        .collect();
+    let second = profile.windows(3).any(|w| {
+        w[1].0 >= cfg.coast_min_dt && w[1].0 >= w[0].0 && w[1].0 > w[2].0 && w[1].1.abs() >= 0.6
+    });
+    (!second).then_some(q)
 }
 
 /// The H/4 grid of `feats` under the input's `grid`.
@@ -447,7 +570,7 @@ fn map_features_on_worker(
     extract.decoder.one_branch_per_run |= net.config.state_labels == StateLabels::Roi;
     let maps = event_maps(feats, grid)?;
     let out = extract_topology(&dt, &extract, initial, maps.as_ref(), || {
-        NetPredictor::new(net, feats, *grid, &dt, cfg)
+        NetPredictor::new(net, feats, *grid, &dt, cfg).with_event_maps(maps.as_ref())
     })?;
     Ok(MapOutput {
         graph: out.graph,
@@ -498,6 +621,39 @@ fn chosen_state(probs: &[f32], cfg: &MapConfig) -> (usize, f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// D of one line along y = 0.3 m (8 on it, falling by one per 10 cm pixel), 40 m x 10 m.
+    fn line_dt() -> Raster<f32> {
+        let grid = BevGrid::oriented(Point2::new(20.0, 0.0), 0.0, 40.0, 10.0, 0.1).unwrap();
+        let mut dt = Raster::<f32>::new(grid, 0.0).unwrap();
+        for row in 0..dt.height() {
+            for col in 0..dt.width() {
+                let p = grid.world_from_pixel_centre(col, row);
+                *dt.get_mut(col, row).unwrap() = (8.0 - 10.0 * (p.y - 0.3).abs() as f32).max(0.0);
+            }
+        }
+        dt
+    }
+
+    #[test]
+    fn a_coasting_vertex_lands_on_d_ahead_within_the_turn_limit() {
+        let dt = line_dt();
+        let cfg = MapConfig::default();
+        // Heading along the line from just beside it: one step on, on the line.
+        let parent = Vertex::new(Point2::new(10.0, 0.1), 0.0, VertexState::Normal);
+        let q = coast_vertex(&dt, &parent, 1.6, &cfg).expect("D holds a line ahead");
+        assert!(
+            (q.x - 11.6).abs() < 1e-9 && (q.y - 0.3).abs() < 0.06,
+            "{q:?}"
+        );
+        // The line lies farther across than the turn limit allows (1.6 m * tan 0.35 = 0.58 m):
+        // the best point within it is off the line, below `coast_min_dt`.
+        let far = Vertex::new(Point2::new(10.0, -1.5), 0.0, VertexState::Normal);
+        assert_eq!(coast_vertex(&dt, &far, 1.6, &cfg), None);
+        // Nothing ahead where D is low.
+        let off = Vertex::new(Point2::new(10.0, 4.0), 0.0, VertexState::Normal);
+        assert_eq!(coast_vertex(&dt, &off, 1.6, &cfg), None);
+    }
 
     /// `probs` under the three settings (`None` where absent) give state `k` at `p`.
     fn check(probs: [f32; 3], settings: [Option<f32>; 3], (k, p): (usize, f32)) {
