@@ -53,6 +53,7 @@ mod follow;
 mod geojson_io;
 mod graph;
 mod join;
+mod paint;
 mod ridge;
 mod stitch;
 mod through;
@@ -80,6 +81,7 @@ pub use graph::{
     BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
 };
 pub use join::{CoreJoin, JoinConfig, MIN_CORE_PIECE_M};
+pub use paint::PaintSnapConfig;
 pub use ridge::{RidgeConfig, RidgeFit, RidgeShift};
 pub use stitch::{AttachLooseConfig, MERGE_LANDED_M, StitchConfig};
 pub use through::ThroughConfig;

@@ -255,7 +255,7 @@ impl LaneGraph {
 
     /// The same graph with vertex `i` at `positions[i]`; each vertex's direction becomes the
     /// heading from its parent (a root keeps its own).
-    fn with_positions(&self, positions: &[Point2]) -> Result<LaneGraph> {
+    pub(crate) fn with_positions(&self, positions: &[Point2]) -> Result<LaneGraph> {
         let mut b = GraphBuilder::new();
         for m in self.boundary_metas() {
             b.add_boundary(*m);

@@ -929,3 +929,70 @@ fn through_lines_are_on_by_default_null_turns_them_off_and_bad_settings_are_refu
     let err = bad.validate().unwrap_err().to_string();
     assert!(err.contains("through.probe_m"), "{err}");
 }
+
+/// A 60 m x 6 m raster at 5 cm/px: asphalt at 20, a 12 cm stripe at y = 0.12 m painted at 200
+/// along x = 0-20 m and 40-60 m (a gap between), nothing beyond y = 2.5 m.
+fn painted_raster() -> dagmap_geom::Raster<u8> {
+    let grid =
+        dagmap_geom::BevGrid::oriented(Point2::new(30.0, 0.0), 0.0, 60.0, 6.0, 0.05).unwrap();
+    let mut img = dagmap_geom::Raster::<u8>::new(grid, 0).unwrap();
+    for row in 0..img.height() {
+        for col in 0..img.width() {
+            let p = grid.world_from_pixel_centre(col, row);
+            let v = if p.y.abs() > 2.5 {
+                0
+            } else if (p.y - 0.12).abs() <= 0.06 && !(20.0..40.0).contains(&p.x) {
+                200
+            } else {
+                20
+            };
+            *img.get_mut(col, row).unwrap() = v;
+        }
+    }
+    img
+}
+
+#[test]
+fn vertices_move_onto_the_painted_stripe_and_stay_in_its_gaps() {
+    let img = painted_raster();
+    let xs: Vec<(f64, f64)> = (0..29).map(|k| (1.0 + 2.0 * f64::from(k), 0.0)).collect();
+    let g = LaneGraph::from_boundaries(
+        &[LaneBoundary::new(0, line(&xs))],
+        &AttachOptions::default(),
+    )
+    .unwrap();
+    let snapped = g
+        .snapped_to_paint(&img, &PaintSnapConfig::default())
+        .unwrap();
+    for v in snapped.vertices() {
+        let expect = if (20.0..40.0).contains(&v.position.x) {
+            0.0
+        } else {
+            0.12
+        };
+        assert!(
+            (v.position.y - expect).abs() < 0.01,
+            "vertex at x = {}: y = {}, expected {expect}",
+            v.position.x,
+            v.position.y
+        );
+    }
+    // A line off the paint by more than the search window, and a line with no returns
+    // around it, stay where they are.
+    for y in [0.6, 3.0] {
+        let far = LaneGraph::from_boundaries(
+            &[LaneBoundary::new(0, line(&[(5.0, y), (15.0, y)]))],
+            &AttachOptions::default(),
+        )
+        .unwrap();
+        let same = far
+            .snapped_to_paint(&img, &PaintSnapConfig::default())
+            .unwrap();
+        assert_eq!(same.vertices(), far.vertices());
+    }
+    let bad = PaintSnapConfig {
+        step_m: 0.0,
+        ..PaintSnapConfig::default()
+    };
+    assert!(g.snapped_to_paint(&img, &bad).is_err());
+}

@@ -13,7 +13,7 @@ use dagmap_cloud::RoadSurfaceConfig;
 use dagmap_geom::{BevGrid, Point2, Raster, Vector2, heading_of, wrap_angle};
 use dagmap_graph::{
     DecodeStats, EventMaps, EventPoint, Evidence, EvidenceConfig, ExtractConfig, GraphError,
-    LaneGraph, Prediction, Step, TraceStart, Vertex, VertexPredictor, VertexState,
+    LaneGraph, PaintSnapConfig, Prediction, Step, TraceStart, Vertex, VertexPredictor, VertexState,
     extract_topology,
 };
 use serde::{Deserialize, Serialize};
@@ -75,6 +75,10 @@ pub struct MapConfig {
     /// boundary where it runs more than `max_gap_m` from a LiDAR return of the input
     /// ([`evidence_filtered`]). `None`: keep lines across gaps.
     pub evidence: Option<EvidenceConfig>,
+    /// After the evidence rule: every vertex moved onto the middle of the painted stripe it
+    /// traces, on the input at its own resolution ([`dagmap_graph::PaintSnapConfig`], ours,
+    /// docs/inference.md; [`crate::LoadedModel::map_raster`]). `None`: no move.
+    pub paint: Option<PaintSnapConfig>,
     /// Where the input has elevation and a trajectory (a sensor log, a LAS/LAZ drive), the
     /// mapped lines are cut to the road surface grown from the trajectory, after the evidence
     /// rule ([`dagmap_cloud::RoadSurface`], [`crate::cut_to_road`], issue 24, docs/inference.md
@@ -98,6 +102,7 @@ impl Default for MapConfig {
             terminate_min_prob: None,
             event_min_prob: None,
             evidence: Some(EvidenceConfig::default()),
+            paint: Some(PaintSnapConfig::default()),
             road_surface: Some(RoadSurfaceConfig::default()),
         }
     }
@@ -154,6 +159,9 @@ impl MapConfig {
             {
                 return Err(bad(field, format!("{p} must be a probability in [0, 1]")));
             }
+        }
+        if let Some(p) = &self.paint {
+            p.validate().map_err(setting_error)?;
         }
         if let Some(e) = &self.evidence {
             e.validate().map_err(setting_error)?;
@@ -513,6 +521,16 @@ pub fn map_image(
     out.times.features_s = features_s;
     out.graph = evidence_filtered(&out.graph, pixels, grid, cfg)?;
     Ok(out)
+}
+
+/// `graph` with its vertices on the painted stripes of `img`, the input at its own
+/// resolution (before [`map_image`]'s averaging), by `cfg.paint` (unchanged when `None`;
+/// [`dagmap_graph::LaneGraph::snapped_to_paint`]).
+pub fn paint_snapped(graph: &LaneGraph, img: &Raster<u8>, cfg: &MapConfig) -> Result<LaneGraph> {
+    match &cfg.paint {
+        Some(p) => Ok(graph.snapped_to_paint(img, p)?),
+        None => Ok(graph.clone()),
+    }
 }
 
 /// `graph` cut to where the input has returns, by `cfg.evidence` (unchanged when `None`).

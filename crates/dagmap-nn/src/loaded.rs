@@ -133,7 +133,9 @@ impl Model {
                 grid.width, grid.height
             )));
         }
-        map_image(&self.net, &pixels, &grid, cfg, None, &self.device)
+        let mut out = map_image(&self.net, &pixels, &grid, cfg, None, &self.device)?;
+        out.graph = crate::paint_snapped(&out.graph, img, cfg)?;
+        Ok(out)
     }
 }
 

@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, scores_markdown};
 use dagmap_nn::candle_core::Device;
-use dagmap_nn::{image_features, map_features};
+use dagmap_nn::{image_features, map_features, paint_snapped};
 use dagmap_synth::Manifest;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -92,7 +92,7 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
                 cfg.extract.recovery = recovery;
                 let out = map_features(&model.net, &feats, dt.clone(), &grid, &cfg, None)
                     .with_context(|| format!("{}: mapping {}", model.origin(), c.id))?;
-                ev.add(&out.graph, &gt)?;
+                ev.add(&paint_snapped(&out.graph, &img, &cfg)?, &gt)?;
             }
             bar.inc(1);
         }

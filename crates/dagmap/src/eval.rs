@@ -11,7 +11,7 @@ use dagmap_graph::{EventMaps, EventPoint, ExtractConfig, dt_baseline};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, StateSignal, table1_markdown};
 use dagmap_nn::candle_core::Device;
-use dagmap_nn::{MapConfig, image_features, map_features};
+use dagmap_nn::{MapConfig, image_features, map_features, paint_snapped};
 use dagmap_synth::{Manifest, ManifestCrop};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -560,8 +560,12 @@ fn predict_all(
         || rayon::join(|| decode(&no_r, None), || decode(base, None)),
     );
     let ours = ours?;
+    // Ours, with and without recovery, on the paint of the full-resolution crop, as
+    // `dagmap map` does; the baselines as they are.
+    let ours_graph = paint_snapped(&ours.graph, img, base)?;
+    let ours_no_r = paint_snapped(&ours_no_r?.graph, img, &no_r)?;
     Ok((
-        vec![dt_graph, hran?.graph, ours_no_r?.graph, ours.graph],
+        vec![dt_graph, hran?.graph, ours_no_r, ours_graph],
         ours.event_maps.map(|maps| (maps, ours.events)),
     ))
 }
