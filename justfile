@@ -125,10 +125,10 @@ eval-dev model="models/cpu-roi-events-real": datasets-events
     cargo run --release -- eval --model {{model}} --data datasets/synth-real-events --part test --json runs/eval/dev-real-test.json > runs/eval/dev-real-test.txt
     grep -h "^| Ours |\|Event header" runs/eval/dev-procedural.txt runs/eval/dev-real-val.txt runs/eval/dev-real-test.txt
 
-# Score the default model (models/cpu-roi-events-real) and the DT network on the issue-19 test sets, into docs/results.md's session-21 sections (score once; settings come from the dev set; the older sections' own Command lines rerun them)
+# Score the default model (models/cpu-roi-events-real) and the DT network on the issue-19 test sets, into docs/results.md's session-22 sections (score once; settings come from the dev set; the older sections' own Command lines rerun them with the decoder of their day)
 eval-events model="models/cpu-roi-events-real" dt="models/dt-baseline/r0": datasets-roi
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section s21-u24 --json runs/eval/s21-u24.json --overlays runs/eval/s21-u24
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section s21-exid --json runs/eval/s21-exid.json --overlays runs/eval/s21-exid
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section s22-u24 --json runs/eval/s22-u24.json --overlays runs/eval/s22-u24
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section s22-exid --json runs/eval/s22-exid.json --overlays runs/eval/s22-exid
 
 # Issue 24's sparse, cluttered synthetic scans (configs/synth-urban.json: 32 beams, 1-2 passes keeping one sweep in 1-20, roadside clutter, sensor gain, ground truth cut to observed road)
 datasets-urban:
