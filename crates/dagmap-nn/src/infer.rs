@@ -77,7 +77,7 @@ pub struct MapConfig {
     pub evidence: Option<EvidenceConfig>,
     /// After the evidence rule: every vertex moved onto the middle of the painted stripe it
     /// traces, on the input at its own resolution ([`dagmap_graph::PaintSnapConfig`], ours,
-    /// docs/inference.md; [`crate::LoadedModel::map_raster`]). `None`: no move.
+    /// docs/inference.md; [`crate::Model::map_raster`]). `None`: no move.
     pub paint: Option<PaintSnapConfig>,
     /// Where the input has elevation and a trajectory (a sensor log, a LAS/LAZ drive), the
     /// mapped lines are cut to the road surface grown from the trajectory, after the evidence
