@@ -76,6 +76,11 @@ const METHODS: [&str; 4] = [
     "Ours",
 ];
 
+/// Our two rows in [`METHODS`], the ones the paint step applies to.
+const OURS_NO_R: usize = 2;
+/// See [`OURS_NO_R`].
+const OURS: usize = 3;
+
 /// The row of a separately trained DT-baseline model (`--dt-model`).
 const DT_NET: &str = "DT baseline (separately trained, full resolution)";
 
@@ -333,6 +338,11 @@ fn crop_predictions(
             .map(|p| p.evidence_only(&evidence, ec))
             .collect::<std::result::Result<_, _>>()?;
     }
+    // Then ours, with and without recovery, onto the paint of the full-resolution crop, as
+    // `dagmap map` does; the baselines stay as they are.
+    for k in [OURS_NO_R, OURS] {
+        preds[k] = paint_snapped(&preds[k], img, base)?;
+    }
     Ok((preds, maps))
 }
 
@@ -560,12 +570,8 @@ fn predict_all(
         || rayon::join(|| decode(&no_r, None), || decode(base, None)),
     );
     let ours = ours?;
-    // Ours, with and without recovery, on the paint of the full-resolution crop, as
-    // `dagmap map` does; the baselines as they are.
-    let ours_graph = paint_snapped(&ours.graph, img, base)?;
-    let ours_no_r = paint_snapped(&ours_no_r?.graph, img, &no_r)?;
     Ok((
-        vec![dt_graph, hran?.graph, ours_no_r, ours_graph],
+        vec![dt_graph, hran?.graph, ours_no_r?.graph, ours.graph],
         ours.event_maps.map(|maps| (maps, ours.events)),
     ))
 }
