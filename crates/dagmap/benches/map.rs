@@ -59,6 +59,15 @@ fn bench(c: &mut Criterion) {
     g.bench_function("400m_x_60m_crop_5cm", |b| {
         b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &cfg, what)).expect("map"))
     });
+    // Side by side: without session 22's wavering-step rule and paint step (its cost).
+    let before = dagmap_nn::MapConfig {
+        coast_steps: 0,
+        paint: None,
+        ..cfg.clone()
+    };
+    g.bench_function("400m_x_60m_crop_5cm_no_coast_no_paint", |b| {
+        b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &before, what)).expect("map"))
+    });
     g.finish();
 }
 
