@@ -76,6 +76,10 @@ datasets-roi:
     test -f datasets/synth-u24/manifest.json || cargo run --release -- synth --out datasets/synth-u24 --areas 24 --seed 31 --passes 2
     test -f datasets/synth-exid-events/manifest.json || cargo run --release -- synth --out datasets/synth-exid-events --areas 0 --seed 3 --passes 2 --event-crops --scans-per-map 3 {{ EXID_MAPS }}
 
+# A second procedural dev set, twice the first (20 areas, 207 boundaries; session 23): one boundary is half a point of topology there
+datasets-dev2:
+    test -f datasets/synth-dev2/manifest.json || cargo run --release -- synth --out datasets/synth-dev2 --areas 20 --seed 55 --passes 2
+
 CR := "../shared/data/commonroad"
 # Real maps with forks and merges that no test set uses (the exiD maps are the test set of real geometry)
 REAL_EVENT_MAPS := "--map " + CR + "/mona/DEU_MONAEast-2.xml --map " + CR + "/mona/DEU_MONAWest-2.xml --map " + CR + "/mona/DEU_MONAMerge-2.xml --map " + CR + "/commonroad-io/DEU_A9-3_1_T-1.xml --map " + CR + "/commonroad-io/USA_US101-3_3_T-1.xml --map " + CR + "/commonroad-io/USA_US101-4_1_T-1.xml --map " + CR + "/interaction/DEU_Merging-1.xml --map " + CR + "/interaction/CHN_Merging-1.xml --map " + CR + "/route-planner/ZAM_Merge-1_1_T-1.xml --map " + CR + "/route-planner/USA_US101-22_2_T-1.xml --map " + CR + "/route-planner/USA_US101-24_2_T-1.xml --map " + CR + "/route-planner/USA_US101-14_4_T-1.xml --map " + CR + "/route-planner/USA_US101-9_2_T-1.xml --map " + CR + "/route-planner/USA_US101-33_1_T-1.xml --map " + CR + "/route-planner/USA_US101-10_2_T-1.xml --map " + CR + "/route-planner/USA_US101-27_2_T-1.xml"
@@ -117,18 +121,19 @@ eval-roi model="models/cpu-roi" old="models/cpu-s0" dt="models/dt-baseline/s0": 
 train-dt-r0: datasets-roi
     cargo run --release -- train --config configs/dt-baseline-r0.toml --data datasets/synth-r0 --out runs/dt-r0 --no-calibrate --max-minutes 75 {{ if path_exists("runs/dt-r0/checkpoint") == "true" { "--resume" } else { "" } }}
 
-# The development sets of issue 19 (choose models and settings here, never on the test sets): the procedural dev set, and the four real roads held out of synth-real-events (its split-0 val and test parts); tables in runs/eval/dev-*.txt
-eval-dev model="models/cpu-roi-events-real": datasets-events
+# The development sets of issue 19 (choose models and settings here, never on the test sets): the two procedural dev sets, and the four real roads held out of synth-real-events (its split-0 val and test parts); tables in runs/eval/dev-*.txt
+eval-dev model="models/cpu-roi-events-real": datasets-events datasets-dev2
     mkdir -p runs/eval
     cargo run --release -- eval --model {{model}} --data datasets/synth-dev --part all --json runs/eval/dev-procedural.json > runs/eval/dev-procedural.txt
+    cargo run --release -- eval --model {{model}} --data datasets/synth-dev2 --part all --json runs/eval/dev2-procedural.json > runs/eval/dev2-procedural.txt
     cargo run --release -- eval --model {{model}} --data datasets/synth-real-events --part val --json runs/eval/dev-real-val.json > runs/eval/dev-real-val.txt
     cargo run --release -- eval --model {{model}} --data datasets/synth-real-events --part test --json runs/eval/dev-real-test.json > runs/eval/dev-real-test.txt
-    grep -h "^| Ours |\|Event header" runs/eval/dev-procedural.txt runs/eval/dev-real-val.txt runs/eval/dev-real-test.txt
+    grep -h "^| Ours |\|Event header" runs/eval/dev-procedural.txt runs/eval/dev2-procedural.txt runs/eval/dev-real-val.txt runs/eval/dev-real-test.txt
 
-# Score the default model (models/cpu-roi-events-real) and the DT network on the issue-19 test sets, into docs/results.md's session-22 sections (score once; settings come from the dev set; the older sections' own Command lines rerun them with the decoder of their day)
+# Score the default model (models/cpu-roi-events-real) and the DT network on the issue-19 test sets, into docs/results.md's session-23 sections (score once; settings come from the dev set; the older sections' own Command lines rerun them with the decoder of their day)
 eval-events model="models/cpu-roi-events-real" dt="models/dt-baseline/r0": datasets-roi
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section s22-u24 --json runs/eval/s22-u24.json --overlays runs/eval/s22-u24
-    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section s22-exid --json runs/eval/s22-exid.json --overlays runs/eval/s22-exid
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section s23-u24 --json runs/eval/s23-u24.json --overlays runs/eval/s23-u24
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section s23-exid --json runs/eval/s23-exid.json --overlays runs/eval/s23-exid
 
 # Issue 24's sparse, cluttered synthetic scans (configs/synth-urban.json: 32 beams, 1-2 passes keeping one sweep in 1-20, roadside clutter, sensor gain, ground truth cut to observed road)
 datasets-urban:

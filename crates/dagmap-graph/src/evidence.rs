@@ -356,6 +356,92 @@ pub fn observed_cells(
 /// of the scan.
 pub const MIN_GT_PIECE_M: f64 = 20.0;
 
+/// Settings of the observed-road cut of a prediction (ours, issue 24; docs/inference.md,
+/// "Observed road"): the lines are kept on the 1 m cells the scan saw, by the rule that cuts
+/// the evaluated ground truth of an aggregated scan ([`observed_cells`], [`observed_gt`]).
+/// The evidence rule ([`EvidenceConfig`]) asks for a return within 2 m, which a single far
+/// return meets; this asks for a scanned cell, which the far carriageway of a drive often is
+/// not.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ObservedRoadConfig {
+    /// A 1 m cell is observed when at least this share of its pixels holds a return...
+    pub min_cell_share: f64,
+    /// ... or a cell within this many cells does (gaps are bridged).
+    pub bridge_cells: u32,
+    /// Pieces shorter than this (metres) are dropped, as the ground truth's are
+    /// ([`MIN_GT_PIECE_M`]).
+    pub min_piece_m: f64,
+    /// Boundaries are tested every this many metres.
+    pub spacing_m: f64,
+}
+
+impl Default for ObservedRoadConfig {
+    /// The rule of an aggregated scan, the evaluation's `--observed dense` ([`observed_gt`]):
+    /// a tenth of a cell's pixels, gaps of one cell bridged.
+    fn default() -> Self {
+        Self {
+            min_cell_share: 0.1,
+            bridge_cells: 1,
+            min_piece_m: MIN_GT_PIECE_M,
+            spacing_m: 0.25,
+        }
+    }
+}
+
+impl ObservedRoadConfig {
+    /// Refuse a share outside `[0, 1]`, a negative piece length and a spacing that is not a
+    /// positive number ([`crate::GraphError::Config`] names the field).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &'static str, reason: String| crate::GraphError::Config { field, reason };
+        if !(0.0..=1.0).contains(&self.min_cell_share) {
+            return Err(bad(
+                "observed_road.min_cell_share",
+                format!("{} must be a share in [0, 1]", self.min_cell_share),
+            ));
+        }
+        if !(self.min_piece_m.is_finite() && self.min_piece_m >= 0.0) {
+            return Err(bad(
+                "observed_road.min_piece_m",
+                format!("{} must be a finite number >= 0", self.min_piece_m),
+            ));
+        }
+        if !(self.spacing_m.is_finite() && self.spacing_m > 0.0) {
+            return Err(bad(
+                "observed_road.spacing_m",
+                format!("{} must be a finite number > 0", self.spacing_m),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl LaneGraph {
+    /// This graph (world frame) kept on the road `img` observed by `config`'s rule
+    /// ([`observed_cells`]): cut where it leaves the observed cells, pieces shorter than
+    /// `config.min_piece_m` dropped ([`LaneGraph::cut_where`]). A graph that stays on
+    /// observed road and has no piece that short is returned unchanged.
+    pub fn observed_road_only(
+        &self,
+        img: &Raster<u8>,
+        config: &ObservedRoadConfig,
+    ) -> Result<LaneGraph> {
+        config.validate()?;
+        let keep = observed_cells(img, config.min_cell_share, i64::from(config.bridge_cells));
+        let unchanged = self.to_boundaries().iter().all(|b| {
+            b.polyline.length() >= config.min_piece_m
+                && b.polyline.segments().all(|(a, c)| {
+                    let n = ((c - a).norm() / config.spacing_m).ceil().max(1.0) as usize;
+                    (0..=n).all(|k| keep(a + (c - a) * (k as f64 / n as f64)))
+                })
+        });
+        if unchanged {
+            return Ok(self.clone());
+        }
+        self.cut_where(keep, config.spacing_m, config.min_piece_m)
+    }
+}
+
 /// The ground truth of a synthetic crop as evaluated: world frame, observed road only.
 pub fn observed_gt(gt_in_pixels: &LaneGraph, img: &Raster<u8>) -> Result<LaneGraph> {
     observed_gt_with(gt_in_pixels, img, 0.1, 1)
@@ -437,5 +523,113 @@ mod tests {
         assert!((on.observed_share - 1.0).abs() < 1e-9);
         assert_eq!(on.support.len(), 2);
         assert!(on.support.iter().all(|&s| s > 0.99));
+    }
+
+    /// The raster of [`raster`] with returns everywhere, but in columns `sparse` only on one
+    /// pixel in 25 (4% of each 1 m cell, none farther than 0.3 m from a return).
+    fn sparse_band(sparse: std::ops::Range<usize>) -> Raster<u8> {
+        let mut r = raster(0..0);
+        for row in 0..100 {
+            for col in sparse.clone() {
+                if row % 5 != 0 || col % 5 != 0 {
+                    r.data_mut()[row * 400 + col] = 0;
+                }
+            }
+        }
+        r
+    }
+
+    #[test]
+    fn a_sparsely_scanned_band_cuts_the_line_by_the_ground_truths_rule_not_the_gap_rule() {
+        let img = sparse_band(100..200); // x in [10, 20) m
+        let whole = line(5.0);
+        let ev = Evidence::from_intensity(&img);
+        let by_gap = whole
+            .evidence_only(&ev, &EvidenceConfig::default())
+            .expect("gap rule");
+        assert_eq!(
+            by_gap, whole,
+            "a return within 0.3 m everywhere: the gap rule keeps it"
+        );
+        let cut = whole
+            .observed_road_only(
+                &img,
+                &ObservedRoadConfig {
+                    min_piece_m: 5.0,
+                    ..ObservedRoadConfig::default()
+                },
+            )
+            .expect("cut");
+        let pieces = cut.to_boundaries();
+        assert_eq!(pieces.len(), 2, "one piece on each side of the band");
+        for piece in &pieces {
+            for p in piece.polyline.points() {
+                // The cells at x in [10, 11) and [19, 20) are bridged by their neighbours.
+                assert!(p.x < 11.3 || p.x > 18.7, "{p} in the band");
+            }
+        }
+        // The ground truth (in pixels) is cut the same way; both pieces are under its 20 m.
+        let in_pixels = Polyline::new(vec![
+            img.grid().pixel_from_world(Point2::new(0.5, 5.0)),
+            img.grid().pixel_from_world(Point2::new(39.5, 5.0)),
+        ])
+        .expect("line");
+        let gt = LaneGraph::from_boundaries(
+            &[LaneBoundary::new(0, in_pixels)],
+            &AttachOptions::default(),
+        )
+        .expect("graph");
+        let gt_cut = observed_gt_with(&gt, &img, 0.1, 1)
+            .expect("gt")
+            .to_boundaries();
+        let ours = whole
+            .observed_road_only(&img, &ObservedRoadConfig::default())
+            .expect("cut")
+            .to_boundaries();
+        assert_eq!(
+            gt_cut.len(),
+            1,
+            "the 10.5 m piece is under 20 m, the other is not"
+        );
+        assert_eq!(ours.len(), 1);
+        let (a, b) = (gt_cut[0].polyline.length(), ours[0].polyline.length());
+        assert!((a - b).abs() < 0.5, "ground truth {a} m, prediction {b} m");
+        let sparse = ObservedRoadConfig {
+            min_cell_share: 0.0,
+            bridge_cells: 2,
+            ..ObservedRoadConfig::default()
+        };
+        let kept = whole.observed_road_only(&img, &sparse).expect("sparse");
+        assert_eq!(kept, whole, "one return a cell: the band counts as scanned");
+    }
+
+    #[test]
+    fn observed_road_keeps_a_scanned_graph_and_drops_pieces_under_the_minimum() {
+        let img = raster(0..0);
+        let whole = line(5.0);
+        let cfg = ObservedRoadConfig::default();
+        assert_eq!(whole.observed_road_only(&img, &cfg).expect("kept"), whole);
+        let short = LaneGraph::from_boundaries(
+            &[LaneBoundary::new(
+                0,
+                Polyline::new(vec![Point2::new(1.0, 5.0), Point2::new(11.0, 5.0)]).expect("line"),
+            )],
+            &AttachOptions::default(),
+        )
+        .expect("graph");
+        assert_eq!(
+            short
+                .observed_road_only(&img, &cfg)
+                .expect("dropped")
+                .to_boundaries()
+                .len(),
+            0,
+            "10 m is under the ground truth's 20 m"
+        );
+        let bad = ObservedRoadConfig {
+            min_cell_share: 1.5,
+            ..cfg
+        };
+        assert!(whole.observed_road_only(&img, &bad).is_err());
     }
 }

@@ -68,8 +68,8 @@ pub use dedupe::DuplicateConfig;
 pub use error::{GraphError, Result};
 pub use event_peaks::{EventKind, EventMaps, EventPeakConfig, EventPoint, event_peaks};
 pub use evidence::{
-    BoundaryEvidence, Evidence, EvidenceConfig, MIN_GT_PIECE_M, observed_cells, observed_gt,
-    observed_gt_with,
+    BoundaryEvidence, Evidence, EvidenceConfig, MIN_GT_PIECE_M, ObservedRoadConfig, observed_cells,
+    observed_gt, observed_gt_with,
 };
 pub use extract::{
     ExtractConfig, ExtractTimes, Extracted, dt_band, dt_baseline, extract_topology,

@@ -13,8 +13,8 @@ use dagmap_cloud::RoadSurfaceConfig;
 use dagmap_geom::{BevGrid, Point2, Raster, Vector2, heading_of, wrap_angle};
 use dagmap_graph::{
     DecodeStats, EventMaps, EventPoint, Evidence, EvidenceConfig, ExtractConfig, GraphError,
-    LaneGraph, PaintSnapConfig, Prediction, Step, TraceStart, Vertex, VertexPredictor, VertexState,
-    extract_topology,
+    LaneGraph, ObservedRoadConfig, PaintSnapConfig, Prediction, Step, TraceStart, Vertex,
+    VertexPredictor, VertexState, extract_topology,
 };
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -75,7 +75,12 @@ pub struct MapConfig {
     /// boundary where it runs more than `max_gap_m` from a LiDAR return of the input
     /// ([`evidence_filtered`]). `None`: keep lines across gaps.
     pub evidence: Option<EvidenceConfig>,
-    /// After the evidence rule: every vertex moved onto the middle of the painted stripe it
+    /// After the evidence rule: every boundary kept on the 1 m cells of the input the scan
+    /// observed, by the rule that cuts the evaluated ground truth (ours, issue 24,
+    /// docs/inference.md "Observed road"; [`observed_road_cut`]). `dagmap map` turns it off
+    /// for a sensor log and a drive, where it cost recall. `None`: no cut.
+    pub observed_road: Option<ObservedRoadConfig>,
+    /// After the observed-road cut: every vertex moved onto the middle of the painted stripe it
     /// traces, on the input at its own resolution ([`dagmap_graph::PaintSnapConfig`], ours,
     /// docs/inference.md; [`crate::Model::map_raster`]). `None`: no move.
     pub paint: Option<PaintSnapConfig>,
@@ -102,6 +107,7 @@ impl Default for MapConfig {
             terminate_min_prob: None,
             event_min_prob: None,
             evidence: Some(EvidenceConfig::default()),
+            observed_road: Some(ObservedRoadConfig::default()),
             paint: Some(PaintSnapConfig::default()),
             road_surface: Some(RoadSurfaceConfig::default()),
         }
@@ -165,6 +171,9 @@ impl MapConfig {
         }
         if let Some(e) = &self.evidence {
             e.validate().map_err(setting_error)?;
+        }
+        if let Some(o) = &self.observed_road {
+            o.validate().map_err(setting_error)?;
         }
         if let Some(r) = &self.road_surface {
             r.validate()?;
@@ -529,6 +538,20 @@ pub fn map_image(
 pub fn paint_snapped(graph: &LaneGraph, img: &Raster<u8>, cfg: &MapConfig) -> Result<LaneGraph> {
     match &cfg.paint {
         Some(p) => Ok(graph.snapped_to_paint(img, p)?),
+        None => Ok(graph.clone()),
+    }
+}
+
+/// `graph` (world frame) kept on the road `img` observed, by `cfg.observed_road` (unchanged
+/// when `None`; [`dagmap_graph::LaneGraph::observed_road_only`]). `img` is the input at its
+/// own resolution, as the evaluation cuts the ground truth on it.
+pub fn observed_road_cut(
+    graph: &LaneGraph,
+    img: &Raster<u8>,
+    cfg: &MapConfig,
+) -> Result<LaneGraph> {
+    match &cfg.observed_road {
+        Some(o) => Ok(graph.observed_road_only(img, o)?),
         None => Ok(graph.clone()),
     }
 }

@@ -67,7 +67,7 @@ pub use heads::{
 };
 pub use infer::{
     MapConfig, MapOutput, NetPredictor, StageTimes, event_maps, evidence_filtered, image_features,
-    map_features, map_image, paint_snapped,
+    map_features, map_image, observed_road_cut, paint_snapped,
 };
 pub use loaded::{DtModel, MODEL_MAP_CONFIG, Model, downsample, parse_map_config, read_map_config};
 pub use loss::{chamfer, cosine, focal, l2, log_sigmoid};

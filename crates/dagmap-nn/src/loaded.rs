@@ -105,7 +105,8 @@ impl Model {
     }
 
     /// Map an 8-bit BEV raster (0: no return): averaged to the model's resolution, then
-    /// [`map_image`]. Errors name `what` (the input's name): a raster coarser than the model's
+    /// [`map_image`], the observed-road cut ([`crate::observed_road_cut`]) and the paint step
+    /// ([`crate::paint_snapped`]), both on `img` itself. Errors name `what` (the input's name): a raster coarser than the model's
     /// resolution, one without road (every pixel 0), one smaller than the network's minimum.
     /// Call it on a rayon worker ([`crate::in_rayon_pool`]).
     pub fn map_raster(&self, img: &Raster<u8>, cfg: &MapConfig, what: &str) -> Result<MapOutput> {
@@ -134,6 +135,7 @@ impl Model {
             )));
         }
         let mut out = map_image(&self.net, &pixels, &grid, cfg, None, &self.device)?;
+        out.graph = crate::observed_road_cut(&out.graph, img, cfg)?;
         out.graph = crate::paint_snapped(&out.graph, img, cfg)?;
         Ok(out)
     }

@@ -27,6 +27,8 @@ pub struct CropSet {
     /// 1 m cell with returns on a tenth of its pixels, one-cell gaps bridged (every table of
     /// dense synthetic scans); `sparse`, a cell with a single return, gaps of two cells bridged
     /// (the rule `dagmap map --gt` uses on a sensor log's one or two sweeps, for crops as sparse).
+    /// With `dense`, every method's lines are cut by the same rule (`observed_road` in the map
+    /// settings); with `sparse`, as on a sensor log, they are not.
     #[arg(long, value_enum, default_value_t = ObservedRule::Dense)]
     pub observed: ObservedRule,
 }

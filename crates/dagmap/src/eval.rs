@@ -11,7 +11,7 @@ use dagmap_graph::{EventMaps, EventPoint, ExtractConfig, dt_baseline};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
 use dagmap_metrics::{Evaluator, MetricsConfig, Report, StateSignal, table1_markdown};
 use dagmap_nn::candle_core::Device;
-use dagmap_nn::{MapConfig, image_features, map_features, paint_snapped};
+use dagmap_nn::{MapConfig, image_features, map_features, observed_road_cut, paint_snapped};
 use dagmap_synth::{Manifest, ManifestCrop};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -100,6 +100,16 @@ struct Output {
     seconds_per_crop: f64,
 }
 
+/// `cfg` for crops whose ground truth is cut by `rule`: the observed-road cut
+/// ([`MapConfig::observed_road`]) is the dense rule's, and off for sparse crops, as on a
+/// sensor log (docs/inference.md, "Observed road").
+pub fn observed_config(mut cfg: MapConfig, rule: crate::datasets::ObservedRule) -> MapConfig {
+    if rule == crate::datasets::ObservedRule::Sparse {
+        cfg.observed_road = None;
+    }
+    cfg
+}
+
 /// The HRAN-like baseline's starts: the first vertex of every GT boundary, heading along it.
 fn gt_starts(gt: &LaneGraph) -> Vec<Vertex> {
     gt.to_boundaries()
@@ -172,7 +182,10 @@ fn score_splits(
         if let Some(note) = data_note(&model.config, &args.set.data, manifest) {
             eprintln!("{}: {note}", path.display());
         }
-        let base = crate::models::model_map_config(args.config.as_deref(), &model)?;
+        let base = observed_config(
+            crate::models::model_map_config(args.config.as_deref(), &model)?,
+            args.set.observed,
+        );
         let crops = select_crops(
             manifest,
             &args.set.data,
@@ -336,6 +349,14 @@ fn crop_predictions(
         preds = preds
             .iter()
             .map(|p| p.evidence_only(&evidence, ec))
+            .collect::<std::result::Result<_, _>>()?;
+    }
+    // Then the observed-road cut of dense crops (`base` says: [`observed_config`]), for every
+    // method alike.
+    if base.observed_road.is_some() {
+        preds = preds
+            .iter()
+            .map(|p| observed_road_cut(p, img, base))
             .collect::<std::result::Result<_, _>>()?;
     }
     // Then ours, with and without recovery, onto the paint of the full-resolution crop, as

@@ -190,9 +190,16 @@ pub fn run(args: &Args) -> Result<()> {
         if args.along.is_some() {
             bail!("--along applies to LAS/LAZ clouds; an Argoverse 2 log carries its own poses");
         }
+        // A sensor log: the evidence rule and the road surface cut, not the observed-road
+        // rule of aggregated scans (docs/inference.md, "Observed road").
+        let mut cfg = cfg;
+        cfg.observed_road = None;
         return run_av2(args, &model, &cfg);
     }
     if let Some(trajectory) = &args.along {
+        // A drive, as a sensor log: no observed-road cut (docs/inference.md, "Observed road").
+        let mut cfg = cfg;
+        cfg.observed_road = None;
         return drive::run(&drive_request(args, trajectory)?, &model, &cfg);
     }
     let is_png = args
