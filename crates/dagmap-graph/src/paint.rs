@@ -2,7 +2,9 @@
 //! truth is the middle of its painted stripe, 10-15 cm wide, and the LiDAR intensity shows the
 //! stripe at the input's full resolution (5 cm), finer than D's 40 cm cells. Each vertex moves
 //! across its boundary to the centroid of the intensity above the local asphalt, where the
-//! stripe stands out; in a dash gap, on worn paint or off the road it stays.
+//! stripe stands out. In a dash gap or on a worn stretch it takes the move of the snapped
+//! vertices around it on its line, when both are near ([`PaintSnapConfig::gap_fill_m`]);
+//! beyond that, and off the road, it stays.
 
 use crate::error::Result;
 use crate::{LaneGraph, VertexId};
@@ -23,6 +25,12 @@ pub struct PaintSnapConfig {
     pub min_contrast: f32,
     /// The largest move.
     pub max_shift_m: f64,
+    /// A vertex where no stripe stands out (a dash gap, a worn stretch) takes the move of the
+    /// snapped vertices before and after it on its line, interpolated along the line, when
+    /// both lie within this distance (ours, session 23): the network's offset from the paint
+    /// changes slowly along a line, and on a dashed line a third of the vertices or more lie
+    /// in gaps. 0: such vertices stay.
+    pub gap_fill_m: f64,
     /// Profile sample spacing.
     pub step_m: f64,
 }
@@ -34,6 +42,7 @@ impl Default for PaintSnapConfig {
             background_to_m: 0.8,
             min_contrast: 12.0,
             max_shift_m: 0.25,
+            gap_fill_m: 6.0,
             step_m: 0.01,
         }
     }
@@ -61,6 +70,9 @@ impl PaintSnapConfig {
         }
         if !(self.max_shift_m.is_finite() && self.max_shift_m >= 0.0) {
             return Err(bad("paint.max_shift_m", "must be a finite number >= 0"));
+        }
+        if !(self.gap_fill_m.is_finite() && self.gap_fill_m >= 0.0) {
+            return Err(bad("paint.gap_fill_m", "must be a finite number >= 0"));
         }
         if !(pos(self.step_m) && self.step_m <= self.search_m) {
             return Err(bad("paint.step_m", "must be finite, > 0 and <= search_m"));
@@ -142,7 +154,8 @@ impl LaneGraph {
         let step = cfg.step_m;
         let half = (cfg.background_to_m / step).round() as usize;
         let mut profile = vec![0f32; 2 * half + 1];
-        let moved: Vec<Point2> = (0..self.num_vertices())
+        // Each vertex's normal and the stripe's offset along it, where one stands out.
+        let found: Vec<(Vector2, Option<f64>)> = (0..self.num_vertices())
             .map(|id: VertexId| {
                 let v = self.vertex(id);
                 let before = self.parent(id).map(|p| self.vertex(p).position);
@@ -158,13 +171,56 @@ impl LaneGraph {
                     let t = (k as f64 - half as f64) * step;
                     *s = sample_u8(img, grid.pixel_from_world(v.position + normal * t));
                 }
-                match stripe_offset(&profile, step, cfg) {
-                    Some(s) if s.abs() <= cfg.max_shift_m => v.position + normal * s,
-                    _ => v.position,
-                }
+                let offset =
+                    stripe_offset(&profile, step, cfg).filter(|s| s.abs() <= cfg.max_shift_m);
+                (normal, offset)
+            })
+            .collect();
+        let moved: Vec<Point2> = (0..self.num_vertices())
+            .map(|id: VertexId| {
+                let v = self.vertex(id);
+                let (normal, offset) = found[id];
+                let offset = offset.or_else(|| self.gap_filled(id, &found, cfg.gap_fill_m));
+                v.position + normal * offset.unwrap_or(0.0)
             })
             .collect();
         self.with_positions(&moved)?.with_merges_on_target()
+    }
+
+    /// The offset of vertex `id` interpolated along its line between the nearest vertices
+    /// before and after it with one in `found`, each within `reach_m` along the line (the
+    /// parent chain back, the first child on); `None` when either is missing.
+    fn gap_filled(
+        &self,
+        id: VertexId,
+        found: &[(Vector2, Option<f64>)],
+        reach_m: f64,
+    ) -> Option<f64> {
+        if reach_m <= 0.0 {
+            return None;
+        }
+        let walk = |next: &dyn Fn(VertexId) -> Option<VertexId>| -> Option<(f64, f64)> {
+            let (mut at, mut dist) = (id, 0.0);
+            while let Some(n) = next(at) {
+                dist += (self.vertex(n).position - self.vertex(at).position).norm();
+                if dist > reach_m || n == id {
+                    return None;
+                }
+                if let Some(o) = found[n].1 {
+                    return Some((dist, o));
+                }
+                at = n;
+            }
+            None
+        };
+        let (d0, o0) = walk(&|v| self.parent(v))?;
+        let (d1, o1) = walk(&|v| self.children(v).first().copied())?;
+        let span = d0 + d1;
+        Some(if span > 0.0 {
+            o0 + (o1 - o0) * d0 / span
+        } else {
+            o0
+        })
     }
 }
 

@@ -933,6 +933,11 @@ fn through_lines_are_on_by_default_null_turns_them_off_and_bad_settings_are_refu
 /// A 60 m x 6 m raster at 5 cm/px: asphalt at 20, a 12 cm stripe at y = 0.12 m painted at 200
 /// along x = 0-20 m and 40-60 m (a gap between), nothing beyond y = 2.5 m.
 fn painted_raster() -> dagmap_geom::Raster<u8> {
+    painted_raster_with_gap(20.0..40.0)
+}
+
+/// [`painted_raster`] with the stripe's gap along `gap` (metres of x).
+fn painted_raster_with_gap(gap: std::ops::Range<f64>) -> dagmap_geom::Raster<u8> {
     let grid =
         dagmap_geom::BevGrid::oriented(Point2::new(30.0, 0.0), 0.0, 60.0, 6.0, 0.05).unwrap();
     let mut img = dagmap_geom::Raster::<u8>::new(grid, 0).unwrap();
@@ -941,7 +946,7 @@ fn painted_raster() -> dagmap_geom::Raster<u8> {
             let p = grid.world_from_pixel_centre(col, row);
             let v = if p.y.abs() > 2.5 {
                 0
-            } else if (p.y - 0.12).abs() <= 0.06 && !(20.0..40.0).contains(&p.x) {
+            } else if (p.y - 0.12).abs() <= 0.06 && !gap.contains(&p.x) {
                 200
             } else {
                 20
@@ -950,6 +955,42 @@ fn painted_raster() -> dagmap_geom::Raster<u8> {
         }
     }
     img
+}
+
+#[test]
+fn vertices_in_a_dash_gap_take_the_move_of_the_painted_vertices_around_them() {
+    // A 4 m gap (x = 20-24 m): its vertices at 21 and 23 m lie within `gap_fill_m` (6 m) of
+    // snapped vertices on both sides, so they move as those did. With the fill off they stay.
+    let img = painted_raster_with_gap(20.0..24.0);
+    let xs: Vec<(f64, f64)> = (0..29).map(|k| (1.0 + 2.0 * f64::from(k), 0.0)).collect();
+    let g = LaneGraph::from_boundaries(
+        &[LaneBoundary::new(0, line(&xs))],
+        &AttachOptions::default(),
+    )
+    .unwrap();
+    let check = |cfg: &PaintSnapConfig, in_gap: f64| {
+        for v in g.snapped_to_paint(&img, cfg).unwrap().vertices() {
+            let expect = if (20.0..24.0).contains(&v.position.x) {
+                in_gap
+            } else {
+                0.12
+            };
+            assert!(
+                (v.position.y - expect).abs() < 0.01,
+                "vertex at x = {}: y = {}, expected {expect}",
+                v.position.x,
+                v.position.y
+            );
+        }
+    };
+    check(&PaintSnapConfig::default(), 0.12);
+    check(
+        &PaintSnapConfig {
+            gap_fill_m: 0.0,
+            ..PaintSnapConfig::default()
+        },
+        0.0,
+    );
 }
 
 #[test]
