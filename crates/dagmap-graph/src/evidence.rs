@@ -230,13 +230,7 @@ impl LaneGraph {
     /// confidence; no kept vertex lies farther than `config.max_gap_m` from a return. A graph
     /// with evidence everywhere is returned unchanged.
     pub fn evidence_only(&self, evidence: &Evidence, config: &EvidenceConfig) -> Result<LaneGraph> {
-        let all_seen = self.to_boundaries().iter().all(|b| {
-            b.polyline.segments().all(|(a, c)| {
-                let n = ((c - a).norm() / config.spacing_m).ceil().max(1.0) as usize;
-                (0..=n).all(|k| evidence.observed(a + (c - a) * (k as f64 / n as f64), config))
-            })
-        });
-        if all_seen {
+        if self.holds_everywhere(|p| evidence.observed(p, config), config.spacing_m) {
             return Ok(self.clone());
         }
         // Cut points are interpolated between samples `spacing_m` apart, and the distance to the
@@ -248,6 +242,17 @@ impl LaneGraph {
             config.spacing_m,
             config.min_piece_m,
         )
+    }
+
+    /// Whether `keep` holds at every vertex of every boundary and between them, sampled at most
+    /// `spacing_m` apart (the test for a graph a cut leaves unchanged).
+    fn holds_everywhere(&self, keep: impl Fn(Point2) -> bool, spacing_m: f64) -> bool {
+        self.to_boundaries().iter().all(|b| {
+            b.polyline.segments().all(|(a, c)| {
+                let n = ((c - a).norm() / spacing_m).ceil().max(1.0) as usize;
+                (0..=n).all(|k| keep(a + (c - a) * (k as f64 / n as f64)))
+            })
+        })
     }
 
     /// This graph cut to where `keep` holds: every boundary is sampled every `spacing_m` and
@@ -428,14 +433,11 @@ impl LaneGraph {
     ) -> Result<LaneGraph> {
         config.validate()?;
         let keep = observed_cells(img, config.min_cell_share, i64::from(config.bridge_cells));
-        let unchanged = self.to_boundaries().iter().all(|b| {
-            b.polyline.length() >= config.min_piece_m
-                && b.polyline.segments().all(|(a, c)| {
-                    let n = ((c - a).norm() / config.spacing_m).ceil().max(1.0) as usize;
-                    (0..=n).all(|k| keep(a + (c - a) * (k as f64 / n as f64)))
-                })
-        });
-        if unchanged {
+        let long_enough = self
+            .to_boundaries()
+            .iter()
+            .all(|b| b.polyline.length() >= config.min_piece_m);
+        if long_enough && self.holds_everywhere(&keep, config.spacing_m) {
             return Ok(self.clone());
         }
         self.cut_where(keep, config.spacing_m, config.min_piece_m)

@@ -704,6 +704,25 @@ fn event_points_anchor_forks_and_merges() {
     check_anchored(&[weak, event(Fork, 62.0, 0.0)], Some((62.0, 0.0)), None);
 }
 
+/// Vertices at `pts` on `boundary`, joined in order, all Normal but the last (`last`).
+fn chain(b: &mut GraphBuilder, pts: &[(f64, f64)], boundary: usize, last: VertexState) {
+    let ids: Vec<VertexId> = pts
+        .iter()
+        .enumerate()
+        .map(|(k, &(x, y))| {
+            let state = if k + 1 == pts.len() {
+                last
+            } else {
+                VertexState::Normal
+            };
+            b.add_vertex(Vertex::new(Point2::new(x, y), 0.0, state), boundary)
+        })
+        .collect();
+    for w in ids.windows(2) {
+        b.add_edge(w[0], w[1]);
+    }
+}
+
 /// The entry of `check_anchored`, its trace ended by the state header (a Terminate vertex at
 /// x = 210 m, 2.25 m off the edge, 30 m before the merge at x = 240 m): the attachment carries
 /// it on to its target like a loose end, and the merge moves to the vertex on the target.
@@ -718,29 +737,14 @@ fn a_trace_the_state_header_ended_early_merges_at_its_target() {
     };
     let edge = b.add_boundary(meta(0));
     let entry = b.add_boundary(meta(1));
-    let mut chain = |pts: &[(f64, f64)], boundary: usize, last: VertexState| {
-        let ids: Vec<VertexId> = pts
-            .iter()
-            .enumerate()
-            .map(|(k, &(x, y))| {
-                let state = if k + 1 == pts.len() {
-                    last
-                } else {
-                    VertexState::Normal
-                };
-                b.add_vertex(Vertex::new(Point2::new(x, y), 0.0, state), boundary)
-            })
-            .collect();
-        for w in ids.windows(2) {
-            b.add_edge(w[0], w[1]);
-        }
-    };
     chain(
+        &mut b,
         &[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)],
         edge,
         VertexState::Normal,
     );
     chain(
+        &mut b,
         &departing(240.0, 170..212, -1.0),
         entry,
         VertexState::Terminate,
@@ -809,30 +813,20 @@ fn a_decoder_merge_moves_to_a_merge_point_downstream_on_its_target() {
     let edge = b.add_boundary(meta(0, None));
     let other = b.add_boundary(meta(2, None));
     let entry = b.add_boundary(meta(1, Some(BoundaryId(0))));
-    let mut chain = |pts: &[(f64, f64)], boundary: usize, last: VertexState| {
-        let ids: Vec<VertexId> = pts
-            .iter()
-            .enumerate()
-            .map(|(k, &(x, y))| {
-                let state = if k + 1 == pts.len() {
-                    last
-                } else {
-                    VertexState::Normal
-                };
-                b.add_vertex(Vertex::new(Point2::new(x, y), 0.0, state), boundary)
-            })
-            .collect();
-        for w in ids.windows(2) {
-            b.add_edge(w[0], w[1]);
-        }
-    };
     chain(
+        &mut b,
         &[(0.0, 0.0), (150.0, 0.0), (300.0, 0.0)],
         edge,
         VertexState::Normal,
     );
-    chain(&[(0.0, 3.5), (300.0, 3.5)], other, VertexState::Normal);
     chain(
+        &mut b,
+        &[(0.0, 3.5), (300.0, 3.5)],
+        other,
+        VertexState::Normal,
+    );
+    chain(
+        &mut b,
         &departing(240.0, 170..222, -1.0),
         entry,
         VertexState::Terminate,

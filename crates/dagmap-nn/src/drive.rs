@@ -115,6 +115,8 @@ impl Model {
     /// per read), each mapped at the model's resolution, the part of it inside its core and
     /// on returns kept, and the cores joined and stitched. Errors name the cloud and the crop.
     /// The decoding enters the rayon pool itself; the cloud is read on the calling thread.
+    /// `cfg.observed_road` does not apply: a drive's crops are cut by the evidence rule and
+    /// the road surface, as a sensor log's (docs/inference.md, "Observed road").
     pub fn map_drive(
         &self,
         cloud: &mut dyn PointSource,
@@ -129,6 +131,10 @@ impl Model {
                 reason: "must be at least 1".into(),
             });
         }
+        let cfg = &MapConfig {
+            observed_road: None,
+            ..cfg.clone()
+        };
         let name = cloud.path().display().to_string();
         let mut join = CoreJoin::new();
         let mut crops = Vec::with_capacity(plan.crops.len());

@@ -106,8 +106,9 @@ impl Model {
 
     /// Map an 8-bit BEV raster (0: no return): averaged to the model's resolution, then
     /// [`map_image`], the observed-road cut ([`crate::observed_road_cut`]) and the paint step
-    /// ([`crate::paint_snapped`]), both on `img` itself. Errors name `what` (the input's name): a raster coarser than the model's
-    /// resolution, one without road (every pixel 0), one smaller than the network's minimum.
+    /// ([`crate::paint_snapped`]), both on `img` itself. Errors name `what` (the input's
+    /// name): a raster coarser than the model's resolution, one without road (every pixel 0),
+    /// one smaller than the network's minimum.
     /// Call it on a rayon worker ([`crate::in_rayon_pool`]).
     pub fn map_raster(&self, img: &Raster<u8>, cfg: &MapConfig, what: &str) -> Result<MapOutput> {
         let mpp = self.config.train.metres_per_pixel;

@@ -103,7 +103,7 @@ struct Output {
 /// `cfg` for crops whose ground truth is cut by `rule`: the observed-road cut
 /// ([`MapConfig::observed_road`]) is the dense rule's, and off for sparse crops, as on a
 /// sensor log (docs/inference.md, "Observed road").
-pub fn observed_config(mut cfg: MapConfig, rule: crate::datasets::ObservedRule) -> MapConfig {
+fn observed_config(mut cfg: MapConfig, rule: crate::datasets::ObservedRule) -> MapConfig {
     if rule == crate::datasets::ObservedRule::Sparse {
         cfg.observed_road = None;
     }

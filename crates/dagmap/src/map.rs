@@ -192,14 +192,13 @@ pub fn run(args: &Args) -> Result<()> {
         }
         // A sensor log: the evidence rule and the road surface cut, not the observed-road
         // rule of aggregated scans (docs/inference.md, "Observed road").
-        let mut cfg = cfg;
-        cfg.observed_road = None;
+        let cfg = MapConfig {
+            observed_road: None,
+            ..cfg
+        };
         return run_av2(args, &model, &cfg);
     }
     if let Some(trajectory) = &args.along {
-        // A drive, as a sensor log: no observed-road cut (docs/inference.md, "Observed road").
-        let mut cfg = cfg;
-        cfg.observed_road = None;
         return drive::run(&drive_request(args, trajectory)?, &model, &cfg);
     }
     let is_png = args
