@@ -121,6 +121,19 @@ eval-roi model="models/cpu-roi" old="models/cpu-s0" dt="models/dt-baseline/s0": 
 train-dt-r0: datasets-roi
     cargo run --release -- train --config configs/dt-baseline-r0.toml --data datasets/synth-r0 --out runs/dt-r0 --no-calibrate --max-minutes 75 {{ if path_exists("runs/dt-r0/checkpoint") == "true" { "--resume" } else { "" } }}
 
+# Issue 19's item 6: the default model's recipe on splits 1 and 2 of datasets/synth-r0 (the cross-validation models): the RoI-labelled tracer (configs/cpu-roi.toml, cpu-roi's 11 220 steps, calibrated on 12 training crops), then its event header in cpu-roi-events-real's two stages (6602 steps on synth-r0, 4000 more with the real-map event crops); every stage resumes from its checkpoint; models in runs/cv-roi-s1 and runs/cv-roi-s2
+train-cv-roi split="1": datasets-events
+    cargo run --release -- train --config configs/cpu-roi.toml --data datasets/synth-r0 --split {{split}} --steps 11220 --max-minutes 90 --out runs/cv-roi-s{{split}}-tracer --no-calibrate {{ if path_exists("runs/cv-roi-s" + split + "-tracer/checkpoint") == "true" { "--resume" } else { "" } }}
+    python3 tools/map_json.py check runs/cv-roi-s{{split}}-tracer/checkpoint 11220
+    cargo run --release -- calibrate --model runs/cv-roi-s{{split}}-tracer/checkpoint --data datasets/synth-r0 --split {{split}} --part train --limit 12 --write
+    cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --split {{split}} --init runs/cv-roi-s{{split}}-tracer/checkpoint --out runs/cv-roi-s{{split}}-events --no-calibrate {{ if path_exists("runs/cv-roi-s" + split + "-events/checkpoint") == "true" { "--resume" } else { "" } }}
+    cargo run --release -- train --config configs/cpu-roi-events-real.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --split {{split}} --init runs/cv-roi-s{{split}}-events/checkpoint --out runs/cv-roi-s{{split}} --no-calibrate {{ if path_exists("runs/cv-roi-s" + split + "/checkpoint") == "true" { "--resume" } else { "" } }}
+    python3 tools/map_json.py runs/cv-roi-s{{split}}-tracer/checkpoint/map.json models/cpu-roi-events-real/map.json runs/cv-roi-s{{split}}/checkpoint/map.json
+
+# The separately trained DT network on split 1 or 2 of datasets/synth-r0 (configs/dt-baseline-r0.toml, as models/dt-baseline/r0 on split 0); resumes from runs/dt-r{split}/checkpoint
+train-dt-cv split="1": datasets-roi
+    cargo run --release -- train --config configs/dt-baseline-r0.toml --data datasets/synth-r0 --split {{split}} --out runs/dt-r{{split}} --no-calibrate --max-minutes 90 {{ if path_exists("runs/dt-r" + split + "/checkpoint") == "true" { "--resume" } else { "" } }}
+
 # The development sets of issue 19 (choose models and settings here, never on the test sets): the two procedural dev sets, and the four real roads held out of synth-real-events (its split-0 val and test parts); tables in runs/eval/dev-*.txt
 eval-dev model="models/cpu-roi-events-real": datasets-events datasets-dev2
     mkdir -p runs/eval

@@ -186,3 +186,53 @@ fn ablation_and_dt_baseline_models_train_and_evaluate() {
         text(&o.stderr)
     );
 }
+
+/// `dagmap ablation`'s rows of a full model are `dagmap eval`'s rows of ours to the digit: the
+/// same decoding and the same steps after it (the evidence rule, the observed-road cut of
+/// dense crops, the paint step). The bundled model draws lines on a small synthetic crop; with
+/// a minimum piece longer than any line the observed-road cut drops all of them, in both.
+#[test]
+fn ablation_rows_of_a_full_model_are_evals_rows_of_ours() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let data = crate::common::small_dataset(dir.path(), 4);
+    let model =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-roi-events-real");
+    let cut = dir.path().join("cut.json");
+    std::fs::write(&cut, r#"{"observed_road": {"min_piece_m": 1000000.0}}"#).unwrap();
+    let run = |cmd: &str, config: Option<&std::path::Path>| -> serde_json::Value {
+        let out = dir.path().join(format!("{cmd}-{}.json", config.is_some()));
+        let flag = if cmd == "eval" { "--model" } else { "--models" };
+        let mut args = vec![
+            cmd,
+            flag,
+            model.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--part",
+            "all",
+            "--json",
+            out.to_str().unwrap(),
+        ];
+        if let Some(c) = config {
+            args.extend(["--config", c.to_str().unwrap()]);
+        }
+        let o = dagmap(&args);
+        assert!(o.status.success(), "{cmd}: {}", text(&o.stderr));
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap()
+    };
+    let (e, a) = (run("eval", None), run("ablation", None));
+    assert!(
+        e["reports"][3][1]["pred_length_m"].as_f64().unwrap() > 50.0,
+        "{e}"
+    );
+    for (row, method) in [(0, 2), (1, 3)] {
+        assert_eq!(
+            a[row]["report"], e["reports"][method][1],
+            "ablation row {row} against eval's {}",
+            e["reports"][method][0]
+        );
+    }
+    let (e, a) = (run("eval", Some(&cut)), run("ablation", Some(&cut)));
+    assert_eq!(e["reports"][3][1]["pred_length_m"].as_f64(), Some(0.0));
+    assert_eq!(a[1]["report"], e["reports"][3][1]);
+}

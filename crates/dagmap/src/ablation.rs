@@ -2,9 +2,11 @@
 //! some of G (global feature network), M (ConvRNN memory) and S (state) switched off
 //! (`NetConfig::{global_features, memory, state}`, read from its checkpoint); R (recovery) is
 //! switched at inference, so every model gives two rows, without and with recovery. Scored with
-//! `dagmap eval`'s metrics on the same crops.
+//! `dagmap eval`'s metrics on the same crops, after the same steps as its rows of ours: the
+//! evidence rule, the observed-road cut of dense crops, the paint step.
 
 use crate::datasets::{CropSet, read_crop};
+use crate::eval::on_evidence;
 use crate::models::{Model, downsample, load_model};
 use crate::outputs::{replace_section, topology_markdown};
 use anyhow::{Context, Result};
@@ -77,7 +79,10 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
     );
     let mut rows = Vec::new();
     for model in &models {
-        let base = crate::models::model_map_config(args.config.as_deref(), model)?;
+        let base = crate::eval::observed_config(
+            crate::models::model_map_config(args.config.as_deref(), model)?,
+            args.set.observed,
+        );
         let mut evs = [
             Evaluator::new(metrics.clone())?,
             Evaluator::new(metrics.clone())?,
@@ -85,6 +90,10 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
         for c in &crops {
             bar.set_message(format!("{} {}", model.origin(), c.id));
             let (img, gt) = read_crop(&args.set.data, c, args.set.observed)?;
+            let evidence = base
+                .evidence
+                .is_some()
+                .then(|| dagmap_graph::Evidence::from_intensity(&img));
             let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
             let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
             for (ev, recovery) in evs.iter_mut().zip([false, true]) {
@@ -92,7 +101,10 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
                 cfg.extract.recovery = recovery;
                 let out = map_features(&model.net, &feats, dt.clone(), &grid, &cfg, None)
                     .with_context(|| format!("{}: mapping {}", model.origin(), c.id))?;
-                ev.add(&paint_snapped(&out.graph, &img, &cfg)?, &gt)?;
+                // What `dagmap eval` does to its rows of ours: the evidence rule, the
+                // observed-road cut, then the paint step.
+                let kept = on_evidence(&out.graph, &img, evidence.as_ref(), &cfg)?;
+                ev.add(&paint_snapped(&kept, &img, &cfg)?, &gt)?;
             }
             bar.inc(1);
         }

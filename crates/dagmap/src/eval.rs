@@ -103,7 +103,10 @@ struct Output {
 /// `cfg` for crops whose ground truth is cut by `rule`: the observed-road cut
 /// ([`MapConfig::observed_road`]) is the dense rule's, and off for sparse crops, as on a
 /// sensor log (docs/inference.md, "Observed road").
-fn observed_config(mut cfg: MapConfig, rule: crate::datasets::ObservedRule) -> MapConfig {
+pub(crate) fn observed_config(
+    mut cfg: MapConfig,
+    rule: crate::datasets::ObservedRule,
+) -> MapConfig {
     if rule == crate::datasets::ObservedRule::Sparse {
         cfg.observed_road = None;
     }
@@ -343,28 +346,39 @@ fn crop_predictions(
             1.0,
         )?);
     }
-    // The evidence rule, as `dagmap map` applies it, for every method alike.
-    if let Some(ec) = &base.evidence {
-        let evidence = dagmap_graph::Evidence::from_intensity(img);
-        preds = preds
-            .iter()
-            .map(|p| p.evidence_only(&evidence, ec))
-            .collect::<std::result::Result<_, _>>()?;
-    }
-    // Then the observed-road cut of dense crops (`base` says: [`observed_config`]), for every
-    // method alike.
-    if base.observed_road.is_some() {
-        preds = preds
-            .iter()
-            .map(|p| observed_road_cut(p, img, base))
-            .collect::<std::result::Result<_, _>>()?;
-    }
+    // The evidence rule and the observed-road cut, for every method alike.
+    let evidence = base
+        .evidence
+        .is_some()
+        .then(|| dagmap_graph::Evidence::from_intensity(img));
+    preds = preds
+        .iter()
+        .map(|p| on_evidence(p, img, evidence.as_ref(), base))
+        .collect::<Result<_>>()?;
     // Then ours, with and without recovery, onto the paint of the full-resolution crop, as
     // `dagmap map` does; the baselines stay as they are.
     for k in [OURS_NO_R, OURS] {
         preds[k] = paint_snapped(&preds[k], img, base)?;
     }
     Ok((preds, maps))
+}
+
+/// `graph` after the steps `dagmap map` applies to a decoded graph before the paint step:
+/// the evidence rule (`evidence`, [`dagmap_graph::Evidence::from_intensity`] of `img`, when
+/// `cfg.evidence` is on), then the observed-road cut of dense crops (`cfg` says:
+/// [`observed_config`]). `dagmap eval` applies them to every method, `dagmap ablation` to
+/// every row.
+pub(crate) fn on_evidence(
+    graph: &LaneGraph,
+    img: &Raster<u8>,
+    evidence: Option<&dagmap_graph::Evidence>,
+    cfg: &MapConfig,
+) -> Result<LaneGraph> {
+    let kept = match (&cfg.evidence, evidence) {
+        (Some(ec), Some(e)) => graph.evidence_only(e, ec)?,
+        _ => graph.clone(),
+    };
+    Ok(observed_road_cut(&kept, img, cfg)?)
 }
 
 /// `--predictions`: one crop's ground truth and predictions as GeoJSON. The first four come
