@@ -134,6 +134,14 @@ train-cv-roi split="1": datasets-events
 train-dt-cv split="1": datasets-roi
     cargo run --release -- train --config configs/dt-baseline-r0.toml --data datasets/synth-r0 --split {{split}} --out runs/dt-r{{split}} --no-calibrate --max-minutes 90 {{ if path_exists("runs/dt-r" + split + "/checkpoint") == "true" { "--resume" } else { "" } }}
 
+# Issue 19's item 6: the paper's Table 2 on the RoI-labelled recipe: configs/ablation-roi/*.toml on split 0 of datasets/synth-r0 (models/cpu-roi is the full row; one after another); each resumes from runs/abl-roi-NAME/checkpoint and is calibrated as cpu-roi was
+train-ablation-roi: datasets-roi
+    for c in no-g-m no-m no-s; do cargo run --release -- train --config configs/ablation-roi/$c.toml --data datasets/synth-r0 --out runs/abl-roi-$c --no-calibrate --max-minutes 90 $( [ -d runs/abl-roi-$c/checkpoint ] && echo --resume ) && python3 tools/map_json.py check runs/abl-roi-$c/checkpoint 11220 && cargo run --release -- calibrate --model runs/abl-roi-$c/checkpoint --data datasets/synth-r0 --split 0 --part train --limit 12 --write; done
+
+# Issue 19's three-split mean: the default recipe's model on each split of datasets/synth-r0 (split 0: the default; 1 and 2: just train-cv-roi), each scored on its own split's test part beside the DT network trained on the same split, into docs/results.md (score once; settings come from the dev sets)
+eval-cv-roi s1="models/cv-roi/s1" s2="models/cv-roi/s2" dt="models/dt-baseline/r0 models/dt-baseline/r1 models/dt-baseline/r2": datasets-roi
+    cargo run --release -- eval --model models/cpu-roi-events-real --cv {{s1}} {{s2}} --dt-model {{dt}} --data datasets/synth-r0 --part test --results docs/results.md --section s24-cv --json runs/eval/s24-cv.json
+
 # The development sets of issue 19 (choose models and settings here, never on the test sets): the two procedural dev sets, and the four real roads held out of synth-real-events (its split-0 val and test parts); tables in runs/eval/dev-*.txt
 eval-dev model="models/cpu-roi-events-real": datasets-events datasets-dev2
     mkdir -p runs/eval
