@@ -951,57 +951,31 @@ fn painted_raster_with_gap(gap: std::ops::Range<f64>) -> dagmap_geom::Raster<u8>
     img
 }
 
-#[test]
-fn vertices_in_a_dash_gap_take_the_move_of_the_painted_vertices_around_them() {
-    // A 4 m gap (x = 20-24 m): its vertices at 21 and 23 m lie within `gap_fill_m` (6 m) of
-    // snapped vertices on both sides, so they move as those did. With the fill off they stay.
-    let img = painted_raster_with_gap(20.0..24.0);
+/// A line along y = 0 with a vertex every 2 m, x = 1 to 57 m, across [`painted_raster`].
+fn line_every_2_m() -> LaneGraph {
     let xs: Vec<(f64, f64)> = (0..29).map(|k| (1.0 + 2.0 * f64::from(k), 0.0)).collect();
-    let g = LaneGraph::from_boundaries(
+    LaneGraph::from_boundaries(
         &[LaneBoundary::new(0, line(&xs))],
         &AttachOptions::default(),
     )
-    .unwrap();
-    let check = |cfg: &PaintSnapConfig, in_gap: f64| {
-        for v in g.snapped_to_paint(&img, cfg).unwrap().vertices() {
-            let expect = if (20.0..24.0).contains(&v.position.x) {
-                in_gap
-            } else {
-                0.12
-            };
-            assert!(
-                (v.position.y - expect).abs() < 0.01,
-                "vertex at x = {}: y = {}, expected {expect}",
-                v.position.x,
-                v.position.y
-            );
-        }
-    };
-    check(&PaintSnapConfig::default(), 0.12);
-    check(
-        &PaintSnapConfig {
-            gap_fill_m: 0.0,
-            ..PaintSnapConfig::default()
-        },
-        0.0,
-    );
+    .unwrap()
 }
 
-#[test]
-fn vertices_move_onto_the_painted_stripe_and_stay_in_its_gaps() {
-    let img = painted_raster();
-    let xs: Vec<(f64, f64)> = (0..29).map(|k| (1.0 + 2.0 * f64::from(k), 0.0)).collect();
-    let g = LaneGraph::from_boundaries(
-        &[LaneBoundary::new(0, line(&xs))],
-        &AttachOptions::default(),
-    )
-    .unwrap();
-    let snapped = g
-        .snapped_to_paint(&img, &PaintSnapConfig::default())
-        .unwrap();
-    for v in snapped.vertices() {
-        let expect = if (20.0..40.0).contains(&v.position.x) {
-            0.0
+/// Every vertex of `line_every_2_m` snapped by `cfg` onto `img` lies on the stripe (y = 0.12
+/// m) outside `gap` and at y = `in_gap` inside it.
+fn check_snapped(
+    img: &dagmap_geom::Raster<u8>,
+    cfg: &PaintSnapConfig,
+    gap: std::ops::Range<f64>,
+    in_gap: f64,
+) {
+    for v in line_every_2_m()
+        .snapped_to_paint(img, cfg)
+        .unwrap()
+        .vertices()
+    {
+        let expect = if gap.contains(&v.position.x) {
+            in_gap
         } else {
             0.12
         };
@@ -1012,6 +986,26 @@ fn vertices_move_onto_the_painted_stripe_and_stay_in_its_gaps() {
             v.position.y
         );
     }
+}
+
+#[test]
+fn vertices_in_a_dash_gap_take_the_move_of_the_painted_vertices_around_them() {
+    // A 4 m gap (x = 20-24 m): its vertices at 21 and 23 m lie within `gap_fill_m` (6 m) of
+    // snapped vertices on both sides, so they move as those did. With the fill off they stay.
+    let img = painted_raster_with_gap(20.0..24.0);
+    check_snapped(&img, &PaintSnapConfig::default(), 20.0..24.0, 0.12);
+    let no_fill = PaintSnapConfig {
+        gap_fill_m: 0.0,
+        ..PaintSnapConfig::default()
+    };
+    check_snapped(&img, &no_fill, 20.0..24.0, 0.0);
+}
+
+#[test]
+fn vertices_move_onto_the_painted_stripe_and_stay_in_its_gaps() {
+    let img = painted_raster();
+    // The 20 m gap is wider than `gap_fill_m` allows: its vertices stay.
+    check_snapped(&img, &PaintSnapConfig::default(), 20.0..40.0, 0.0);
     // A line off the paint by more than the search window, and a line with no returns
     // around it, stay where they are.
     for y in [0.6, 3.0] {
@@ -1029,5 +1023,5 @@ fn vertices_move_onto_the_painted_stripe_and_stay_in_its_gaps() {
         step_m: 0.0,
         ..PaintSnapConfig::default()
     };
-    assert!(g.snapped_to_paint(&img, &bad).is_err());
+    assert!(line_every_2_m().snapped_to_paint(&img, &bad).is_err());
 }

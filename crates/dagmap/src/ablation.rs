@@ -90,21 +90,22 @@ pub fn run(args: &Args) -> Result<Vec<Row>> {
         for c in &crops {
             bar.set_message(format!("{} {}", model.origin(), c.id));
             let (img, gt) = read_crop(&args.set.data, c, args.set.observed)?;
-            let evidence = base
-                .evidence
-                .is_some()
-                .then(|| dagmap_graph::Evidence::from_intensity(&img));
             let (grid, pixels) = downsample(&img, model.config.train.metres_per_pixel);
             let (feats, dt) = image_features(&model.net, &pixels, &grid, &dev)?;
-            for (ev, recovery) in evs.iter_mut().zip([false, true]) {
-                let mut cfg = base.clone();
-                cfg.extract.recovery = recovery;
-                let out = map_features(&model.net, &feats, dt.clone(), &grid, &cfg, None)
-                    .with_context(|| format!("{}: mapping {}", model.origin(), c.id))?;
-                // What `dagmap eval` does to its rows of ours: the evidence rule, the
-                // observed-road cut, then the paint step.
-                let kept = on_evidence(&out.graph, &img, evidence.as_ref(), &cfg)?;
-                ev.add(&paint_snapped(&kept, &img, &cfg)?, &gt)?;
+            let decoded = [false, true]
+                .into_iter()
+                .map(|recovery| {
+                    let mut cfg = base.clone();
+                    cfg.extract.recovery = recovery;
+                    let out = map_features(&model.net, &feats, dt.clone(), &grid, &cfg, None)
+                        .with_context(|| format!("{}: mapping {}", model.origin(), c.id))?;
+                    Ok(out.graph)
+                })
+                .collect::<Result<Vec<_>>>()?;
+            // What `dagmap eval` does to its rows of ours: the evidence rule, the observed-road
+            // cut, then the paint step.
+            for (ev, g) in evs.iter_mut().zip(on_evidence(&decoded, &img, &base)?) {
+                ev.add(&paint_snapped(&g, &img, &base)?, &gt)?;
             }
             bar.inc(1);
         }

@@ -347,14 +347,7 @@ fn crop_predictions(
         )?);
     }
     // The evidence rule and the observed-road cut, for every method alike.
-    let evidence = base
-        .evidence
-        .is_some()
-        .then(|| dagmap_graph::Evidence::from_intensity(img));
-    preds = preds
-        .iter()
-        .map(|p| on_evidence(p, img, evidence.as_ref(), base))
-        .collect::<Result<_>>()?;
+    let mut preds = on_evidence(&preds, img, base)?;
     // Then ours, with and without recovery, onto the paint of the full-resolution crop, as
     // `dagmap map` does; the baselines stay as they are.
     for k in [OURS_NO_R, OURS] {
@@ -363,22 +356,29 @@ fn crop_predictions(
     Ok((preds, maps))
 }
 
-/// `graph` after the steps `dagmap map` applies to a decoded graph before the paint step:
-/// the evidence rule (`evidence`, [`dagmap_graph::Evidence::from_intensity`] of `img`, when
-/// `cfg.evidence` is on), then the observed-road cut of dense crops (`cfg` says:
-/// [`observed_config`]). `dagmap eval` applies them to every method, `dagmap ablation` to
-/// every row.
+/// `graphs` (decoded on one crop, `img`) after the steps `dagmap map` applies before the
+/// paint step: the evidence rule when `cfg.evidence` is on, then the observed-road cut of
+/// dense crops (`cfg` says: [`observed_config`]). `dagmap eval` applies them to every method,
+/// `dagmap ablation` to every row; the crop's evidence is computed once for all.
 pub(crate) fn on_evidence(
-    graph: &LaneGraph,
+    graphs: &[LaneGraph],
     img: &Raster<u8>,
-    evidence: Option<&dagmap_graph::Evidence>,
     cfg: &MapConfig,
-) -> Result<LaneGraph> {
-    let kept = match (&cfg.evidence, evidence) {
-        (Some(ec), Some(e)) => graph.evidence_only(e, ec)?,
-        _ => graph.clone(),
-    };
-    Ok(observed_road_cut(&kept, img, cfg)?)
+) -> Result<Vec<LaneGraph>> {
+    let evidence = cfg
+        .evidence
+        .as_ref()
+        .map(|ec| (dagmap_graph::Evidence::from_intensity(img), ec));
+    graphs
+        .iter()
+        .map(|g| {
+            let kept = match &evidence {
+                Some((e, ec)) => g.evidence_only(e, ec)?,
+                None => g.clone(),
+            };
+            Ok(observed_road_cut(&kept, img, cfg)?)
+        })
+        .collect()
 }
 
 /// `--predictions`: one crop's ground truth and predictions as GeoJSON. The first four come
