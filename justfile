@@ -45,8 +45,20 @@ map input out="map.geojson" model="models/cpu-s0":
 EXID := "../shared/data/commonroad/exiD"
 EXID_MAPS := "--map " + EXID + "/DEU_AachenBrand-1.xml --map " + EXID + "/DEU_AachenLaurensberg-1.xml --map " + EXID + "/DEU_BergheimRoemer-1.xml --map " + EXID + "/DEU_CologneButzweiler-1.xml --map " + EXID + "/DEU_CologneFortiib-1.xml"
 
-# Evaluate a model like the paper (synthetic test split, unseen procedural areas, exiD worlds) into docs/results.md; datasets are made first if missing
-eval model="models/cpu-s0" dt="models/dt-baseline/s0" cv="models/cv/s1 models/cv/s2" cvdt="models/dt-baseline/s1 models/dt-baseline/s2":
+# Evaluate the default model like the paper into docs/results.md's "The default model" sections: Table 1 on split 0's test part of synth-r0, the three-split mean (each split's model on its own test part), the 24 unseen procedural areas, the crops of every exiD fork/merge area; each beside the separately trained DT network (synthetic data; score once, settings come from the dev sets)
+eval model="models/cpu-roi-events-real" dt="models/dt-baseline/r0" cv="models/cv-roi/s1 models/cv-roi/s2" cvdt="models/dt-baseline/r1 models/dt-baseline/r2": datasets-roi
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-r0 --split 0 --part test --results docs/results.md --section now-r0-test --json runs/eval/now-r0-test.json --overlays runs/eval/now-r0-test
+    cargo run --release -- eval --model {{model}} --cv {{cv}} --dt-model {{dt}} {{cvdt}} --data datasets/synth-r0 --part test --results docs/results.md --section now-cv --json runs/eval/now-cv.json
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section now-u24 --json runs/eval/now-u24.json --overlays runs/eval/now-u24
+    cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section now-exid --json runs/eval/now-exid.json --overlays runs/eval/now-exid
+
+# The paper's Table 2 (ablation of G, M, R, S) on the default recipe: models/cpu-roi (the full row's tracer) and the three models trained without G and M, M or S (just train-ablation-roi), on the unseen procedural areas and split 0's test part of synth-r0, into docs/results.md
+ablation models="models/cpu-roi models/ablation-roi/no-g-m models/ablation-roi/no-m models/ablation-roi/no-s": datasets-roi
+    cargo run --release -- ablation --models {{models}} --data datasets/synth-u24 --part all --results docs/results.md --section now-ablation-u24 --json runs/eval/now-ablation-u24.json
+    cargo run --release -- ablation --models {{models}} --data datasets/synth-r0 --split 0 --part test --results docs/results.md --section now-ablation-r0-test --json runs/eval/now-ablation-r0-test.json
+
+# Session 1's tables: its recipe's models (models/cpu-s0, cv/, dt-baseline/s0-s2) on synth-s0's test split, the three-split mean, the unseen areas of synth-s1 and the exiD worlds; datasets are made first if missing
+eval-s0 model="models/cpu-s0" dt="models/dt-baseline/s0" cv="models/cv/s1 models/cv/s2" cvdt="models/dt-baseline/s1 models/dt-baseline/s2":
     test -f datasets/synth-s0/manifest.json || cargo run --release -- synth --out datasets/synth-s0 --areas 12 --seed 0 --passes 2
     test -f datasets/synth-s1/manifest.json || cargo run --release -- synth --out datasets/synth-s1 --areas 10 --seed 1 --passes 2
     test -f datasets/synth-exid/manifest.json || cargo run --release -- synth --out datasets/synth-exid --areas 0 --seed 3 --passes 2 {{ EXID_MAPS }}
@@ -55,8 +67,8 @@ eval model="models/cpu-s0" dt="models/dt-baseline/s0" cv="models/cv/s1 models/cv
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-s1 --part all --results docs/results.md --section synth-s1-all --json runs/eval/synth-s1-all.json --overlays runs/eval/synth-s1
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid --part all --results docs/results.md --section exid --json runs/eval/exid.json --overlays runs/eval/exid
 
-# The paper's Table 2 (ablation of G, M, R, S) with the bundled ablation models, on the test split and the unseen areas, into docs/results.md
-ablation models="models/cpu-s0 models/ablation/no-g-m models/ablation/no-m models/ablation/no-s":
+# Session 1's Table 2 (ablation of G, M, R, S): its recipe's ablation models on synth-s0's test split and the unseen areas of synth-s1, into docs/results.md
+ablation-s0 models="models/cpu-s0 models/ablation/no-g-m models/ablation/no-m models/ablation/no-s":
     test -f datasets/synth-s0/manifest.json || cargo run --release -- synth --out datasets/synth-s0 --areas 12 --seed 0 --passes 2
     test -f datasets/synth-s1/manifest.json || cargo run --release -- synth --out datasets/synth-s1 --areas 10 --seed 1 --passes 2
     cargo run --release -- ablation --models {{models}} --data datasets/synth-s0 --split 0 --part test --results docs/results.md --section ablation-s0-test --json runs/eval/ablation-s0-test.json

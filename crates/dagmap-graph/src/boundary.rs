@@ -1,6 +1,7 @@
 use crate::error::{GraphError, Result};
 use crate::{
-    BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
+    BoundaryId, BoundaryMeta, EventOrigin, GraphBuilder, LaneGraph, Marking, Vertex, VertexId,
+    VertexState,
 };
 use dagmap_geom::{Point2, Polyline, heading_of};
 use serde::{Deserialize, Serialize};
@@ -28,6 +29,16 @@ pub struct LaneBoundary {
     /// (dashed, then solid before an exit); empty when every segment has `marking`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub segment_markings: Vec<Marking>,
+    /// What placed the fork it starts at (with a `parent`).
+    #[serde(default, skip_serializing_if = "is_given")]
+    pub fork_origin: EventOrigin,
+    /// What placed the merge it ends at (with `merges_into`).
+    #[serde(default, skip_serializing_if = "is_given")]
+    pub merge_origin: EventOrigin,
+}
+
+fn is_given(o: &EventOrigin) -> bool {
+    *o == EventOrigin::Given
 }
 
 impl LaneBoundary {
@@ -40,6 +51,8 @@ impl LaneBoundary {
             parent: None,
             merges_into: None,
             segment_markings: Vec::new(),
+            fork_origin: EventOrigin::Given,
+            merge_origin: EventOrigin::Given,
         }
     }
 
@@ -231,16 +244,17 @@ impl LaneGraph {
             items.sort_by(|a, b| a.0.total_cmp(&b.0));
             let mut chain = Vec::with_capacity(items.len());
             for (k, &(_, p, fork_child, marking)) in items.iter().enumerate() {
-                let state = if fork_child.is_some() {
-                    VertexState::Fork
+                let (state, origin) = if let Some(c) = fork_child {
+                    (VertexState::Fork, boundaries[c].fork_origin)
                 } else if k + 1 == items.len() && b.merges_into.is_some() {
-                    VertexState::Terminate
+                    (VertexState::Terminate, b.merge_origin)
                 } else {
-                    VertexState::Normal
+                    (VertexState::Normal, EventOrigin::Given)
                 };
                 let v = builder.add_vertex(
                     Vertex {
                         marking,
+                        origin,
                         ..Vertex::new(p, 0.0, state)
                     },
                     bi,
@@ -311,6 +325,10 @@ impl LaneGraph {
                 } else {
                     Vec::new()
                 };
+                let origin_at = |v: Option<&VertexId>, linked: bool| {
+                    v.filter(|_| linked)
+                        .map_or(EventOrigin::Given, |&v| self.vertex(v).origin)
+                };
                 Some(LaneBoundary {
                     id: m.id,
                     polyline,
@@ -318,6 +336,8 @@ impl LaneGraph {
                     parent: m.parent,
                     merges_into: m.merges_into,
                     segment_markings,
+                    fork_origin: origin_at(path.first(), m.parent.is_some()),
+                    merge_origin: origin_at(path.last(), m.merges_into.is_some()),
                 })
             })
             .collect()

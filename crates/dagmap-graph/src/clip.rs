@@ -1,7 +1,7 @@
 //! Ground truth for a crop: lane boundaries clipped to an oriented grid and moved into its
 //! pixel frame (DAGMapper trains on crops, section "Dataset").
 
-use crate::{AttachOptions, BoundaryId, LaneBoundary, LaneGraph, Marking, Result};
+use crate::{AttachOptions, BoundaryId, EventOrigin, LaneBoundary, LaneGraph, Marking, Result};
 use dagmap_geom::{BevGrid, Point2, Polyline};
 use std::collections::HashMap;
 
@@ -96,6 +96,8 @@ pub fn clip_boundaries_to_grid(boundaries: &[LaneBoundary], grid: &BevGrid) -> V
                 parent: None,
                 merges_into: None,
                 segment_markings,
+                fork_origin: src.fork_origin,
+                merge_origin: src.merge_origin,
             },
         ));
     }
@@ -147,6 +149,12 @@ fn relink(
         .map(|((.., mut b), (parent, merge))| {
             b.parent = parent;
             b.merges_into = merge;
+            if parent.is_none() {
+                b.fork_origin = EventOrigin::Given;
+            }
+            if merge.is_none() {
+                b.merge_origin = EventOrigin::Given;
+            }
             b
         })
         .collect()
@@ -197,6 +205,8 @@ pub fn clip_boundaries_to_observed(
                     parent: None,
                     merges_into: None,
                     segment_markings: Vec::new(),
+                    fork_origin: b.fork_origin,
+                    merge_origin: b.merge_origin,
                 },
             ));
         }

@@ -2,7 +2,8 @@
 
 use crate::error::{GraphError, Result};
 use crate::{
-    BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
+    BoundaryId, BoundaryMeta, EventOrigin, GraphBuilder, LaneGraph, Marking, Vertex, VertexId,
+    VertexState,
 };
 use dagmap_geom::{BevGrid, Point2, Polyline};
 use serde::{Deserialize, Serialize};
@@ -351,6 +352,7 @@ pub fn decode<P: VertexPredictor>(
                 state: pred.state,
                 confidence: pred.confidence,
                 marking: Marking::Unknown,
+                origin: EventOrigin::StateHeader,
             };
             own.push(v);
             parent = v;
@@ -359,6 +361,7 @@ pub fn decode<P: VertexPredictor>(
                 own.truncate(keep);
                 if let Some(last) = own.last_mut() {
                     last.state = VertexState::Terminate;
+                    last.origin = EventOrigin::Geometry;
                 }
                 end = TraceEnd::Retrace;
                 break;

@@ -1,7 +1,7 @@
 //! GeoJSON FeatureCollection export and import of lane graphs.
 
 use crate::error::{GraphError, Result};
-use crate::{AttachOptions, BoundaryId, LaneBoundary, LaneGraph, Marking};
+use crate::{AttachOptions, BoundaryId, EventOrigin, LaneBoundary, LaneGraph, Marking};
 use dagmap_geom::{Point2, Polyline, write_atomically};
 use geojson::{Feature, FeatureCollection, Geometry, GeometryValue, JsonObject, JsonValue};
 use std::path::Path;
@@ -17,9 +17,11 @@ impl LaneGraph {
     /// Export as a GeoJSON FeatureCollection in the graph's local metric frame.
     ///
     /// One LineString per boundary with properties `kind` (`lane_boundary`), `id`, `parent`,
-    /// `merges_into`, `marking`, per point `states` and `confidence`, and per segment
+    /// `merges_into`, `marking`, per point `states` and `confidence`, `fork_origin` and
+    /// `merge_origin` where known ([`crate::EventOrigin`], read back), and per segment
     /// `segment_markings` where the marking varies along the boundary; one Point per fork and
-    /// merge vertex (`kind` `fork` / `merge`, `boundary`, `vertex`, `confidence`). Zero-length
+    /// merge vertex (`kind` `fork` / `merge`, `boundary`, `vertex`, `confidence`, and `origin`
+    /// where one is known: `state_header`, `event_map` or `geometry`, [`crate::EventOrigin`]). Zero-length
     /// boundaries are left out. The collection
     /// carries a foreign member `"dagmap": {"frame": "local_metric", "units": "m"}`: coordinates
     /// are metres in a local frame, not RFC 7946 longitude/latitude.
@@ -58,6 +60,17 @@ impl LaneGraph {
                 props.insert("segment_markings".into(), per_segment.into());
             }
             props.insert("confidence".into(), conf.into());
+            // What placed the fork it starts at and the merge it ends at, where known.
+            for (key, linked, v) in [
+                ("fork_origin", m.parent.is_some(), ids.first()),
+                ("merge_origin", m.merges_into.is_some(), ids.last()),
+            ] {
+                if let Some(&v) = v.filter(|_| linked)
+                    && self.vertex(v).origin != EventOrigin::Given
+                {
+                    props.insert(key.into(), self.vertex(v).origin.name().into());
+                }
+            }
             features.push(Feature {
                 bbox: None,
                 geometry: Some(Geometry::new_line_string(ids.iter().map(|&v| {
@@ -80,6 +93,9 @@ impl LaneGraph {
             props.insert("boundary".into(), self.boundary_of(v).id.0.into());
             props.insert("vertex".into(), v.into());
             props.insert("confidence".into(), f64::from(vx.confidence).into());
+            if vx.origin != EventOrigin::Given {
+                props.insert("origin".into(), vx.origin.name().into());
+            }
             features.push(Feature {
                 bbox: None,
                 geometry: Some(Geometry::new_point([vx.position.x, vx.position.y])),
@@ -282,6 +298,16 @@ pub fn boundaries_from_geojson(fc: &FeatureCollection, context: &str) -> Result<
                 ))
             })?,
         };
+        let origin_of = |key: &str| -> Result<EventOrigin> {
+            match get(key) {
+                None | Some(JsonValue::Null) => Ok(EventOrigin::Given),
+                Some(v) => serde_json::from_value(v.clone()).map_err(|_| {
+                    err(format!(
+                        "`{key}` must be given, state_header, event_map or geometry, found {v}"
+                    ))
+                }),
+            }
+        };
         out.push(LaneBoundary {
             id,
             polyline,
@@ -289,6 +315,8 @@ pub fn boundaries_from_geojson(fc: &FeatureCollection, context: &str) -> Result<
             parent: id_of("parent")?,
             merges_into: id_of("merges_into")?,
             segment_markings,
+            fork_origin: origin_of("fork_origin")?,
+            merge_origin: origin_of("merge_origin")?,
         });
     }
     Ok(out)

@@ -86,6 +86,47 @@ impl Marking {
     }
 }
 
+/// What put a Fork or Terminate state on a vertex: the tracer's own state header, a peak of
+/// the event header's map, or geometry alone; or nothing we know of (ground truth, a graph
+/// read from a file). A reviewer can sort events by it; `dagmap demo` counts matched events
+/// by it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum EventOrigin {
+    /// The state was given: ground truth, or a graph read from a file. The default.
+    #[default]
+    Given,
+    /// Decided while tracing: the state header predicted Fork or Terminate (Section 3.3).
+    StateHeader,
+    /// A loose end attached at a peak of the event header's fork or merge map
+    /// ([`LaneGraph::attached_at_events`]).
+    EventMap,
+    /// Geometry alone: a loose end attached because it lies beside another boundary
+    /// ([`LaneGraph::attached`]), or a trace the loop guard stopped on a line already drawn.
+    Geometry,
+}
+
+impl EventOrigin {
+    /// All origins, in declaration order.
+    pub const ALL: [EventOrigin; 4] = [
+        EventOrigin::Given,
+        EventOrigin::StateHeader,
+        EventOrigin::EventMap,
+        EventOrigin::Geometry,
+    ];
+
+    /// Snake-case name, as in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            EventOrigin::Given => "given",
+            EventOrigin::StateHeader => "state_header",
+            EventOrigin::EventMap => "event_map",
+            EventOrigin::Geometry => "geometry",
+        }
+    }
+}
+
 /// A vertex `v_i = (x_i, theta_i, s_i)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Vertex {
@@ -104,6 +145,10 @@ pub struct Vertex {
     /// first vertex, of the segment to its child): markings change along a boundary.
     #[serde(default)]
     pub marking: Marking,
+    /// What put this vertex's Fork or Terminate state on it ([`EventOrigin::Given`] when
+    /// nothing we know of did, and at most Normal vertices).
+    #[serde(default)]
+    pub origin: EventOrigin,
 }
 
 fn one() -> f32 {
@@ -119,6 +164,7 @@ impl Vertex {
             state,
             confidence: 1.0,
             marking: Marking::Unknown,
+            origin: EventOrigin::Given,
         }
     }
 }
@@ -379,11 +425,19 @@ impl LaneGraph {
         }
     }
 
-    /// Set a vertex's confidence (clamped to `[0, 1]`): the only vertex field that no
-    /// invariant depends on, so it may change after the graph is built.
+    /// Set a vertex's confidence (clamped to `[0, 1]`): a vertex field that no invariant
+    /// depends on, so it may change after the graph is built.
     pub fn set_confidence(&mut self, id: VertexId, confidence: f32) {
         if let Some(v) = self.vertices.get_mut(id) {
             v.confidence = confidence.clamp(0.0, 1.0);
+        }
+    }
+
+    /// Set what placed a vertex's event ([`EventOrigin`]): like the confidence, no invariant
+    /// depends on it.
+    pub fn set_origin(&mut self, id: VertexId, origin: EventOrigin) {
+        if let Some(v) = self.vertices.get_mut(id) {
+            v.origin = origin;
         }
     }
 

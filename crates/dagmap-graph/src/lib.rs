@@ -78,7 +78,8 @@ pub use extract::{
 pub use follow::{FollowError, GroundTruthPredictor};
 pub use geojson_io::{KIND_BOUNDARY, KIND_FORK, KIND_MERGE, boundaries_from_geojson};
 pub use graph::{
-    BoundaryId, BoundaryMeta, GraphBuilder, LaneGraph, Marking, Vertex, VertexId, VertexState,
+    BoundaryId, BoundaryMeta, EventOrigin, GraphBuilder, LaneGraph, Marking, Vertex, VertexId,
+    VertexState,
 };
 pub use join::{CoreJoin, JoinConfig, MIN_CORE_PIECE_M};
 pub use paint::PaintSnapConfig;

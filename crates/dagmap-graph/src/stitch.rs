@@ -4,8 +4,8 @@
 
 use crate::error::Result;
 use crate::{
-    BoundaryId, BoundaryMeta, EventKind, EventPoint, GraphBuilder, LaneGraph, Vertex, VertexId,
-    VertexState,
+    BoundaryId, BoundaryMeta, EventKind, EventOrigin, EventPoint, GraphBuilder, LaneGraph, Vertex,
+    VertexId, VertexState,
 };
 use dagmap_geom::{Nearest, Point2, Polyline, heading_of, wrap_angle};
 use serde::{Deserialize, Serialize};
@@ -571,11 +571,13 @@ impl LaneGraph {
                 .map(|(o, at, _, extended)| (o, at, extended))
         };
         let mut metas_new: Vec<BoundaryMeta> = metas.to_vec();
-        // New forks: (parent boundary, segment of its path, point, arc, child boundary).
-        let mut forks: Vec<(usize, usize, Point2, f64, usize)> = Vec::new();
-        let mut terminate: Vec<VertexId> = Vec::new();
-        // Merges at a fitted meeting point: (boundary, the Terminate vertex appended to it).
-        let mut merge_at: Vec<(usize, Point2)> = Vec::new();
+        // New forks: (parent boundary, segment of its path, point, arc, child boundary, what
+        // placed it).
+        let mut forks: Vec<(usize, usize, Point2, f64, usize, EventOrigin)> = Vec::new();
+        let mut terminate: Vec<(VertexId, EventOrigin)> = Vec::new();
+        // Merges at a fitted meeting point: (boundary, the Terminate vertex appended to it,
+        // what placed it).
+        let mut merge_at: Vec<(usize, Point2, EventOrigin)> = Vec::new();
         // Event-anchored ends: the vertices between the anchor and a branch's first vertex
         // (in order from the anchor), or between a merging boundary's last vertex and its
         // anchor (in order along the boundary).
@@ -596,7 +598,12 @@ impl LaneGraph {
                     // Not if `a` hangs, through forks (old or made in this pass), below `b`.
                     && !reaches(&metas_new, a, b, |m| m.parent)
                 {
-                    forks.push((a, near.segment, near.point, near.arc, b));
+                    let origin = if anchor {
+                        EventOrigin::EventMap
+                    } else {
+                        EventOrigin::Geometry
+                    };
+                    forks.push((a, near.segment, near.point, near.arc, b, origin));
                     metas_new[b].parent = Some(metas[a].id);
                     if anchor && let Some(line) = &lines[a] {
                         lead_in.push((b, departure(line, near.arc, head, cfg.event_spacing_m)));
@@ -621,6 +628,15 @@ impl LaneGraph {
                 && let Some((a, near, extended, anchor)) = found
                 && (re_anchored || !reaches(&metas_new, a, b, |m| m.merges_into))
             {
+                // An event-map anchor places the merge; else a Terminate the state header
+                // predicted keeps its origin, and geometry alone made the rest.
+                let origin = if anchor {
+                    EventOrigin::EventMap
+                } else if t.state == VertexState::Terminate {
+                    t.origin
+                } else {
+                    EventOrigin::Geometry
+                };
                 // The merge ends on its target (a reader of the graph's GeoJSON checks it):
                 // the point reached is appended unless the tail is already there.
                 if (extended || near.distance > MERGE_LANDED_M)
@@ -631,9 +647,9 @@ impl LaneGraph {
                         way.reverse();
                         lead_out.push((b, way));
                     }
-                    merge_at.push((b, near.point));
+                    merge_at.push((b, near.point, origin));
                 } else {
-                    terminate.push(tail);
+                    terminate.push((tail, origin));
                 }
                 metas_new[b].merges_into = Some(metas[a].id);
             }
@@ -654,8 +670,9 @@ impl LaneGraph {
         let mut new_id = vec![usize::MAX; self.num_vertices()];
         for v in 0..self.num_vertices() {
             let mut x = *self.vertex(v);
-            if terminate.contains(&v) {
+            if let Some(&(_, origin)) = terminate.iter().find(|t| t.0 == v) {
                 x.state = VertexState::Terminate;
+                x.origin = origin;
             } else if x.state == VertexState::Terminate
                 && merge_at.iter().any(|m| paths[m.0].last() == Some(&v))
             {
@@ -669,7 +686,7 @@ impl LaneGraph {
         let mut branch_edges: Vec<(VertexId, VertexId)> = Vec::new();
         for (b, p) in paths.iter().enumerate() {
             let start = usize::from(metas[b].parent.is_some());
-            let mut here: Vec<&(usize, usize, Point2, f64, usize)> =
+            let mut here: Vec<&(usize, usize, Point2, f64, usize, EventOrigin)> =
                 forks.iter().filter(|f| f.0 == b).collect();
             here.sort_by(|x, y| x.3.total_cmp(&y.3));
             let mut chain: Vec<VertexId> = Vec::new();
@@ -679,11 +696,12 @@ impl LaneGraph {
                     chain.push(new_id[v]);
                 }
                 while next_fork < here.len() && here[next_fork].1 == k {
-                    let (_, _, q, _, child) = *here[next_fork];
+                    let (_, _, q, _, child, origin) = *here[next_fork];
                     let conf = self.vertex(v).confidence;
                     let f = builder.add_vertex(
                         Vertex {
                             confidence: conf,
+                            origin,
                             ..Vertex::new(q, self.vertex(v).direction, VertexState::Fork)
                         },
                         b,
@@ -722,7 +740,7 @@ impl LaneGraph {
                 // continuation.
                 branch_edges.push((new_id[p[0]], first));
             }
-            if let Some(&(_, q)) = merge_at.iter().find(|m| m.0 == b) {
+            if let Some(&(_, q, origin)) = merge_at.iter().find(|m| m.0 == b) {
                 let last = *self.vertex(p[p.len() - 1]);
                 if let Some((_, way)) = lead_out.iter().find(|l| l.0 == b) {
                     for &w in way {
@@ -738,6 +756,7 @@ impl LaneGraph {
                 let v = builder.add_vertex(
                     Vertex {
                         confidence: last.confidence,
+                        origin,
                         ..Vertex::new(q, heading_of(q - last.position), VertexState::Terminate)
                     },
                     b,
@@ -795,6 +814,7 @@ impl LaneGraph {
             let v = builder.add_vertex(
                 Vertex {
                     confidence: last.confidence,
+                    origin: last.origin,
                     ..Vertex::new(q, heading_of(q - last.position), VertexState::Terminate)
                 },
                 b,

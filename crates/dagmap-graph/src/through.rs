@@ -342,6 +342,7 @@ impl Edit {
         self.children[e].push(tk);
         self.vertices[e].state = VertexState::Normal;
         self.vertices[tj].state = VertexState::Terminate;
+        self.vertices[tj].origin = self.vertices[e].origin;
         let step = self.vertices[tk].position - self.vertices[e].position;
         if step.norm() > 0.0 {
             self.vertices[tk].direction = heading_of(step);

@@ -40,6 +40,10 @@ fn check(gt: Vec<LaneBoundary>, step_m: f64) {
     let out = decoded.graph;
     assert_eq!(out.forks().count(), graph.forks().count(), "forks");
     assert_eq!(out.merges().count(), graph.merges().count(), "merges");
+    // The predictor's states placed every event.
+    for v in out.forks().chain(out.merges()) {
+        assert_eq!(out.vertex(v).origin, EventOrigin::StateHeader);
+    }
     let got = out.to_boundaries();
     let want = graph.to_boundaries();
     assert_eq!(got.len(), want.len(), "boundaries");
@@ -168,6 +172,9 @@ fn loop_guard_stops_a_circling_predictor() {
     );
     let d = decode(&mut p, &grid, &[start], &DecoderConfig::default()).expect("decode");
     assert_eq!(d.stats.ends.get(&TraceEnd::Retrace), Some(&1));
+    // The guard, not the predictor, ended it.
+    let ends: Vec<EventOrigin> = d.graph.merges().map(|v| d.graph.vertex(v).origin).collect();
+    assert_eq!(ends, vec![EventOrigin::Geometry]);
     let b = d.graph.to_boundaries();
     assert_eq!(b.len(), 1);
     // One lap (62.8 m) plus at most the patience.

@@ -604,6 +604,16 @@ fn loose_ends_are_extended_to_where_they_meet_their_parent() {
             .unwrap();
     let g = loose.attached(&AttachLooseConfig::default()).unwrap();
     assert_eq!((g.forks().count(), g.merges().count()), (1, 1));
+    // Geometry alone placed both; the loose boundaries' own vertices were given.
+    for v in g.forks().chain(g.merges()) {
+        assert_eq!(g.vertex(v).origin, EventOrigin::Geometry);
+    }
+    assert!(
+        loose
+            .vertices()
+            .iter()
+            .all(|v| v.origin == EventOrigin::Given)
+    );
     let fork = g.vertex(g.forks().next().unwrap()).position;
     assert!(
         (fork - Point2::new(60.0, 0.0)).norm() < 1.0,
@@ -661,11 +671,24 @@ fn check_anchored(events: &[EventPoint], fork: Option<(f64, f64)>, merge: Option
             _ => panic!("{what}: got {got:?}, expected {expect:?}"),
         }
     }
-    // Whatever was anchored still reads back from GeoJSON (merges end on their target).
+    // The geometric extension is off: every event here was placed at an event point, and the
+    // GeoJSON says so.
+    for v in g.forks().chain(g.merges()) {
+        assert_eq!(g.vertex(v).origin, EventOrigin::EventMap);
+    }
     let text = serde_json::to_string(&g.to_geojson()).unwrap();
+    assert_eq!(
+        text.matches("\"origin\":\"event_map\"").count(),
+        g.forks().count() + g.merges().count()
+    );
+    // Whatever was anchored still reads back from GeoJSON (merges end on their target).
     let back = LaneGraph::from_geojson_str(&text, "mem", &AttachOptions::default()).unwrap();
     assert_eq!(back.forks().count(), g.forks().count());
     assert_eq!(back.merges().count(), g.merges().count());
+    // The origins read back too (the boundaries' `fork_origin` and `merge_origin`).
+    for v in back.forks().chain(back.merges()) {
+        assert_eq!(back.vertex(v).origin, EventOrigin::EventMap);
+    }
 }
 
 fn event(kind: EventKind, x: f64, y: f64) -> EventPoint {

@@ -1,4 +1,5 @@
 use dagmap_geom::Point2;
+use dagmap_graph::EventOrigin;
 use serde::{Deserialize, Serialize};
 
 /// Counts of one kind of topological event (fork or merge).
@@ -76,12 +77,130 @@ pub fn events_at_radii(
         .collect()
 }
 
+/// Predicted events of one kind placed by one [`EventOrigin`], and how many of them match a
+/// ground-truth event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct OriginCount {
+    /// What placed them.
+    pub origin: EventOrigin,
+    /// Predicted events.
+    pub predicted: usize,
+    /// Of those, matched one to one.
+    pub matched: usize,
+}
+
+/// Forks and merges by what placed them, matched one to one within `radius_m` as in
+/// [`events_at_radii`] (the matching is over all predicted events of a kind; each match is
+/// counted under its predicted event's origin). Issue 19 asks which events the network found
+/// and which the clean-up's attachment of loose ends made.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EventsByOrigin {
+    /// The matching radius in metres.
+    pub radius_m: f64,
+    /// Forks, one entry per [`EventOrigin::ALL`].
+    pub forks: Vec<OriginCount>,
+    /// Merges, the same.
+    pub merges: Vec<OriginCount>,
+}
+
+impl EventsByOrigin {
+    /// Add another image's counts (at the same radius; an empty `self` takes `other`'s).
+    pub fn add(&mut self, other: &EventsByOrigin) {
+        if self.forks.is_empty() && self.merges.is_empty() {
+            *self = other.clone();
+            return;
+        }
+        for (mine, theirs) in [
+            (&mut self.forks, &other.forks),
+            (&mut self.merges, &other.merges),
+        ] {
+            for t in theirs {
+                match mine.iter_mut().find(|m| m.origin == t.origin) {
+                    Some(m) => {
+                        m.predicted += t.predicted;
+                        m.matched += t.matched;
+                    }
+                    None => mine.push(*t),
+                }
+            }
+        }
+    }
+
+    /// One line: `forks: state header 1 of 1, event map 0 of 1, ...; merges: ...` (matched of
+    /// predicted; `given` only where a predicted event has that origin).
+    pub fn to_line(&self) -> String {
+        let part = |counts: &[OriginCount]| {
+            let known: Vec<String> = counts
+                .iter()
+                .filter(|c| c.predicted > 0 || c.origin != EventOrigin::Given)
+                .map(|c| {
+                    format!(
+                        "{} {} of {}",
+                        c.origin.name().replace('_', " "),
+                        c.matched,
+                        c.predicted
+                    )
+                })
+                .collect();
+            known.join(", ")
+        };
+        format!(
+            "Events by origin, matched of predicted within {} m: forks: {}; merges: {}.",
+            self.radius_m,
+            part(&self.forks),
+            part(&self.merges)
+        )
+    }
+}
+
+/// Count `pred`'s forks and merges by origin, and their matches to `gt`'s within `radius_m`.
+pub fn events_by_origin(
+    pred: &dagmap_graph::LaneGraph,
+    gt: &dagmap_graph::LaneGraph,
+    radius_m: f64,
+) -> EventsByOrigin {
+    let count = |p: Vec<usize>, g: Vec<usize>| -> Vec<OriginCount> {
+        let pos = |graph: &dagmap_graph::LaneGraph, ids: &[usize]| -> Vec<Point2> {
+            ids.iter().map(|&v| graph.vertex(v).position).collect()
+        };
+        let to = event_matches(&pos(pred, &p), &pos(gt, &g), radius_m);
+        EventOrigin::ALL
+            .iter()
+            .map(|&origin| {
+                let mine: Vec<usize> = (0..p.len())
+                    .filter(|&i| pred.vertex(p[i]).origin == origin)
+                    .collect();
+                OriginCount {
+                    origin,
+                    predicted: mine.len(),
+                    matched: mine.iter().filter(|&&i| to[i].is_some()).count(),
+                }
+            })
+            .collect()
+    };
+    EventsByOrigin {
+        radius_m,
+        forks: count(pred.forks().collect(), gt.forks().collect()),
+        merges: count(pred.merges().collect(), gt.merges().collect()),
+    }
+}
+
 /// Bins over `[0, 1]` of the event-probability histograms behind [`StateSignal::auroc`].
 pub const SIGNAL_BINS: usize = 200;
 
 /// Match predicted to ground-truth event positions one to one, closest pairs first, within
 /// `radius` (metres).
 pub fn match_events(pred: &[Point2], gt: &[Point2], radius: f64) -> EventCounts {
+    EventCounts {
+        predicted: pred.len(),
+        ground_truth: gt.len(),
+        matched: event_matches(pred, gt, radius).iter().flatten().count(),
+    }
+}
+
+/// The one-to-one matching behind [`match_events`]: for each predicted event, the index of the
+/// ground-truth event it is matched to, if any (closest pairs first, within `radius` metres).
+pub fn event_matches(pred: &[Point2], gt: &[Point2], radius: f64) -> Vec<Option<usize>> {
     let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
     for (i, p) in pred.iter().enumerate() {
         for (j, g) in gt.iter().enumerate() {
@@ -92,20 +211,15 @@ pub fn match_events(pred: &[Point2], gt: &[Point2], radius: f64) -> EventCounts 
         }
     }
     pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (mut used_p, mut used_g) = (vec![false; pred.len()], vec![false; gt.len()]);
-    let mut matched = 0;
+    let mut to: Vec<Option<usize>> = vec![None; pred.len()];
+    let mut used_g = vec![false; gt.len()];
     for (_, i, j) in pairs {
-        if !used_p[i] && !used_g[j] {
-            used_p[i] = true;
+        if to[i].is_none() && !used_g[j] {
+            to[i] = Some(j);
             used_g[j] = true;
-            matched += 1;
         }
     }
-    EventCounts {
-        predicted: pred.len(),
-        ground_truth: gt.len(),
-        matched,
-    }
+    to
 }
 
 /// What a decoder's state predictions say about where the ground truth's events are: the mean
@@ -297,5 +411,64 @@ mod tests {
         assert_eq!(c.precision(), Some(1.0 / 3.0));
         assert_eq!(c.recall(), Some(0.5));
         assert_eq!(match_events(&[], &[], 1.0).precision(), None);
+        assert_eq!(event_matches(&pred, &gt, 1.5), vec![None, Some(0), None]);
+    }
+
+    fn count_in(e: &EventsByOrigin, o: EventOrigin) -> (usize, usize) {
+        e.forks
+            .iter()
+            .find(|c| c.origin == o)
+            .map_or((0, 0), |c| (c.predicted, c.matched))
+    }
+
+    #[test]
+    fn events_are_counted_by_origin() {
+        use dagmap_graph::{AttachOptions, LaneBoundary, LaneGraph};
+        let line = |pts: &[(f64, f64)]| {
+            dagmap_geom::Polyline::new(pts.iter().map(|&(x, y)| Point2::new(x, y)).collect())
+                .expect("line")
+        };
+        let edge = LaneBoundary::new(0, line(&[(0.0, 0.0), (100.0, 0.0)]));
+        let mut exit = LaneBoundary::new(1, line(&[(40.0, 0.0), (100.0, -6.0)]));
+        exit.parent = Some(dagmap_graph::BoundaryId(0));
+        let gt =
+            LaneGraph::from_boundaries(&[edge.clone(), exit.clone()], &AttachOptions::default())
+                .expect("gt");
+        // The prediction forks 3 m downstream; its fork vertex was placed at an event peak.
+        let mut exit_late = LaneBoundary::new(1, line(&[(43.0, 0.0), (100.0, -6.0)]));
+        exit_late.parent = exit.parent;
+        let mut pred = LaneGraph::from_boundaries(&[edge, exit_late], &AttachOptions::default())
+            .expect("pred");
+        let f = pred.forks().next().expect("a fork");
+        pred.set_origin(f, EventOrigin::EventMap);
+        let near = events_by_origin(&pred, &gt, 5.0);
+        let count = |o: EventOrigin| near.forks.iter().find(|c| c.origin == o).copied();
+        assert_eq!(
+            count(EventOrigin::EventMap),
+            Some(OriginCount {
+                origin: EventOrigin::EventMap,
+                predicted: 1,
+                matched: 1
+            })
+        );
+        assert_eq!(
+            count(EventOrigin::StateHeader).map(|c| c.predicted),
+            Some(0)
+        );
+        assert_eq!(
+            near.to_line(),
+            "Events by origin, matched of predicted within 5 m: forks: state header 0 of 0, \
+             event map 1 of 1, geometry 0 of 0; merges: state header 0 of 0, event map 0 of 0, \
+             geometry 0 of 0."
+        );
+        // Within 2 m it is predicted but not matched.
+        let far = events_by_origin(&pred, &gt, 2.0);
+        assert_eq!(far.forks.iter().map(|c| c.matched).sum::<usize>(), 0);
+        // Summed over two images.
+        let mut both = EventsByOrigin::default();
+        both.add(&near);
+        both.add(&near);
+        assert_eq!(count_in(&both, EventOrigin::EventMap), (2, 2));
+        assert_eq!(count_in(&both, EventOrigin::Geometry), (0, 0));
     }
 }

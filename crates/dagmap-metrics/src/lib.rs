@@ -49,7 +49,8 @@ mod seams;
 pub use counts::{Counts, ThresholdCounts};
 pub use error::{MetricsError, Result};
 pub use events::{
-    EventCounts, RadiusEvents, SIGNAL_BINS, StateSignal, events_at_radii, match_events,
+    EventCounts, EventsByOrigin, OriginCount, RadiusEvents, SIGNAL_BINS, StateSignal,
+    event_matches, events_at_radii, events_by_origin, match_events,
 };
 pub use report::{
     EventScores, RadiusEventScores, Rates, Report, ThresholdScores, TopologyScores,

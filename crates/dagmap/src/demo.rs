@@ -7,7 +7,7 @@ use crate::outputs::{report_json, score_one, write_graph, write_overlay};
 use anyhow::{Context, Result, bail};
 use dagmap_geom::{Raster, RasterSidecar};
 use dagmap_graph::observed_gt;
-use dagmap_metrics::Report;
+use dagmap_metrics::{EventsByOrigin, Report, events_by_origin};
 use dagmap_nn::candle_core::Device;
 use dagmap_synth::{CropSample, SynthConfig, World, make_area};
 use std::path::{Path, PathBuf};
@@ -50,11 +50,19 @@ fn demo_crop(seed: u64) -> Result<(u64, CropSample)> {
     bail!("no world with a fork and a merge among 8 seeds from {seed}");
 }
 
-/// The scores as Markdown with what made them, in `scores.md`, and as JSON in `scores.json`.
-fn write_scores(dir: &Path, report: &Report, provenance: &Provenance) -> Result<String> {
+/// The scores as Markdown with what made them, in `scores.md`, and as JSON in `scores.json`;
+/// `origins` says which events the network placed and which the attachment of loose ends
+/// made.
+fn write_scores(
+    dir: &Path,
+    report: &Report,
+    origins: &EventsByOrigin,
+    provenance: &Provenance,
+) -> Result<String> {
     let md = format!(
-        "{}\nMade by {}, model {} (sha256 {}).\n",
+        "{}\n{}\n\nMade by {}, model {} (sha256 {}).\n",
         report.to_markdown("dagmap (bundled model, synthetic crop)"),
+        origins.to_line(),
         provenance.generator,
         provenance.model,
         provenance.model_sha256
@@ -121,7 +129,8 @@ pub fn run(args: &Args) -> Result<()> {
     )?;
     write_overlay(&img, &out.graph, Some(&gt), &args.out.join("overlay.png"))?;
     let report = score_one(&out.graph, &gt, crop.grid.metres_per_pixel)?;
-    let md = write_scores(&args.out, &report, &provenance)?;
+    let origins = events_by_origin(&out.graph, &gt, 5.0);
+    let md = write_scores(&args.out, &report, &origins, &provenance)?;
     stage.commit().context("committing the outputs")?;
     println!("{md}");
     let t = out.times;

@@ -9,7 +9,10 @@ use anyhow::{Context, Result, bail};
 use dagmap_geom::{BevGrid, Raster, heading_of, write_atomically};
 use dagmap_graph::{EventMaps, EventPoint, ExtractConfig, dt_baseline};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
-use dagmap_metrics::{Evaluator, MetricsConfig, Report, StateSignal, table1_markdown};
+use dagmap_metrics::{
+    Evaluator, EventsByOrigin, MetricsConfig, Report, StateSignal, events_by_origin,
+    table1_markdown,
+};
 use dagmap_nn::candle_core::Device;
 use dagmap_nn::{MapConfig, image_features, map_features, observed_road_cut, paint_snapped};
 use dagmap_synth::{Manifest, ManifestCrop};
@@ -98,6 +101,8 @@ struct Output {
     crops: usize,
     reports: Vec<(String, Report)>,
     seconds_per_crop: f64,
+    /// Ours' forks and merges by what placed them, matched within 5 m.
+    events_by_origin: EventsByOrigin,
 }
 
 /// `cfg` for crops whose ground truth is cut by `rule`: the observed-road cut
@@ -162,6 +167,8 @@ struct Scores {
     signal: StateSignal,
     /// The event header's maps read in the same steps' RoIs (`None` without the header).
     event_signal: Option<StateSignal>,
+    /// Ours' forks and merges by what placed them, matched within 5 m.
+    origins: EventsByOrigin,
 }
 
 /// Score each (split, model) of `models` on its split's crops.
@@ -178,6 +185,7 @@ fn score_splits(
         secs_per_crop: 0.0,
         signal: StateSignal::default(),
         event_signal: None,
+        origins: EventsByOrigin::default(),
     };
     let mut secs_total = 0.0;
     for (k, (split, path)) in models.iter().enumerate() {
@@ -196,12 +204,13 @@ fn score_splits(
             &args.set.part,
             args.set.limit,
         )?;
-        let (reports, secs, sig, event_sig) =
-            score_crops(args, &model, dt_models.get(k), &crops, &base, dev)?;
-        out.signal.merge(&sig);
-        if let Some(e) = event_sig {
+        let scored = score_crops(args, &model, dt_models.get(k), &crops, &base, dev)?;
+        let (reports, secs) = (scored.reports, scored.secs_per_crop);
+        out.signal.merge(&scored.signal);
+        if let Some(e) = scored.event_signal {
             out.event_signal.get_or_insert_default().merge(&e);
         }
+        out.origins.add(&scored.origins);
         out.crops += crops.len();
         secs_total += secs * crops.len() as f64;
         out.per_split.push(reports);
@@ -270,6 +279,7 @@ fn write_json(
         crops: scores.crops,
         reports: reports.to_vec(),
         seconds_per_crop: scores.secs_per_crop,
+        events_by_origin: scores.origins.clone(),
     };
     let json = serde_json::to_vec_pretty(&out)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -305,6 +315,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
             e,
         ));
     }
+    md.push_str(&format!("{} (Ours)\n\n", scores.origins.to_line()));
     if scores.per_split.len() > 1 {
         md.push_str(&per_split_markdown(&reports, &scores.per_split));
     }
@@ -319,9 +330,22 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
     Ok(reports)
 }
 
-/// What [`score_crops`] returns: the reports in table order, the seconds per crop and the
-/// state signal of "Ours", and the same steps scored by the event header's maps.
-type Scored = (Vec<(String, Report)>, f64, StateSignal, Option<StateSignal>);
+/// What [`score_crops`] returns.
+struct Scored {
+    /// The reports in table order.
+    reports: Vec<(String, Report)>,
+    /// Seconds per crop for all methods.
+    secs_per_crop: f64,
+    /// The state signal of "Ours".
+    signal: StateSignal,
+    /// The same steps scored by the event header's maps (`None` without the header).
+    event_signal: Option<StateSignal>,
+    /// Ours' forks and merges by what placed them, matched within [`ORIGIN_RADIUS_M`].
+    origins: EventsByOrigin,
+}
+
+/// The matching radius of the events-by-origin line (issue 19's event targets are at 5 m).
+const ORIGIN_RADIUS_M: f64 = 5.0;
 
 /// Ours' event maps and their peaks (a model with the event header).
 type OursEvents = (EventMaps, Vec<EventPoint>);
@@ -426,6 +450,7 @@ fn score_crops(
     let mut methods: Vec<&str> = METHODS.to_vec();
     let mut signal = StateSignal::default();
     let mut event_signal: Option<StateSignal> = None;
+    let mut origins = EventsByOrigin::default();
     if dt_model.is_some() {
         methods.push(DT_NET);
     }
@@ -453,6 +478,7 @@ fn score_crops(
             ev.add(p, &gt)?;
         }
         signal.add(&preds[3], &gt);
+        origins.add(&events_by_origin(&preds[3], &gt, ORIGIN_RADIUS_M));
         if let Some((maps, _)) = &maps {
             event_signal
                 .get_or_insert_default()
@@ -481,7 +507,13 @@ fn score_crops(
         .zip(&evs)
         .map(|(m, e)| (m.to_string(), e.report()))
         .collect();
-    Ok((reports, secs, signal, event_signal))
+    Ok(Scored {
+        reports,
+        secs_per_crop: secs,
+        signal,
+        event_signal,
+        origins,
+    })
 }
 
 /// What to tell the user about the data a model was trained on against the dataset it is
