@@ -126,9 +126,19 @@ impl EventsByOrigin {
         }
     }
 
-    /// One line: `forks: state header 1 of 1, event map 0 of 1, ...; merges: ...` (matched of
-    /// predicted; `given` only where a predicted event has that origin).
+    /// One line: `Events by origin, matched of predicted within 5 m: forks: state header 1 of
+    /// 1, event map 0 of 1, ...; merges: ...` (`given` only where a predicted event has that
+    /// origin).
     pub fn to_line(&self) -> String {
+        format!(
+            "Events by origin, matched of predicted within {} m: {}.",
+            self.radius_m,
+            self.counts()
+        )
+    }
+
+    /// The counts part of [`Self::to_line`]: `forks: ...; merges: ...`.
+    pub fn counts(&self) -> String {
         let part = |counts: &[OriginCount]| {
             let known: Vec<String> = counts
                 .iter()
@@ -145,8 +155,7 @@ impl EventsByOrigin {
             known.join(", ")
         };
         format!(
-            "Events by origin, matched of predicted within {} m: forks: {}; merges: {}.",
-            self.radius_m,
+            "forks: {}; merges: {}",
             part(&self.forks),
             part(&self.merges)
         )

@@ -315,7 +315,10 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
             e,
         ));
     }
-    md.push_str(&format!("{} (Ours)\n\n", scores.origins.to_line()));
+    md.push_str(&format!(
+        "\nOurs' events by origin (`docs/inference.md`), matched of predicted within {ORIGIN_RADIUS_M} m: {}.\n",
+        scores.origins.counts()
+    ));
     if scores.per_split.len() > 1 {
         md.push_str(&per_split_markdown(&reports, &scores.per_split));
     }
