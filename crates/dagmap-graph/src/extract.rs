@@ -49,6 +49,12 @@ pub struct ExtractConfig {
     /// often still touches what is left of its parent's band, so its upstream end is a
     /// junction, not a free end, and the paper's rule gives it no initial vertex.
     pub recovery_from_junctions: bool,
+    /// With [`Self::recovery_from_junctions`], such a start moves this many pixels along its
+    /// path, away from the junction (ours, session 25): where a diverging line leaves the
+    /// line already traced, the uncovered skeleton starts in the blob between the two, and
+    /// the heading measured there points off both. 0 starts at the junction; 10 (1 m at the
+    /// default 10 cm) was chosen on the dev sets (docs/inference.md).
+    pub recovery_junction_skip_px: usize,
     /// After recovery, cut the leading and trailing stretches of boundaries that retrace
     /// another (ours: a recovery trace often starts on a traced line and follows it).
     pub dedupe: Option<DuplicateConfig>,
@@ -89,6 +95,7 @@ impl Default for ExtractConfig {
             recovery_min_px: 150.0,
             recovery_rounds: 3,
             recovery_from_junctions: true,
+            recovery_junction_skip_px: 10,
             dedupe: Some(DuplicateConfig::default()),
             decoder: DecoderConfig {
                 max_steps: 400,
@@ -211,6 +218,23 @@ fn skeleton_paths(mask: &Raster<bool>, min_px: f64) -> Vec<SkeletonPath> {
     trace_skeleton(&skeletonize(mask), min_px)
 }
 
+/// Make `path`'s junction ends free ends (recovery starts), each moved `skip_px` pixels along
+/// the path away from its junction ([`ExtractConfig::recovery_junction_skip_px`]), keeping at
+/// least `keep_px` pixels.
+fn junction_ends_to_starts(path: &mut SkeletonPath, skip_px: usize, keep_px: usize) {
+    let skip = |p: &SkeletonPath| skip_px.min(p.pixels.len().saturating_sub(keep_px));
+    if path.start == NodeKind::Junction {
+        path.start = NodeKind::End;
+        let k = skip(path);
+        path.pixels.drain(..k);
+    }
+    if path.end == NodeKind::Junction {
+        path.end = NodeKind::End;
+        let k = skip(path);
+        path.pixels.truncate(path.pixels.len() - k);
+    }
+}
+
 /// Initial vertices from skeleton paths: the free ends with the heading into the path
 /// ("Distance Transform Network", use 2), forward-heading ones only when
 /// [`ExtractConfig::forward_only`], upstream first.
@@ -283,11 +307,11 @@ pub fn extract_topology<P: VertexPredictor>(
             let mut paths = skeleton_paths(&rest, cfg.recovery_min_px);
             if cfg.recovery_from_junctions {
                 for p in &mut paths {
-                    for end in [&mut p.start, &mut p.end] {
-                        if *end == NodeKind::Junction {
-                            *end = NodeKind::End;
-                        }
-                    }
+                    junction_ends_to_starts(
+                        p,
+                        cfg.recovery_junction_skip_px,
+                        cfg.endpoint_lookahead_px + 2,
+                    );
                 }
             }
             let more = initial_vertices(&paths, grid, cfg);
@@ -449,6 +473,36 @@ mod tests {
                 .iter()
                 .all(|b| b.polyline.end().x > b.polyline.start().x)
         );
+    }
+
+    #[test]
+    fn junction_ends_move_along_their_path() {
+        let path = |start, end, n: usize| SkeletonPath {
+            pixels: (0..n).map(|c| (c, 7)).collect(),
+            start,
+            end,
+        };
+        let (j, e) = (NodeKind::Junction, NodeKind::End);
+        // A junction start moves 10 pixels in; a free end stays.
+        let mut p = path(j, e, 50);
+        junction_ends_to_starts(&mut p, 10, 14);
+        assert_eq!((p.start, p.pixels[0], p.pixels.len()), (e, (10, 7), 40));
+        // A junction end moves back along the path.
+        let mut p = path(e, j, 50);
+        junction_ends_to_starts(&mut p, 10, 14);
+        assert_eq!(
+            (p.end, p.pixels[p.pixels.len() - 1], p.pixels.len()),
+            (e, (39, 7), 40)
+        );
+        // Both, on a short path: never below `keep` pixels.
+        let mut p = path(j, j, 20);
+        junction_ends_to_starts(&mut p, 10, 14);
+        assert_eq!(p.pixels.len(), 14);
+        assert_eq!((p.start, p.end), (e, e));
+        // No skip: only the kinds change.
+        let mut p = path(j, e, 50);
+        junction_ends_to_starts(&mut p, 0, 14);
+        assert_eq!((p.start, p.pixels.len()), (e, 50));
     }
 
     #[test]
