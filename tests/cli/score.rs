@@ -27,6 +27,8 @@ fn score_prints_table_1_and_writes_json_and_overlay() {
         stdout.contains("3 of 4 ground-truth boundaries correct"),
         "{stdout}"
     );
+    // The fixture says nothing of what placed its events.
+    assert!(!stdout.contains("Events by origin"), "{stdout}");
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&json).expect("json written")).expect("valid json");
     let t = &report["thresholds"];
@@ -40,6 +42,37 @@ fn score_prints_table_1_and_writes_json_and_overlay() {
     assert_eq!(report["merges"]["matched"], 0);
     let bytes = std::fs::read(&png).expect("overlay written");
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn a_prediction_that_names_its_events_origins_is_scored_by_origin() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let text_in = std::fs::read_to_string(fixture("fork_merge_pred.geojson")).expect("fixture");
+    let tagged = text_in.replace(
+        "\"parent\": 12 }",
+        "\"parent\": 12, \"fork_origin\": \"event_map\" }",
+    );
+    assert_ne!(tagged, text_in, "the fixture's fork branch is tagged");
+    let pred = dir.path().join("pred.geojson");
+    std::fs::write(&pred, tagged).expect("write");
+    let gt = fixture("fork_merge_gt.geojson");
+    let out = dagmap(&[
+        "score",
+        "--pred",
+        pred.to_str().expect("utf-8"),
+        "--gt",
+        gt.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "stderr: {}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains(
+            "Events by origin, matched of predicted within 5 m: forks: state header 0 of 0, \
+             event map 1 of 1, geometry 0 of 0; merges: state header 0 of 0, event map 0 of 0, \
+             geometry 0 of 0."
+        ),
+        "{stdout}"
+    );
 }
 
 #[test]

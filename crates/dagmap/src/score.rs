@@ -85,5 +85,17 @@ pub fn run(args: &Args) -> Result<Report> {
     }
     stage.commit().context("committing the outputs")?;
     println!("{}", report.to_markdown(&args.pred.display().to_string()));
+    // A prediction that says what placed its events (ours does, `EventOrigin`): which of
+    // them match.
+    if pred
+        .forks()
+        .chain(pred.merges())
+        .any(|v| pred.vertex(v).origin != dagmap_graph::EventOrigin::Given)
+    {
+        println!(
+            "{}",
+            dagmap_metrics::events_by_origin(&pred, &gt, 5.0).to_line()
+        );
+    }
     Ok(report)
 }
