@@ -1,6 +1,21 @@
 //! `dagmap score`: the paper's metrics between two lane graphs, JSON and overlays, and its refusals.
 
 use crate::common::{dagmap, fixture, text};
+use std::path::Path;
+use std::process::Output;
+
+/// `dagmap score --pred PRED --gt GT` and `extra` flags.
+fn score(pred: &Path, gt: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "score",
+        "--pred",
+        pred.to_str().expect("utf-8"),
+        "--gt",
+        gt.to_str().expect("utf-8"),
+    ];
+    args.extend_from_slice(extra);
+    dagmap(&args)
+}
 
 #[test]
 fn score_prints_table_1_and_writes_json_and_overlay() {
@@ -9,17 +24,16 @@ fn score_prints_table_1_and_writes_json_and_overlay() {
     let png = dir.path().join("overlay.png");
     let pred = fixture("fork_merge_pred.geojson");
     let gt = fixture("fork_merge_gt.geojson");
-    let out = dagmap(&[
-        "score",
-        "--pred",
-        pred.to_str().expect("utf-8"),
-        "--gt",
-        gt.to_str().expect("utf-8"),
-        "--json",
-        json.to_str().expect("utf-8"),
-        "--overlay",
-        png.to_str().expect("utf-8"),
-    ]);
+    let out = score(
+        &pred,
+        &gt,
+        &[
+            "--json",
+            json.to_str().expect("utf-8"),
+            "--overlay",
+            png.to_str().expect("utf-8"),
+        ],
+    );
     assert!(out.status.success(), "stderr: {}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("P @ 2 px (10 cm)"), "{stdout}");
@@ -56,13 +70,7 @@ fn a_prediction_that_names_its_events_origins_is_scored_by_origin() {
     let pred = dir.path().join("pred.geojson");
     std::fs::write(&pred, tagged).expect("write");
     let gt = fixture("fork_merge_gt.geojson");
-    let out = dagmap(&[
-        "score",
-        "--pred",
-        pred.to_str().expect("utf-8"),
-        "--gt",
-        gt.to_str().expect("utf-8"),
-    ]);
+    let out = score(&pred, &gt, &[]);
     assert!(out.status.success(), "stderr: {}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(
@@ -78,22 +86,20 @@ fn a_prediction_that_names_its_events_origins_is_scored_by_origin() {
 #[test]
 fn identical_graphs_score_one_at_other_resolutions() {
     let gt = fixture("fork_merge_gt.geojson");
-    let g = gt.to_str().expect("utf-8");
     let dir = tempfile::tempdir().expect("tempdir");
     let json = dir.path().join("r.json");
-    let out = dagmap(&[
-        "score",
-        "--pred",
-        g,
-        "--gt",
-        g,
-        "--res",
-        "0.1",
-        "--thresholds",
-        "1,4",
-        "--json",
-        json.to_str().expect("utf-8"),
-    ]);
+    let out = score(
+        &gt,
+        &gt,
+        &[
+            "--res",
+            "0.1",
+            "--thresholds",
+            "1,4",
+            "--json",
+            json.to_str().expect("utf-8"),
+        ],
+    );
     assert!(out.status.success(), "{}", text(&out.stderr));
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&json).expect("json")).expect("valid");
@@ -111,15 +117,7 @@ fn malformed_input_fails_with_the_file_and_feature_and_writes_nothing() {
     let json = dir.path().join("never.json");
     let bad = fixture("malformed.geojson");
     let gt = fixture("fork_merge_gt.geojson");
-    let out = dagmap(&[
-        "score",
-        "--pred",
-        bad.to_str().expect("utf-8"),
-        "--gt",
-        gt.to_str().expect("utf-8"),
-        "--json",
-        json.to_str().expect("utf-8"),
-    ]);
+    let out = score(&bad, &gt, &["--json", json.to_str().expect("utf-8")]);
     assert!(!out.status.success());
     let err = text(&out.stderr);
     assert!(
@@ -128,24 +126,11 @@ fn malformed_input_fails_with_the_file_and_feature_and_writes_nothing() {
     );
     assert!(!json.exists());
 
-    let out = dagmap(&[
-        "score",
-        "--pred",
-        "/no/such/file.geojson",
-        "--gt",
-        gt.to_str().expect("utf-8"),
-    ]);
+    let out = score(Path::new("/no/such/file.geojson"), &gt, &[]);
     assert!(!out.status.success());
     assert!(text(&out.stderr).contains("/no/such/file.geojson"));
 
-    let out = dagmap(&[
-        "score",
-        "--pred",
-        gt.to_str().expect("utf-8"),
-        "--gt",
-        gt.to_str().expect("utf-8"),
-        "--res=-1",
-    ]);
+    let out = score(&gt, &gt, &["--res=-1"]);
     assert!(!out.status.success());
     assert!(
         text(&out.stderr).contains("metres_per_pixel"),

@@ -325,10 +325,7 @@ impl LaneGraph {
                 } else {
                     Vec::new()
                 };
-                let origin_at = |v: Option<&VertexId>, linked: bool| {
-                    v.filter(|_| linked)
-                        .map_or(EventOrigin::Given, |&v| self.vertex(v).origin)
-                };
+                let (fork_origin, merge_origin) = self.link_origins(&path, m);
                 Some(LaneBoundary {
                     id: m.id,
                     polyline,
@@ -336,11 +333,29 @@ impl LaneGraph {
                     parent: m.parent,
                     merges_into: m.merges_into,
                     segment_markings,
-                    fork_origin: origin_at(path.first(), m.parent.is_some()),
-                    merge_origin: origin_at(path.last(), m.merges_into.is_some()),
+                    fork_origin,
+                    merge_origin,
                 })
             })
             .collect()
+    }
+
+    /// What placed the fork boundary `meta` starts at and the merge it ends at, from its path
+    /// ([`LaneGraph::boundary_paths`]): the first and last vertices' origins, or
+    /// [`EventOrigin::Given`] where it has no parent or no merge target.
+    pub(crate) fn link_origins(
+        &self,
+        path: &[VertexId],
+        meta: &BoundaryMeta,
+    ) -> (EventOrigin, EventOrigin) {
+        let at = |v: Option<&VertexId>, linked: bool| {
+            v.filter(|_| linked)
+                .map_or(EventOrigin::Given, |&v| self.vertex(v).origin)
+        };
+        (
+            at(path.first(), meta.parent.is_some()),
+            at(path.last(), meta.merges_into.is_some()),
+        )
     }
 
     /// For every boundary, in [`LaneGraph::boundary_metas`] order, its vertex ids in order, the

@@ -21,8 +21,8 @@ impl LaneGraph {
     /// `merge_origin` where known ([`crate::EventOrigin`], read back), and per segment
     /// `segment_markings` where the marking varies along the boundary; one Point per fork and
     /// merge vertex (`kind` `fork` / `merge`, `boundary`, `vertex`, `confidence`, and `origin`
-    /// where one is known: `state_header`, `event_map` or `geometry`, [`crate::EventOrigin`]). Zero-length
-    /// boundaries are left out. The collection
+    /// where one is known: `state_header`, `event_map` or `geometry`, [`crate::EventOrigin`]).
+    /// Zero-length boundaries are left out. The collection
     /// carries a foreign member `"dagmap": {"frame": "local_metric", "units": "m"}`: coordinates
     /// are metres in a local frame, not RFC 7946 longitude/latitude.
     pub fn to_geojson(&self) -> FeatureCollection {
@@ -61,14 +61,10 @@ impl LaneGraph {
             }
             props.insert("confidence".into(), conf.into());
             // What placed the fork it starts at and the merge it ends at, where known.
-            for (key, linked, v) in [
-                ("fork_origin", m.parent.is_some(), ids.first()),
-                ("merge_origin", m.merges_into.is_some(), ids.last()),
-            ] {
-                if let Some(&v) = v.filter(|_| linked)
-                    && self.vertex(v).origin != EventOrigin::Given
-                {
-                    props.insert(key.into(), self.vertex(v).origin.name().into());
+            let (fork, merge) = self.link_origins(&ids, m);
+            for (key, origin) in [("fork_origin", fork), ("merge_origin", merge)] {
+                if origin != EventOrigin::Given {
+                    props.insert(key.into(), origin.name().into());
                 }
             }
             features.push(Feature {

@@ -146,7 +146,7 @@ pub struct Vertex {
     #[serde(default)]
     pub marking: Marking,
     /// What put this vertex's Fork or Terminate state on it ([`EventOrigin::Given`] when
-    /// nothing we know of did, and at most Normal vertices).
+    /// nothing we know of did, and on Normal vertices).
     #[serde(default)]
     pub origin: EventOrigin,
 }

@@ -56,16 +56,13 @@ pub fn events_at_radii(
     gt: &dagmap_graph::LaneGraph,
     radii_m: &[f64],
 ) -> Vec<RadiusEvents> {
-    let pos = |g: &dagmap_graph::LaneGraph, ids: Vec<usize>| -> Vec<Point2> {
-        ids.into_iter().map(|v| g.vertex(v).position).collect()
-    };
     let (pf, gf) = (
-        pos(pred, pred.forks().collect()),
-        pos(gt, gt.forks().collect()),
+        positions(pred, &pred.forks().collect::<Vec<_>>()),
+        positions(gt, &gt.forks().collect::<Vec<_>>()),
     );
     let (pm, gm) = (
-        pos(pred, pred.merges().collect()),
-        pos(gt, gt.merges().collect()),
+        positions(pred, &pred.merges().collect::<Vec<_>>()),
+        positions(gt, &gt.merges().collect::<Vec<_>>()),
     );
     radii_m
         .iter()
@@ -75,6 +72,11 @@ pub fn events_at_radii(
             merges: match_events(&pm, &gm, r),
         })
         .collect()
+}
+
+/// The positions of vertices `ids` of `graph`.
+fn positions(graph: &dagmap_graph::LaneGraph, ids: &[usize]) -> Vec<Point2> {
+    ids.iter().map(|&v| graph.vertex(v).position).collect()
 }
 
 /// Predicted events of one kind placed by one [`EventOrigin`], and how many of them match a
@@ -104,6 +106,10 @@ pub struct EventsByOrigin {
 }
 
 impl EventsByOrigin {
+    /// The matching radius `dagmap eval`, `dagmap score` and `dagmap demo` count origins at
+    /// (metres): issue 19's event targets are at 5 m.
+    pub const RADIUS_M: f64 = 5.0;
+
     /// Add another image's counts (at the same radius; an empty `self` takes `other`'s).
     pub fn add(&mut self, other: &EventsByOrigin) {
         if self.forks.is_empty() && self.merges.is_empty() {
@@ -169,10 +175,7 @@ pub fn events_by_origin(
     radius_m: f64,
 ) -> EventsByOrigin {
     let count = |p: Vec<usize>, g: Vec<usize>| -> Vec<OriginCount> {
-        let pos = |graph: &dagmap_graph::LaneGraph, ids: &[usize]| -> Vec<Point2> {
-            ids.iter().map(|&v| graph.vertex(v).position).collect()
-        };
-        let to = event_matches(&pos(pred, &p), &pos(gt, &g), radius_m);
+        let to = event_matches(&positions(pred, &p), &positions(gt, &g), radius_m);
         EventOrigin::ALL
             .iter()
             .map(|&origin| {
@@ -451,19 +454,8 @@ mod tests {
         let f = pred.forks().next().expect("a fork");
         pred.set_origin(f, EventOrigin::EventMap);
         let near = events_by_origin(&pred, &gt, 5.0);
-        let count = |o: EventOrigin| near.forks.iter().find(|c| c.origin == o).copied();
-        assert_eq!(
-            count(EventOrigin::EventMap),
-            Some(OriginCount {
-                origin: EventOrigin::EventMap,
-                predicted: 1,
-                matched: 1
-            })
-        );
-        assert_eq!(
-            count(EventOrigin::StateHeader).map(|c| c.predicted),
-            Some(0)
-        );
+        assert_eq!(count_in(&near, EventOrigin::EventMap), (1, 1));
+        assert_eq!(count_in(&near, EventOrigin::StateHeader), (0, 0));
         assert_eq!(
             near.to_line(),
             "Events by origin, matched of predicted within 5 m: forks: state header 0 of 0, \

@@ -129,7 +129,7 @@ pub fn run(args: &Args) -> Result<()> {
     )?;
     write_overlay(&img, &out.graph, Some(&gt), &args.out.join("overlay.png"))?;
     let report = score_one(&out.graph, &gt, crop.grid.metres_per_pixel)?;
-    let origins = events_by_origin(&out.graph, &gt, 5.0);
+    let origins = events_by_origin(&out.graph, &gt, EventsByOrigin::RADIUS_M);
     let md = write_scores(&args.out, &report, &origins, &provenance)?;
     stage.commit().context("committing the outputs")?;
     println!("{md}");

@@ -316,7 +316,8 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         ));
     }
     md.push_str(&format!(
-        "\nOurs' events by origin (`docs/inference.md`), matched of predicted within {ORIGIN_RADIUS_M} m: {}.\n",
+        "\nOurs' events by origin (`docs/inference.md`), matched of predicted within {} m: {}.\n",
+        EventsByOrigin::RADIUS_M,
         scores.origins.counts()
     ));
     if scores.per_split.len() > 1 {
@@ -343,12 +344,9 @@ struct Scored {
     signal: StateSignal,
     /// The same steps scored by the event header's maps (`None` without the header).
     event_signal: Option<StateSignal>,
-    /// Ours' forks and merges by what placed them, matched within [`ORIGIN_RADIUS_M`].
+    /// Ours' forks and merges by what placed them, matched within [`EventsByOrigin::RADIUS_M`].
     origins: EventsByOrigin,
 }
-
-/// The matching radius of the events-by-origin line (issue 19's event targets are at 5 m).
-const ORIGIN_RADIUS_M: f64 = 5.0;
 
 /// Ours' event maps and their peaks (a model with the event header).
 type OursEvents = (EventMaps, Vec<EventPoint>);
@@ -481,7 +479,7 @@ fn score_crops(
             ev.add(p, &gt)?;
         }
         signal.add(&preds[3], &gt);
-        origins.add(&events_by_origin(&preds[3], &gt, ORIGIN_RADIUS_M));
+        origins.add(&events_by_origin(&preds[3], &gt, EventsByOrigin::RADIUS_M));
         if let Some((maps, _)) = &maps {
             event_signal
                 .get_or_insert_default()

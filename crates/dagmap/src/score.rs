@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use dagmap_geom::write_atomically;
 use dagmap_graph::AttachOptions;
 use dagmap_maps::read_geojson_any;
-use dagmap_metrics::{Evaluator, MetricsConfig, Report};
+use dagmap_metrics::{Evaluator, EventsByOrigin, MetricsConfig, Report, events_by_origin};
 use std::path::PathBuf;
 
 /// Flags of `dagmap score`.
@@ -92,10 +92,8 @@ pub fn run(args: &Args) -> Result<Report> {
         .chain(pred.merges())
         .any(|v| pred.vertex(v).origin != dagmap_graph::EventOrigin::Given)
     {
-        println!(
-            "{}",
-            dagmap_metrics::events_by_origin(&pred, &gt, 5.0).to_line()
-        );
+        let origins = events_by_origin(&pred, &gt, EventsByOrigin::RADIUS_M);
+        println!("{}", origins.to_line());
     }
     Ok(report)
 }
