@@ -109,6 +109,15 @@ train-state-events: datasets-roi
     cargo run --release -- train --config configs/cpu-roi-state-events.toml --data datasets/synth-r0 --init models/cpu-roi-events --out runs/cpu-roi-state-events --no-calibrate --steps 9234 {{ if path_exists("runs/cpu-roi-state-events/checkpoint") == "true" { "--resume" } else { "" } }}
     cp models/cpu-roi-events/map.json runs/cpu-roi-state-events/checkpoint/
 
+# Issue 19's third stage tried in session 26 and not bundled (configs/cpu-roi-state-max.toml, docs/training.md): the state header reads the event maps and pools their peak (max beside mean), trained alone on the frozen default for 6000 steps (about 11 minutes); resumes from runs/cpu-roi-state-max/checkpoint
+train-state-max: datasets-events
+    cargo run --release -- train --config configs/cpu-roi-state-max.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi-events-real --out runs/cpu-roi-state-max --no-calibrate {{ if path_exists("runs/cpu-roi-state-max/checkpoint") == "true" { "--resume" } else { "" } }}
+    cp models/cpu-roi-events-real/map.json runs/cpu-roi-state-max/checkpoint/
+
+# The best AUROC the paper's own state labels allow on the state signal, per dataset (docs/training.md): ground truth only, no model
+state-label-bound: datasets-events datasets-dev2
+    python3 tools/state_label_bound.py datasets/synth-dev datasets/synth-dev2 datasets/synth-real-events datasets/synth-u24 datasets/synth-exid-events
+
 # The second stage tried and not bundled (docs/training.md): on to step 16000 with the real-map event crops too
 train-events-more: datasets-events train-events
     cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --out runs/cpu-roi-events --no-calibrate --resume --steps 16000

@@ -260,10 +260,12 @@ fn set_vars(
 
 /// Start a second training stage from the trained model in `dir` (a checkpoint folder):
 /// `varmap` (built for `expected`) takes every variable the checkpoint has. The network
-/// configurations must agree except for `events` and `state_events`, and only the event
-/// header's variables (`event.*`) may be missing from it (they keep their initialisation).
-/// A model without `state_events` gives one with it its state header: the input convolution's
-/// two new channels (the event maps) start at zero, so the header starts out as it was.
+/// configurations must agree except for `events`, `state_events` and `state_max_pool`, and
+/// only the event header's variables (`event.*`) may be missing from it (they keep their
+/// initialisation). A model without `state_events` gives one with it its state header: the
+/// input convolution's two new channels (the event maps) start at zero, so the header starts
+/// out as it was. Likewise without `state_max_pool`: the output layer's weights on the
+/// maximum start at zero.
 /// Returns how many variables were set.
 pub fn init_from_checkpoint(
     dir: &Path,
@@ -280,6 +282,8 @@ pub fn init_from_checkpoint(
     theirs.events = expected.net.events;
     let widened = expected.net.state_events && !cfg.net.state_events;
     theirs.state_events = expected.net.state_events;
+    let pooled = expected.net.state_max_pool && !cfg.net.state_max_pool;
+    theirs.state_max_pool = expected.net.state_max_pool;
     if theirs != expected.net {
         return Err(bad(format!(
             "it was trained with another network configuration ({:?}); this run extends {:?}",
@@ -296,8 +300,14 @@ pub fn init_from_checkpoint(
         let mut out = HashMap::new();
         for (name, var) in data.iter() {
             match weights.get(name) {
-                Some(t) if widened && name == STATE_INPUT_WEIGHT => {
-                    out.insert(name.clone(), widened_input(t, var.dims()).map_err(bad)?);
+                Some(t)
+                    if (widened && name == STATE_INPUT_WEIGHT)
+                        || (pooled && name == STATE_OUTPUT_WEIGHT) =>
+                {
+                    out.insert(
+                        name.clone(),
+                        with_zero_inputs(name, t, var.dims()).map_err(bad)?,
+                    );
                 }
                 Some(t) => {
                     out.insert(name.clone(), t.clone());
@@ -330,25 +340,26 @@ pub fn init_from_checkpoint(
 /// The state header's input convolution: `[hidden, channels, 3, 3]`.
 const STATE_INPUT_WEIGHT: &str = "state.rnn.wx.weight";
 
-/// `t` (`[out, c, k, k]`) with zero input channels appended up to `dims` (`[out, c + n, k, k]`).
-fn widened_input(t: &Tensor, dims: &[usize]) -> std::result::Result<Tensor, String> {
+/// The state header's output layer: `[3, hidden]`, `[3, 2 hidden]` with `state_max_pool`.
+const STATE_OUTPUT_WEIGHT: &str = "state.out.weight";
+
+/// Weight `name`, `t` (`[out, c, ...]`), with zero inputs appended up to `dims` (`[out, c + n,
+/// ...]`).
+fn with_zero_inputs(name: &str, t: &Tensor, dims: &[usize]) -> std::result::Result<Tensor, String> {
     let have = t.dims();
-    if have.len() != 4
-        || dims.len() != 4
+    if have.len() != dims.len()
+        || have.len() < 2
         || have[0] != dims[0]
         || have[2..] != dims[2..]
         || have[1] > dims[1]
     {
         return Err(format!(
-            "{STATE_INPUT_WEIGHT} is {have:?} in the checkpoint, {dims:?} here: not the same header with input channels added"
+            "{name} is {have:?} in the checkpoint, {dims:?} here: not the same layer with inputs added"
         ));
     }
-    let extra = Tensor::zeros(
-        (dims[0], dims[1] - have[1], dims[2], dims[3]),
-        t.dtype(),
-        t.device(),
-    )
-    .map_err(|e| e.to_string())?;
+    let mut shape = dims.to_vec();
+    shape[1] = dims[1] - have[1];
+    let extra = Tensor::zeros(shape, t.dtype(), t.device()).map_err(|e| e.to_string())?;
     Tensor::cat(&[t, &extra], 1).map_err(|e| e.to_string())
 }
 

@@ -81,6 +81,11 @@ pub struct NetConfig {
     /// Needs `events` and `state`.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub state_events: bool,
+    /// The state header pools its ConvRNN's output by the mean and the maximum over the RoI,
+    /// where the paper's header has the mean alone (ours; issue 19: a peak of the event maps
+    /// inside the RoI should survive the pooling). Needs `state`.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub state_max_pool: bool,
 }
 
 impl Default for NetConfig {
@@ -101,6 +106,7 @@ impl Default for NetConfig {
             state_labels: StateLabels::Vertex,
             events: false,
             state_events: false,
+            state_max_pool: false,
         }
     }
 }
@@ -131,6 +137,12 @@ impl NetConfig {
             return Err(err(
                 "net.state_events",
                 "the state header reads the event maps: needs events = true and state = true",
+            ));
+        }
+        if self.state_max_pool && !self.state {
+            return Err(err(
+                "net.state_max_pool",
+                "pools the state header's output: needs state = true",
             ));
         }
         Ok(())

@@ -158,11 +158,13 @@ impl DirectionHeader {
 
 /// State header: the direction header's architecture with global average pooling, on the
 /// position header's rotated RoI (appendix, "State Header") -> logits over
-/// {Normal, Fork, Terminate}.
+/// {Normal, Fork, Terminate}. With `[net] state_max_pool` (ours) the maximum over the RoI
+/// joins the average.
 pub struct StateHeader {
     /// Its ConvRNN.
     pub rnn: ConvRnn,
     out: Linear,
+    max_pool: bool,
 }
 
 /// Build the state header.
@@ -175,7 +177,12 @@ pub fn state_header(cfg: &NetConfig, vb: VarBuilder<'_>) -> Result<StateHeader> 
             cfg.memory,
             vb.pp("rnn"),
         )?,
-        out: candle_nn::linear(cfg.rnn_hidden, 3, vb.pp("out"))?,
+        out: candle_nn::linear(
+            cfg.rnn_hidden * (1 + usize::from(cfg.state_max_pool)),
+            3,
+            vb.pp("out"),
+        )?,
+        max_pool: cfg.state_max_pool,
     })
 }
 
@@ -183,10 +190,14 @@ impl StateHeader {
     /// (logits `[3]`, new hidden state).
     pub fn step(&self, x: &Tensor, h: Option<&Tensor>) -> Result<(Tensor, Tensor)> {
         let h = self.rnn.step(x, h)?; // [1, hidden, S, S]
-        let pooled = h
-            .flatten_from(2)?
-            .mean_keepdim(D::Minus1)?
-            .squeeze(D::Minus1)?; // [1, hidden]
+        let flat = h.flatten_from(2)?; // [1, hidden, S * S]
+        let mean = flat.mean_keepdim(D::Minus1)?.squeeze(D::Minus1)?; // [1, hidden]
+        let pooled = if self.max_pool {
+            let max = flat.max_keepdim(D::Minus1)?.squeeze(D::Minus1)?; // [1, hidden]
+            Tensor::cat(&[&mean, &max], 1)? // [1, 2 hidden]
+        } else {
+            mean
+        };
         Ok((self.out.forward(&pooled)?.squeeze(0)?, h))
     }
 }

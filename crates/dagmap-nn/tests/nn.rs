@@ -741,3 +741,78 @@ fn the_state_header_reads_the_event_maps_only_with_both_headers() {
     let e = step(&net.features_without_events(&img).unwrap()).unwrap_err();
     assert!(e.to_string().contains("state_events"), "{e}");
 }
+
+#[test]
+fn a_state_header_widened_for_the_event_maps_and_the_max_pool_starts_as_it_was() {
+    let small = NetConfig {
+        width: 4,
+        feature_channels: 4,
+        rnn_hidden: 4,
+        events: true,
+        state_labels: StateLabels::Roi,
+        ..NetConfig::default()
+    };
+    let e = NetConfig {
+        state_max_pool: true,
+        state: false,
+        events: false,
+        ..small.clone()
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("net.state_max_pool"), "{e}");
+    let old = Config {
+        net: small.clone(),
+        ..Config::default()
+    };
+    let vm = VarMap::new();
+    let net = dagmapper(&old.net, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ckpt");
+    let opt = AmsGrad::new(sorted_vars(&vm), AmsGradConfig::default()).unwrap();
+    save_checkpoint(&dir, &vm, &opt, &old, 1).unwrap();
+    let new = Config {
+        net: NetConfig {
+            state_events: true,
+            state_max_pool: true,
+            ..small
+        },
+        ..Config::default()
+    };
+    new.net.validate().unwrap();
+    let vm2 = VarMap::new();
+    let net2 = dagmapper(&new.net, VarBuilder::from_varmap(&vm2, DType::F32, &cpu())).unwrap();
+    // Before the initialisation the new header differs (random weights on the maximum).
+    init_from_checkpoint(&dir, &vm2, &new, &cpu()).unwrap();
+    let out = vm2.data().lock().unwrap()["state.out.weight"]
+        .as_tensor()
+        .dims()
+        .to_vec();
+    assert_eq!(out, vec![3, 2 * new.net.rnn_hidden]);
+    let img = image_tensor(&two_line_image(128, 64), 128, 64, &cpu()).unwrap();
+    let parent = Tensor::new(&[4.0f32, 8.0], &cpu()).unwrap();
+    let logits = |net: &DagMapperNet| -> Vec<f32> {
+        let feats = net.features(&img).unwrap();
+        let mut hidden = Hidden::default();
+        let mut all = Vec::new();
+        // Two steps, so the ConvRNN's memory of the new channels counts too.
+        for _ in 0..2 {
+            let (_, _, l) = net
+                .position_and_state(
+                    &feats,
+                    &parent,
+                    0.3,
+                    dagmap_graph::VertexState::Normal,
+                    &mut hidden,
+                )
+                .unwrap();
+            all.extend(l.unwrap().to_vec1::<f32>().unwrap());
+        }
+        all
+    };
+    let (a, b) = (logits(&net), logits(&net2));
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-5, "{a:?} against {b:?}");
+    }
+}
