@@ -114,9 +114,17 @@ train-state-max: datasets-events
     cargo run --release -- train --config configs/cpu-roi-state-max.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi-events-real --out runs/cpu-roi-state-max --no-calibrate {{ if path_exists("runs/cpu-roi-state-max/checkpoint") == "true" { "--resume" } else { "" } }}
     cp models/cpu-roi-events-real/map.json runs/cpu-roi-state-max/checkpoint/
 
-# The best AUROC the paper's own state labels allow on the state signal, per dataset (docs/training.md): ground truth only, no model
+# The state signal's AUROC of the paper's own state labels given as 0/1 scores, per dataset (docs/training.md): ground truth only, no model
 state-label-bound: datasets-events datasets-dev2
     python3 tools/state_label_bound.py datasets/synth-dev datasets/synth-dev2 datasets/synth-real-events datasets/synth-u24 datasets/synth-exid-events
+
+# Issue 19, session 26 (docs/training.md, "The tracer on real road geometry too"): models/cpu-roi's tracer fine-tuned, every weight, on synth-r0 and the real-map event crops (40 minutes; resumes)
+train-real: datasets-events
+    cargo run --release -- train --config configs/cpu-roi-real.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi --out runs/cpu-roi-real --no-calibrate --max-minutes 40 {{ if path_exists("runs/cpu-roi-real/checkpoint") == "true" { "--resume" } else { "" } }}
+
+# Its second stage: the default's event header trained on, alone, on the frozen fine-tuned tracer (configs/cpu-roi-events-real.toml, 10 minutes), then calibrated on 12 training crops
+train-real-events: train-real
+    cargo run --release -- train --config configs/cpu-roi-events-real.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi-events-real --init runs/cpu-roi-real/checkpoint --out runs/cpu-roi-real-events --no-calibrate --max-minutes 10 {{ if path_exists("runs/cpu-roi-real-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
 # The second stage tried and not bundled (docs/training.md): on to step 16000 with the real-map event crops too
 train-events-more: datasets-events train-events

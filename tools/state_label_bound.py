@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""How well the paper's state labels can score on the state signal's AUROC (issue 19).
+"""How the paper's state labels, given as 0/1 scores, score on the state signal's AUROC (issue 19).
 
     python3 tools/state_label_bound.py DATASET [DATASET ...]
 
@@ -13,8 +13,10 @@ Normal otherwise; a through line passing a merge, or a branch leaving its fork, 
 This walks every ground-truth boundary of each crop's `gt/*.json` (the whole ground truth,
 not cut to observed road) in 1.6 m steps (the CPU recipe's step), gives each step the
 paper's label as a perfect header would (1 for Fork or Terminate, 0 for Normal) and prints
-the AUROC of that 0/1 score against the signal's "holds a ground-truth event": the best a
-header that learned its labels perfectly could reach on the ground truth's own paths.
+the AUROC of that 0/1 score against the signal's "holds a ground-truth event". It is what a
+header that gave exactly its labels would score on the ground truth's own paths. It is not a
+bound on a header's probabilities: one that is unsure near other lines' events ranks those
+steps above the ones far from every event, and scores higher.
 """
 import glob
 import json

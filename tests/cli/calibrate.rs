@@ -40,6 +40,36 @@ fn calibrate_fits_the_ridge_weight_into_the_model_folder_and_map_reads_it() {
         s[0].as_f64().unwrap() + s[1].as_f64().unwrap()
     };
     assert!(score(1) >= score(0) && score(1) >= score(2), "{stored}");
+    // A second fit over a map.json with other settings keeps them and replaces the ridge.
+    std::fs::write(
+        model.join("map.json"),
+        r#"{"ridge": {"weight": 0.123}, "events": {"min_probability": 0.3, "suppress_m": 6.0}}"#,
+    )
+    .unwrap();
+    let o = dagmap(&[
+        "calibrate",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--part",
+        "all",
+        "--limit",
+        "1",
+        "--write",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("map.json")).unwrap()).unwrap();
+    assert_eq!(again["events"]["min_probability"], 0.3, "{again}");
+    assert_eq!(again["calibration"]["crops"], 1, "{again}");
+    assert!(again["ridge"]["weight"] != 0.123, "{again}");
+    assert!(again["ridge"]["search_m"].is_number(), "{again}");
+    std::fs::write(
+        model.join("map.json"),
+        serde_json::to_string(&stored).unwrap(),
+    )
+    .unwrap();
 
     // `map` reads the model's map.json, and what it writes `score` reads back (merges end on
     // their target).

@@ -80,7 +80,8 @@ pub fn read_map_config(path: Option<&Path>) -> Result<MapConfig> {
 }
 
 /// What `dagmap calibrate --write` stores: the settings that differ from `MapConfig`'s
-/// defaults, and how they were found.
+/// defaults, and how they were found. Other keys of a `map.json` already there (the event
+/// settings) are kept.
 #[derive(Debug, Serialize)]
 struct Stored {
     ridge: RidgeConfig,
@@ -173,7 +174,19 @@ pub fn calibrate(
             },
             calibration: summary,
         };
-        let json = serde_json::to_vec_pretty(&stored)?;
+        let mut merged = match std::fs::read(&path) {
+            Ok(bytes) => serde_json::from_slice::<serde_json::Value>(&bytes)
+                .with_context(|| format!("reading {}", path.display()))?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => serde_json::json!({}),
+            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+        };
+        let serde_json::Value::Object(fields) = &mut merged else {
+            anyhow::bail!("{}: not a JSON object", path.display());
+        };
+        if let serde_json::Value::Object(new) = serde_json::to_value(&stored)? {
+            fields.extend(new);
+        }
+        let json = serde_json::to_vec_pretty(&merged)?;
         write_atomically(&path, |w| std::io::Write::write_all(w, &json))
             .with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());
