@@ -174,22 +174,28 @@ pub fn calibrate(
             },
             calibration: summary,
         };
-        let mut merged = match std::fs::read(&path) {
-            Ok(bytes) => serde_json::from_slice::<serde_json::Value>(&bytes)
-                .with_context(|| format!("reading {}", path.display()))?,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => serde_json::json!({}),
-            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
-        };
-        let serde_json::Value::Object(fields) = &mut merged else {
-            anyhow::bail!("{}: not a JSON object", path.display());
-        };
-        if let serde_json::Value::Object(new) = serde_json::to_value(&stored)? {
-            fields.extend(new);
-        }
-        let json = serde_json::to_vec_pretty(&merged)?;
-        write_atomically(&path, |w| std::io::Write::write_all(w, &json))
-            .with_context(|| format!("writing {}", path.display()))?;
+        store_calibration(&path, &stored)?;
         println!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// Write `stored` into the `map.json` at `path` (atomically), keeping the other keys of one
+/// already there (the event settings).
+fn store_calibration(path: &Path, stored: &Stored) -> Result<()> {
+    let mut merged = match std::fs::read(path) {
+        Ok(bytes) => serde_json::from_slice::<serde_json::Value>(&bytes)
+            .with_context(|| format!("reading {}", path.display()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => serde_json::json!({}),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let serde_json::Value::Object(fields) = &mut merged else {
+        anyhow::bail!("{}: not a JSON object", path.display());
+    };
+    if let serde_json::Value::Object(new) = serde_json::to_value(stored)? {
+        fields.extend(new);
+    }
+    let json = serde_json::to_vec_pretty(&merged)?;
+    write_atomically(path, |w| std::io::Write::write_all(w, &json))
+        .with_context(|| format!("writing {}", path.display()))
 }
