@@ -2,6 +2,23 @@
 
 use crate::common::{dagmap, small_dataset, text};
 use std::path::Path;
+use std::process::Output;
+
+/// `dagmap calibrate --model MODEL --data DATA --part all --write` and `extra` flags.
+fn calibrate(model: &Path, data: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "calibrate",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--part",
+        "all",
+        "--write",
+    ];
+    args.extend_from_slice(extra);
+    dagmap(&args)
+}
 
 #[test]
 fn calibrate_fits_the_ridge_weight_into_the_model_folder_and_map_reads_it() {
@@ -14,16 +31,7 @@ fn calibrate_fits_the_ridge_weight_into_the_model_folder_and_map_reads_it() {
     for f in ["weights.safetensors", "config.toml", "state.json"] {
         std::fs::copy(bundled.join(f), model.join(f)).unwrap();
     }
-    let o = dagmap(&[
-        "calibrate",
-        "--model",
-        model.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--part",
-        "all",
-        "--write",
-    ]);
+    let o = calibrate(&model, &data, &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let said = text(&o.stdout);
     assert!(said.contains("ridge weight"), "{said}");
@@ -46,18 +54,7 @@ fn calibrate_fits_the_ridge_weight_into_the_model_folder_and_map_reads_it() {
         r#"{"ridge": {"weight": 0.123}, "events": {"min_probability": 0.3, "suppress_m": 6.0}}"#,
     )
     .unwrap();
-    let o = dagmap(&[
-        "calibrate",
-        "--model",
-        model.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--part",
-        "all",
-        "--limit",
-        "1",
-        "--write",
-    ]);
+    let o = calibrate(&model, &data, &["--limit", "1"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let again: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(model.join("map.json")).unwrap()).unwrap();

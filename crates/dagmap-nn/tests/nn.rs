@@ -783,13 +783,6 @@ fn a_state_header_widened_for_the_event_maps_and_the_max_pool_starts_as_it_was()
     new.net.validate().unwrap();
     let vm2 = VarMap::new();
     let net2 = dagmapper(&new.net, VarBuilder::from_varmap(&vm2, DType::F32, &cpu())).unwrap();
-    // Before the initialisation the new header differs (random weights on the maximum).
-    init_from_checkpoint(&dir, &vm2, &new, &cpu()).unwrap();
-    let out = vm2.data().lock().unwrap()["state.out.weight"]
-        .as_tensor()
-        .dims()
-        .to_vec();
-    assert_eq!(out, vec![3, 2 * new.net.rnn_hidden]);
     let img = image_tensor(&two_line_image(128, 64), 128, 64, &cpu()).unwrap();
     let parent = Tensor::new(&[4.0f32, 8.0], &cpu()).unwrap();
     let logits = |net: &DagMapperNet| -> Vec<f32> {
@@ -811,7 +804,19 @@ fn a_state_header_widened_for_the_event_maps_and_the_max_pool_starts_as_it_was()
         }
         all
     };
-    let (a, b) = (logits(&net), logits(&net2));
+    // Before the initialisation the new header differs (its own random weights).
+    let (a, fresh) = (logits(&net), logits(&net2));
+    assert!(
+        a.iter().zip(&fresh).any(|(x, y)| (x - y).abs() > 1e-3),
+        "{a:?} against {fresh:?}"
+    );
+    init_from_checkpoint(&dir, &vm2, &new, &cpu()).unwrap();
+    let out = vm2.data().lock().unwrap()["state.out.weight"]
+        .as_tensor()
+        .dims()
+        .to_vec();
+    assert_eq!(out, vec![3, 2 * new.net.rnn_hidden]);
+    let b = logits(&net2);
     for (x, y) in a.iter().zip(&b) {
         assert!((x - y).abs() < 1e-5, "{a:?} against {b:?}");
     }
