@@ -126,6 +126,17 @@ train-real: datasets-events
 train-real-events: train-real
     cargo run --release -- train --config configs/cpu-roi-events-real.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi-events-real --init runs/cpu-roi-real/checkpoint --out runs/cpu-roi-real-events --no-calibrate --max-minutes 10 {{ if path_exists("runs/cpu-roi-real-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
+# Issue 19, session 27 (docs/training.md): train-real's recipe at 2e-4 (configs/cpu-roi-real-slow.toml), 12000 steps, a copy of the weights every 1000 steps under runs/cpu-roi-real-slow/snapshots/ (about 40 minutes; resumes)
+train-real-slow: datasets-events
+    cargo run --release -- train --config configs/cpu-roi-real-slow.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi --out runs/cpu-roi-real-slow --no-calibrate --steps 12000 {{ if path_exists("runs/cpu-roi-real-slow/checkpoint") == "true" { "--resume" } else { "" } }}
+
+# A tracer (a checkpoint or snapshot) with the default model's event header and inference settings, unchanged (20 steps at learning rate 0), into OUT/checkpoint: for scoring a snapshot on the dev sets before its event header is trained
+with-default-events tracer out: datasets-roi
+    mkdir -p {{out}}
+    sed 's/^lr = .*/lr = 0.0/' configs/cpu-roi-events-real.toml > {{out}}/lr0.toml
+    cargo run --release -- train --config {{out}}/lr0.toml --data datasets/synth-r0 --init models/cpu-roi-events-real --init {{tracer}} --out {{out}} --no-calibrate --steps 20
+    cp models/cpu-roi-events-real/map.json {{out}}/checkpoint/
+
 # The second stage tried and not bundled (docs/training.md): on to step 16000 with the real-map event crops too
 train-events-more: datasets-events train-events
     cargo run --release -- train --config configs/cpu-roi-events.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --out runs/cpu-roi-events --no-calibrate --resume --steps 16000

@@ -102,6 +102,55 @@ fn train_checkpoints_and_resumes_exactly() {
     );
 }
 
+/// `[train] keep_every_steps`: a copy of the weights every N steps, beside the checkpoint that
+/// each save replaces; the last copy is the final checkpoint's weights, an earlier one differs.
+#[test]
+fn train_keeps_a_snapshot_every_n_steps() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let data = small_dataset(dir.path(), 2);
+    let net = dir.path().join("tiny.toml");
+    std::fs::write(&net, format!("{TINY_NET}keep_every_steps = 2\n")).expect("write");
+    let out = dir.path().join("run");
+    let o = dagmap(&[
+        "train",
+        "--config",
+        net.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--steps",
+        "5",
+        "--no-calibrate",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let mut kept: Vec<String> = std::fs::read_dir(out.join("snapshots"))
+        .expect("snapshots/")
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    kept.sort();
+    assert_eq!(kept, ["step-000002", "step-000004"]);
+    let weights = |d: &Path| std::fs::read(d.join("weights.safetensors")).expect("weights");
+    let snap = |name: &str| out.join("snapshots").join(name);
+    assert_ne!(weights(&snap("step-000002")), weights(&snap("step-000004")));
+    // A snapshot is a whole checkpoint: it names its own step and resumes.
+    let state = std::fs::read_to_string(snap("step-000004").join("state.json")).expect("state");
+    let state: serde_json::Value = serde_json::from_str(&state).expect("state.json");
+    assert_eq!(state["step"], 4, "{state}");
+    let o = dagmap(&[
+        "eval",
+        "--model",
+        snap("step-000004").to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--part",
+        "all",
+        "--limit",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+}
+
 /// `--device`: a CPU build refuses `cuda` with a one-line error saying how to get it, and an
 /// unknown name with the accepted ones; neither starts a run.
 #[test]

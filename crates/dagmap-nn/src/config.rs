@@ -231,6 +231,11 @@ pub struct TrainConfig {
     pub steps: usize,
     /// Seconds between checkpoints.
     pub checkpoint_every_s: f64,
+    /// Keep a copy of the weights every this many steps, under `OUT/snapshots/step-NNNNNN/`
+    /// (0: none), so that the step can be chosen afterwards on a dev set; the checkpoint
+    /// itself is replaced at every save.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub keep_every_steps: usize,
     /// Seed.
     pub seed: u64,
     /// The data the run trained on, filled in by `dagmap train` from the dataset's manifest
@@ -257,6 +262,11 @@ pub struct TrainedOn {
     pub split: usize,
 }
 
+/// Serde's skip test for counts whose zero means "off" (so older configurations stay byte-equal).
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
@@ -279,6 +289,7 @@ impl Default for TrainConfig {
             event_pos_weight: 20.0,
             steps: 2000,
             checkpoint_every_s: 120.0,
+            keep_every_steps: 0,
             seed: 0,
             trained_on: None,
             also_trained_on: Vec::new(),

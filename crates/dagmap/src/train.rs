@@ -364,6 +364,11 @@ pub fn run(args: &Args) -> Result<()> {
             write_csv(&csv_path, &rows)?;
             last_ckpt = std::time::Instant::now();
         }
+        let keep = cfg.train.keep_every_steps;
+        if keep > 0 && done % keep == 0 {
+            let snapshot = args.out.join("snapshots").join(format!("step-{done:06}"));
+            save_checkpoint(&snapshot, &varmap, &opt, &cfg, done as u64)?;
+        }
         if out_of_time {
             break;
         }
