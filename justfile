@@ -131,7 +131,8 @@ train-real-slow: datasets-events
     cargo run --release -- train --config configs/cpu-roi-real-slow.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi --out runs/cpu-roi-real-slow --no-calibrate --steps 12000 {{ if path_exists("runs/cpu-roi-real-slow/checkpoint") == "true" { "--resume" } else { "" } }}
 
 # A tracer (a checkpoint or snapshot) with the default model's event header and inference settings, unchanged (20 steps at learning rate 0), into OUT/checkpoint: for scoring a snapshot on the dev sets before its event header is trained
-with-default-events tracer out: datasets-roi
+with-default-events tracer out:
+    test -f datasets/synth-r0/manifest.json || cargo run --release -- synth --out datasets/synth-r0 --areas 86 --seed 20
     mkdir -p {{out}}
     sed 's/^lr = .*/lr = 0.0/' configs/cpu-roi-events-real.toml > {{out}}/lr0.toml
     cargo run --release -- train --config {{out}}/lr0.toml --data datasets/synth-r0 --init models/cpu-roi-events-real --init {{tracer}} --out {{out}} --no-calibrate --steps 20
