@@ -229,6 +229,12 @@ pub struct TrainConfig {
     pub event_pos_weight: f64,
     /// Training steps.
     pub steps: usize,
+    /// Raise the learning rate linearly from `lr / warmup_steps` to `lr` over this many
+    /// steps (0: none). For a fine-tune from `--init`: its optimizer starts with zeroed
+    /// moments, so Adam's first updates move every weight by about `lr` whatever its
+    /// gradient's scale ([`crate::learning_rate_at`]).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub warmup_steps: usize,
     /// Seconds between checkpoints.
     pub checkpoint_every_s: f64,
     /// Keep a copy of the weights every this many steps, under `OUT/snapshots/step-NNNNNN/`
@@ -262,6 +268,16 @@ pub struct TrainedOn {
     pub split: usize,
 }
 
+/// The learning rate of training step `step` (counted from 0): `lr`, or during the first
+/// `warmup_steps` steps `lr * (step + 1) / warmup_steps`.
+pub fn learning_rate_at(train: &TrainConfig, step: usize) -> f64 {
+    if train.warmup_steps == 0 || step >= train.warmup_steps {
+        train.lr
+    } else {
+        train.lr * (step + 1) as f64 / train.warmup_steps as f64
+    }
+}
+
 /// Serde's skip test for counts whose zero means "off" (so older configurations stay byte-equal).
 fn is_zero(n: &usize) -> bool {
     *n == 0
@@ -288,6 +304,7 @@ impl Default for TrainConfig {
             event_radius_m: 2.0,
             event_pos_weight: 20.0,
             steps: 2000,
+            warmup_steps: 0,
             checkpoint_every_s: 120.0,
             keep_every_steps: 0,
             seed: 0,
@@ -327,5 +344,25 @@ impl Config {
         })?;
         c.net.validate()?;
         Ok(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_learning_rate_warms_up_linearly_then_holds() {
+        let mut train = TrainConfig {
+            lr: 1e-3,
+            ..TrainConfig::default()
+        };
+        assert_eq!(learning_rate_at(&train, 0), 1e-3);
+        train.warmup_steps = 4;
+        let lrs: Vec<f64> = (0..6).map(|s| learning_rate_at(&train, s)).collect();
+        let want = [2.5e-4, 5e-4, 7.5e-4, 1e-3, 1e-3, 1e-3];
+        for (got, want) in lrs.iter().zip(want) {
+            assert!((got - want).abs() < 1e-12, "{lrs:?}");
+        }
     }
 }

@@ -53,7 +53,9 @@ pub use checkpoint::{
     CheckpointState, ModelFiles, init_from_checkpoint, load_checkpoint, load_model_weights,
     read_checkpoint_config, save_checkpoint,
 };
-pub use config::{Config, NetConfig, NetKind, StateLabels, TrainConfig, TrainedOn};
+pub use config::{
+    Config, NetConfig, NetKind, StateLabels, TrainConfig, TrainedOn, learning_rate_at,
+};
 pub use drive::{DriveCropMap, DriveMap, DriveMapOptions, DriveProgress, cut_to_road};
 pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,

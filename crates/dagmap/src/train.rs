@@ -332,6 +332,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut last_ckpt = std::time::Instant::now();
     for step in start..total {
         let sample = window(&crops, &cfg, step, &dev)?;
+        opt.config.lr = dagmap_nn::learning_rate_at(&cfg.train, step);
         let mut rng = Rng::new(cfg.train.seed).derive(61, step as u64);
         let mut normal = || rng.normal();
         let l: Losses = match &net {
