@@ -126,6 +126,10 @@ train-real: datasets-events
 train-real-events: train-real
     cargo run --release -- train --config configs/cpu-roi-events-real.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi-events-real --init runs/cpu-roi-real/checkpoint --out runs/cpu-roi-real-events --no-calibrate --max-minutes 10 {{ if path_exists("runs/cpu-roi-real-events/checkpoint") == "true" { "--resume" } else { "" } }}
 
+# Where the ground truth's forks and merges part from their line, and which boundaries lie on another (docs/training.md, session 27; ground truth only, no model)
+event-visibility: datasets-events datasets-dev2
+    python3 tools/event_visibility.py datasets/synth-dev datasets/synth-dev2 datasets/synth-real-events:train datasets/synth-real-events:val datasets/synth-real-events:test datasets/synth-exid-events
+
 # Issue 19, session 27 (docs/training.md): train-real's recipe at 2e-4 (configs/cpu-roi-real-slow.toml), 12000 steps, a copy of the weights every 1000 steps under runs/cpu-roi-real-slow/snapshots/ (about 40 minutes; resumes)
 train-real-slow: datasets-events
     cargo run --release -- train --config configs/cpu-roi-real-slow.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi --out runs/cpu-roi-real-slow --no-calibrate --steps 12000 {{ if path_exists("runs/cpu-roi-real-slow/checkpoint") == "true" { "--resume" } else { "" } }}
