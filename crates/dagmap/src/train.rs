@@ -365,11 +365,7 @@ pub fn run(args: &Args) -> Result<()> {
             write_csv(&csv_path, &rows)?;
             last_ckpt = std::time::Instant::now();
         }
-        let keep = cfg.train.keep_every_steps;
-        if keep > 0 && done % keep == 0 {
-            let snapshot = args.out.join("snapshots").join(format!("step-{done:06}"));
-            save_checkpoint(&snapshot, &varmap, &opt, &cfg, done as u64)?;
-        }
+        keep_snapshot(args, &cfg, &varmap, &opt, done)?;
         if out_of_time {
             break;
         }
@@ -385,6 +381,23 @@ pub fn run(args: &Args) -> Result<()> {
     );
     if matches!(net, Net::Dag(_)) && !args.no_calibrate {
         calibrate_trained(args, &ckpt);
+    }
+    Ok(())
+}
+
+/// `[train] keep_every_steps`: a whole checkpoint at `OUT/snapshots/step-NNNNNN/` every that
+/// many steps, which no later save replaces.
+fn keep_snapshot(
+    args: &Args,
+    cfg: &Config,
+    varmap: &VarMap,
+    opt: &AmsGrad,
+    done: usize,
+) -> Result<()> {
+    let keep = cfg.train.keep_every_steps;
+    if keep > 0 && done.is_multiple_of(keep) {
+        let snapshot = args.out.join("snapshots").join(format!("step-{done:06}"));
+        save_checkpoint(&snapshot, varmap, opt, cfg, done as u64)?;
     }
     Ok(())
 }
