@@ -130,7 +130,7 @@ train-real-events: train-real
 event-visibility: datasets-events datasets-dev2
     python3 tools/event_visibility.py datasets/synth-dev datasets/synth-dev2 datasets/synth-real-events:train datasets/synth-real-events:val datasets/synth-real-events:test datasets/synth-exid-events
 
-# Issue 19, session 27 (docs/training.md): train-real's recipe at 2e-4 (configs/cpu-roi-real-slow.toml), 12000 steps, a copy of the weights every 1000 steps under runs/cpu-roi-real-slow/snapshots/ (about 40 minutes; resumes)
+# Issue 19, session 27 (docs/training.md): train-real's recipe at 2e-4 (configs/cpu-roi-real-slow.toml), 12000 steps, a copy of the weights every 1000 steps under runs/cpu-roi-real-slow/snapshots/ (about 36 minutes at session 26's 0.18 s a step; resumes)
 train-real-slow: datasets-events
     cargo run --release -- train --config configs/cpu-roi-real-slow.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi --out runs/cpu-roi-real-slow --no-calibrate --steps 12000 {{ if path_exists("runs/cpu-roi-real-slow/checkpoint") == "true" { "--resume" } else { "" } }}
 

@@ -103,7 +103,7 @@ fn train_checkpoints_and_resumes_exactly() {
 }
 
 /// `[train] keep_every_steps`: a copy of the weights every N steps, beside the checkpoint that
-/// each save replaces; the last copy is the final checkpoint's weights, an earlier one differs.
+/// each save replaces; copies of different steps differ, and each is a whole checkpoint.
 #[test]
 fn train_keeps_a_snapshot_every_n_steps() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -133,7 +133,7 @@ fn train_keeps_a_snapshot_every_n_steps() {
     let weights = |d: &Path| std::fs::read(d.join("weights.safetensors")).expect("weights");
     let snap = |name: &str| out.join("snapshots").join(name);
     assert_ne!(weights(&snap("step-000002")), weights(&snap("step-000004")));
-    // A snapshot is a whole checkpoint: it names its own step and resumes.
+    // A snapshot is a whole checkpoint: it names its own step and loads as a model.
     let state = std::fs::read_to_string(snap("step-000004").join("state.json")).expect("state");
     let state: serde_json::Value = serde_json::from_str(&state).expect("state.json");
     assert_eq!(state["step"], 4, "{state}");
