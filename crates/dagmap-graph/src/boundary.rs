@@ -30,15 +30,11 @@ pub struct LaneBoundary {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub segment_markings: Vec<Marking>,
     /// What placed the fork it starts at (with a `parent`).
-    #[serde(default, skip_serializing_if = "is_given")]
+    #[serde(default, skip_serializing_if = "EventOrigin::is_given")]
     pub fork_origin: EventOrigin,
     /// What placed the merge it ends at (with `merges_into`).
-    #[serde(default, skip_serializing_if = "is_given")]
+    #[serde(default, skip_serializing_if = "EventOrigin::is_given")]
     pub merge_origin: EventOrigin,
-}
-
-fn is_given(o: &EventOrigin) -> bool {
-    *o == EventOrigin::Given
 }
 
 impl LaneBoundary {

@@ -116,6 +116,11 @@ impl EventOrigin {
         EventOrigin::Geometry,
     ];
 
+    /// Whether it is [`EventOrigin::Given`], the default, which JSON leaves out.
+    pub fn is_given(&self) -> bool {
+        *self == EventOrigin::Given
+    }
+
     /// Snake-case name, as in JSON.
     pub fn name(self) -> &'static str {
         match self {
@@ -146,8 +151,10 @@ pub struct Vertex {
     #[serde(default)]
     pub marking: Marking,
     /// What put this vertex's Fork or Terminate state on it ([`EventOrigin::Given`] when
-    /// nothing we know of did, and on Normal vertices).
-    #[serde(default)]
+    /// nothing we know of did, and on Normal vertices). Left out of JSON when given, so a
+    /// ground-truth graph is written as it was before origins existed (datasets keep the
+    /// content hash their models record).
+    #[serde(default, skip_serializing_if = "EventOrigin::is_given")]
     pub origin: EventOrigin,
 }
 

@@ -70,6 +70,16 @@ fn serde_json_round_trip_validates() {
     let json = serde_json::to_string(&g).expect("serialize");
     let back: LaneGraph = serde_json::from_str(&json).expect("deserialize");
     assert_eq!(back, g);
+    // A ground-truth graph is written as before vertices had origins (every dataset's
+    // ground truth keeps the bytes, and so the content hash, that its models record), and an
+    // origin other than given is written and read back.
+    assert!(!json.contains("origin"), "{json}");
+    let mut placed = g.clone();
+    let fork = placed.forks().next().expect("a fork");
+    placed.set_origin(fork, EventOrigin::EventMap);
+    let json = serde_json::to_string(&placed).expect("serialize");
+    assert_eq!(json.matches("\"origin\":\"event_map\"").count(), 1);
+    assert_eq!(serde_json::from_str::<LaneGraph>(&json).unwrap(), placed);
     // Tamper: make the fork a Normal vertex with two children.
     let tampered = json.replacen("\"fork\"", "\"normal\"", 1);
     let err = serde_json::from_str::<LaneGraph>(&tampered).expect_err("invalid");
