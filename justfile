@@ -92,6 +92,16 @@ datasets-roi:
 datasets-dev2:
     test -f datasets/synth-dev2/manifest.json || cargo run --release -- synth --out datasets/synth-dev2 --areas 20 --seed 55 --passes 2
 
+# Procedural areas whose events are all sharp (short tapers, ramps leaving at an angle; session 28, docs/synth.md): extra training data for the event header
+datasets-sharp:
+    test -f datasets/synth-sharp/manifest.json || cargo run --release -- synth --out datasets/synth-sharp --areas 50 --seed 70 --config configs/synth-sharp.json
+    test -f datasets/synth-sharp-dev/manifest.json || cargo run --release -- synth --out datasets/synth-sharp-dev --areas 10 --seed 75 --passes 2 --config configs/synth-sharp.json
+
+# Issue 19, session 28 (docs/training.md, "Sharp events"): the default's second event-header stage with the sharp areas beside synth-r0 and the real-map crops, from models/cpu-roi-events, to the given step (resumes); map.json is cpu-roi-events'; 16000 steps gave models/cpu-roi-events-sharp
+train-events-sharp steps="16000": datasets-events datasets-sharp
+    cargo run --release -- train --config configs/cpu-roi-events-real.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --also-data datasets/synth-sharp --init models/cpu-roi-events --out runs/cpu-roi-events-sharp --no-calibrate --steps {{steps}} {{ if path_exists("runs/cpu-roi-events-sharp/checkpoint") == "true" { "--resume" } else { "" } }}
+    cp models/cpu-roi-events/map.json runs/cpu-roi-events-sharp/checkpoint/
+
 CR := "../shared/data/commonroad"
 # Real maps with forks and merges that no test set uses (the exiD maps are the test set of real geometry)
 REAL_EVENT_MAPS := "--map " + CR + "/mona/DEU_MONAEast-2.xml --map " + CR + "/mona/DEU_MONAWest-2.xml --map " + CR + "/mona/DEU_MONAMerge-2.xml --map " + CR + "/commonroad-io/DEU_A9-3_1_T-1.xml --map " + CR + "/commonroad-io/USA_US101-3_3_T-1.xml --map " + CR + "/commonroad-io/USA_US101-4_1_T-1.xml --map " + CR + "/interaction/DEU_Merging-1.xml --map " + CR + "/interaction/CHN_Merging-1.xml --map " + CR + "/route-planner/ZAM_Merge-1_1_T-1.xml --map " + CR + "/route-planner/USA_US101-22_2_T-1.xml --map " + CR + "/route-planner/USA_US101-24_2_T-1.xml --map " + CR + "/route-planner/USA_US101-14_4_T-1.xml --map " + CR + "/route-planner/USA_US101-9_2_T-1.xml --map " + CR + "/route-planner/USA_US101-33_1_T-1.xml --map " + CR + "/route-planner/USA_US101-10_2_T-1.xml --map " + CR + "/route-planner/USA_US101-27_2_T-1.xml"
@@ -187,14 +197,15 @@ train-ablation-roi: datasets-roi
 eval-cv-roi s1="models/cv-roi/s1" s2="models/cv-roi/s2" dt="models/dt-baseline/r0 models/dt-baseline/r1 models/dt-baseline/r2": datasets-roi
     cargo run --release -- eval --model models/cpu-roi-events-real --cv {{s1}} {{s2}} --dt-model {{dt}} --data datasets/synth-r0 --part test --results docs/results.md --section s24-cv --json runs/eval/s24-cv.json
 
-# The development sets of issue 19 (choose models and settings here, never on the test sets): the two procedural dev sets, and the four real roads held out of synth-real-events (its split-0 val and test parts); tables in runs/eval/dev-*.txt
-eval-dev model="models/cpu-roi-events-real": datasets-events datasets-dev2
+# The development sets of issue 19 (choose models and settings here, never on the test sets): the two procedural dev sets, the four real roads held out of synth-real-events (its split-0 val and test parts), and the sharp-event procedural dev set (session 28); tables in runs/eval/dev-*.txt
+eval-dev model="models/cpu-roi-events-real": datasets-events datasets-dev2 datasets-sharp
     mkdir -p runs/eval
     cargo run --release -- eval --model {{model}} --data datasets/synth-dev --part all --json runs/eval/dev-procedural.json > runs/eval/dev-procedural.txt
     cargo run --release -- eval --model {{model}} --data datasets/synth-dev2 --part all --json runs/eval/dev2-procedural.json > runs/eval/dev2-procedural.txt
     cargo run --release -- eval --model {{model}} --data datasets/synth-real-events --part val --json runs/eval/dev-real-val.json > runs/eval/dev-real-val.txt
     cargo run --release -- eval --model {{model}} --data datasets/synth-real-events --part test --json runs/eval/dev-real-test.json > runs/eval/dev-real-test.txt
-    grep -h "^| Ours |\|Event header" runs/eval/dev-procedural.txt runs/eval/dev2-procedural.txt runs/eval/dev-real-val.txt runs/eval/dev-real-test.txt
+    cargo run --release -- eval --model {{model}} --data datasets/synth-sharp-dev --part all --json runs/eval/dev-sharp.json > runs/eval/dev-sharp.txt
+    grep -h "^| Ours |\|Event header" runs/eval/dev-procedural.txt runs/eval/dev2-procedural.txt runs/eval/dev-real-val.txt runs/eval/dev-real-test.txt runs/eval/dev-sharp.txt
 
 # Score the default model (models/cpu-roi-events-real) and the DT network on the issue-19 test sets, into docs/results.md's session-23 sections (score once; settings come from the dev set; the older sections' own Command lines rerun them with the decoder of their day)
 eval-events model="models/cpu-roi-events-real" dt="models/dt-baseline/r0": datasets-roi

@@ -62,6 +62,12 @@ pub struct HighwayConfig {
     /// long surveys: `dagmap synth --survey`); `None` (default): one fork-type and one
     /// merge-type event per area, as the crops of a dataset have.
     pub event_spacing_m: Option<f64>,
+    /// Share of the events drawn sharp (default 0, session 28): an 8-20 m taper that leaves its
+    /// line at once (`t (2 - t)` instead of smoothstep) and a ramp that leaves at 1.7-4 degrees
+    /// on a 60-120 m radius, so the lines part within a few metres of the event point, as on
+    /// the real maps' exits (`tools/event_visibility.py`). The others keep the 40-60 m gore
+    /// tapers whose lines part 8-10 m after it.
+    pub sharp_events: f64,
 }
 
 impl Default for HighwayConfig {
@@ -81,6 +87,7 @@ impl Default for HighwayConfig {
             worn_share: 0.3,
             repainted_share: 0.15,
             event_spacing_m: None,
+            sharp_events: 0.0,
         }
     }
 }
@@ -147,6 +154,7 @@ impl HighwayConfig {
             ("highway.opposite_carriageway", self.opposite_carriageway),
             ("highway.worn_share", self.worn_share),
             ("highway.repainted_share", self.repainted_share),
+            ("highway.sharp_events", self.sharp_events),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(config_err(f, format!("a probability, got {v}")));

@@ -174,6 +174,57 @@ fn smooth(t: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
+/// How an event's lines part: the taper's shape and the ramp's path.
+#[derive(Clone, Copy, Debug)]
+struct EventShape {
+    /// Ramp divergence radius (metres).
+    rr: f64,
+    /// Tangent of the angle at which the ramp leaves: 0 for the gore taper, above 0 for a
+    /// sharp event (`HighwayConfig::sharp_events`), whose tapers also leave their line at once.
+    tan: f64,
+}
+
+impl EventShape {
+    fn sharp(&self) -> bool {
+        self.tan > 0.0
+    }
+
+    /// A taper from 0 (`t <= 0`) to 1 (`t >= 1`) that leaves 0 at once when sharp.
+    fn taper_out(&self, t: f64) -> f64 {
+        if self.sharp() {
+            let t = t.clamp(0.0, 1.0);
+            t * (2.0 - t)
+        } else {
+            smooth(t)
+        }
+    }
+
+    /// A taper from 0 to 1 that meets 1 at an angle when sharp (a merge's end).
+    fn taper_in(&self, t: f64) -> f64 {
+        if self.sharp() {
+            let t = t.clamp(0.0, 1.0);
+            t * t
+        } else {
+            smooth(t)
+        }
+    }
+
+    /// How far (metres) the ramp is from its gore line `x` metres past the gore apex.
+    fn away(&self, x: f64) -> f64 {
+        x.powi(2) / (2.0 * self.rr) + self.tan * x.abs()
+    }
+
+    /// Ramp length (metres) until it is `RAMP_AWAY_M` away.
+    fn ramp_len(&self) -> f64 {
+        // The gore taper keeps its closed form, bit for bit: old datasets keep their bytes.
+        if !self.sharp() {
+            (2.0 * self.rr * RAMP_AWAY_M).sqrt()
+        } else {
+            self.rr * (-self.tan + (self.tan.powi(2) + 2.0 * RAMP_AWAY_M / self.rr).sqrt())
+        }
+    }
+}
+
 /// The reference line of a procedural highway: straights, circular arcs and clothoids.
 fn reference_line(rng: &mut Rng, length: f64, min_radius: f64) -> Result<Polyline> {
     let mut heading = rng.range(0.0, std::f64::consts::TAU);
@@ -245,8 +296,8 @@ impl World {
         let total = reference.length();
 
         let mut profiles: Vec<Profile> = Vec::new();
-        // Gores: (apex s, direction +1 for an exit / -1 for an entry, ramp radius, offset).
-        let mut chevrons: Vec<(f64, f64, f64, f64)> = Vec::new();
+        // Gores: (apex s, direction +1 for an exit / -1 for an entry, ramp shape, offset).
+        let mut chevrons: Vec<(f64, f64, EventShape, f64)> = Vec::new();
         // Left edge and lane lines of the main carriageway (offsets to the left positive).
         for k in 0..n {
             let mut p = Profile::default();
@@ -310,11 +361,24 @@ impl World {
         let mut rightmost_line = if n >= 2 { Some(n - 1) } else { None };
         let mut lane_count = n;
         let mut dropped_original = false;
+        // Sharp events draw from their own stream, so areas without them stay as they were.
+        let mut sharp_rng = Rng::new(seed).derive(14, 0);
         for (event, s_e) in events {
-            let lt = rng.range(40.0, 60.0); // taper
-            let le = rng.range(40.0, 70.0); // parallel lane
-            let rr = rng.range(150.0, 250.0); // ramp divergence radius
-            let ramp = (2.0 * rr * RAMP_AWAY_M).sqrt(); // length until it is far away
+            let mut lt = rng.range(40.0, 60.0); // taper
+            let mut le = rng.range(40.0, 70.0); // parallel lane
+            let mut shape = EventShape {
+                rr: rng.range(150.0, 250.0), // ramp divergence radius
+                tan: 0.0,
+            };
+            if h.sharp_events > 0.0 && sharp_rng.chance(h.sharp_events) {
+                lt = sharp_rng.range(8.0, 20.0);
+                le = sharp_rng.range(20.0, 50.0);
+                shape = EventShape {
+                    rr: sharp_rng.range(60.0, 120.0),
+                    tan: sharp_rng.range(0.03, 0.07),
+                };
+            }
+            let ramp = shape.ramp_len(); // length until it is far away
             // Keep 40 m clear after the previous event.
             let mut s_e = s_e.max(cursor + 40.0);
             let mut event = event;
@@ -349,13 +413,11 @@ impl World {
                     if event == Event::Exit {
                         // The old edge tapers out, runs beside the exit lane, then leaves with the ramp.
                         edge_p.extend(st, st + lt, Marking::Solid, |s| {
-                            o - w * smooth((s - st) / lt)
+                            o - w * shape.taper_out((s - st) / lt)
                         });
                         edge_p.extend(st + lt, sg, Marking::Solid, |_| o - w);
                         let end = (sg + ramp).min(total);
-                        edge_p.extend(sg, end, Marking::Solid, |s| {
-                            o - w - (s - sg).powi(2) / (2.0 * rr)
-                        });
+                        edge_p.extend(sg, end, Marking::Solid, |s| o - w - shape.away(s - sg));
                         profiles[edge] = std::mem::take(&mut edge_p);
                         bp.extend(st, st + lt, Marking::Solid, |_| o);
                         bp.extend(st + lt, sg - 30.0, Marking::Dashed, |_| o);
@@ -367,11 +429,9 @@ impl World {
                             parent: Some(b_idx),
                             ..Profile::default()
                         };
-                        gp.extend(sg, end, Marking::Solid, |s| {
-                            o - (s - sg).powi(2) / (2.0 * rr)
-                        });
+                        gp.extend(sg, end, Marking::Solid, |s| o - shape.away(s - sg));
                         profiles.push(gp);
-                        chevrons.push((sg, 1.0, rr, o));
+                        chevrons.push((sg, 1.0, shape, o));
                         ramp_clear = end;
                         edge = b_idx;
                         edge_p = std::mem::take(&mut profiles[b_idx]);
@@ -379,7 +439,7 @@ impl World {
                     } else {
                         // An added lane: the edge tapers out and stays out; B is the new lane line.
                         edge_p.extend(st, st + lt, Marking::Solid, |s| {
-                            o - w * smooth((s - st) / lt)
+                            o - w * shape.taper_out((s - st) / lt)
                         });
                         bp.extend(st, st + lt, Marking::Solid, |_| o);
                         bp.extend(st + lt, total, Marking::Dashed, |_| o);
@@ -407,23 +467,19 @@ impl World {
                         edge_p.merges_into = Some(r_idx);
                         profiles[edge] = std::mem::take(&mut edge_p);
                         let mut rp = Profile::default();
-                        rp.extend(start, sg, Marking::Solid, |s| {
-                            o - w - (sg - s).powi(2) / (2.0 * rr)
-                        });
+                        rp.extend(start, sg, Marking::Solid, |s| o - w - shape.away(sg - s));
                         rp.extend(sg, sg + le, Marking::Solid, |_| o - w);
                         rp.extend(sg + le, sg + le + lt, Marking::Solid, |s| {
-                            o - w + w * smooth((s - sg - le) / lt)
+                            o - w + w * shape.taper_in((s - sg - le) / lt)
                         });
                         profiles.push(rp);
                         let mut gp = Profile {
                             merges_into: Some(edge),
                             ..Profile::default()
                         };
-                        gp.extend(start, sg, Marking::Solid, |s| {
-                            o - (sg - s).powi(2) / (2.0 * rr)
-                        });
+                        gp.extend(start, sg, Marking::Solid, |s| o - shape.away(sg - s));
                         profiles.push(gp);
-                        chevrons.push((sg, -1.0, rr, o));
+                        chevrons.push((sg, -1.0, shape, o));
                         edge = r_idx;
                         edge_p = std::mem::take(&mut profiles[r_idx]);
                         cursor = sg + le + lt;
@@ -436,7 +492,7 @@ impl World {
                         let st = sg;
                         edge_p.extend(cursor, st, Marking::Solid, |_| o);
                         edge_p.extend(st, st + lt, Marking::Solid, |s| {
-                            o + w * smooth((s - st) / lt)
+                            o + w * shape.taper_in((s - st) / lt)
                         });
                         // Cut the line at the taper end.
                         let lp = &mut profiles[line];
@@ -567,11 +623,11 @@ impl World {
         }
         // Gore chevrons: stripes across the first 45 m of each gore every 6 m, where it is
         // over 0.5 m wide (paint that is not a lane boundary).
-        for (apex, dir, rr, o) in chevrons {
+        for (apex, dir, shape, o) in chevrons {
             for i in 1..8 {
                 let s = apex + dir * 6.0 * i as f64;
                 let s2 = s + dir * 3.0;
-                let width = |s: f64| (s - apex).powi(2) / (2.0 * rr);
+                let width = |s: f64| shape.away(s - apex);
                 if width(s) < 0.5 || !(0.0..=total).contains(&s2) {
                     continue;
                 }

@@ -409,3 +409,56 @@ fn scans_of_one_road_share_a_part_of_every_split() {
     let singles: Vec<Vec<String>> = ids.iter().map(|a| vec![a.clone()]).collect();
     assert_eq!(splits_of_groups(&singles, 9), splits(&ids, 9));
 }
+
+/// How far along `b` (metres) it first lies 0.3 m from `other`: where a fork's lines part.
+fn parting_m(b: &Polyline, other: &Polyline) -> Option<f64> {
+    let mut s = 0.0;
+    while s <= b.length() {
+        if other.nearest(b.point_at(s)).distance >= 0.3 {
+            return Some(s);
+        }
+        s += 0.1;
+    }
+    None
+}
+
+#[test]
+fn sharp_events_part_within_metres_and_gore_tapers_do_not() {
+    // Every fork of a procedural world: how far along the branch its lines part (as
+    // tools/event_visibility.py measures the datasets), the default's against sharp events'.
+    let partings = |sharp: f64| {
+        let mut out = Vec::new();
+        for seed in 0..6 {
+            let mut cfg = SynthConfig::default();
+            cfg.highway.sharp_events = sharp;
+            let world = World::procedural(&cfg, seed).expect("world");
+            for b in &world.boundaries {
+                let Some(p) = b.parent else { continue };
+                let parent = &world
+                    .boundaries
+                    .iter()
+                    .find(|q| q.id == p)
+                    .unwrap()
+                    .polyline;
+                out.push(parting_m(&b.polyline, parent).expect("the branch leaves"));
+            }
+        }
+        out
+    };
+    let gore = partings(0.0);
+    let sharp = partings(1.0);
+    assert!(gore.len() >= 6 && sharp.len() >= 6, "{gore:?} {sharp:?}");
+    assert!(
+        gore.iter().all(|&d| d > 5.0),
+        "gore tapers part late: {gore:?}"
+    );
+    assert!(
+        sharp.iter().all(|&d| d <= 5.0),
+        "sharp events part early: {sharp:?}"
+    );
+    // The share is validated like every probability.
+    let mut bad = SynthConfig::default();
+    bad.highway.sharp_events = 1.5;
+    let e = World::procedural(&bad, 0).expect_err("a share above 1");
+    assert!(e.to_string().contains("highway.sharp_events"), "{e}");
+}
