@@ -102,6 +102,10 @@ train-events-sharp steps="16000": datasets-events datasets-sharp
     cargo run --release -- train --config configs/cpu-roi-events-real.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --also-data datasets/synth-sharp --init models/cpu-roi-events --out runs/cpu-roi-events-sharp --no-calibrate --steps {{steps}} {{ if path_exists("runs/cpu-roi-events-sharp/checkpoint") == "true" { "--resume" } else { "" } }}
     cp models/cpu-roi-events/map.json runs/cpu-roi-events-sharp/checkpoint/
 
+# Issue 19, session 29 (docs/training.md, "An ensemble of event headers"): the default model, models/cpu-roi-events-ens: models/cpu-roi-events-real with models/cpu-roi-events-sharp's event header beside its own (the event maps are their pixelwise maximum); out is a new folder
+ensemble-events out="runs/cpu-roi-events-ens":
+    cargo run --release -- ensemble --base models/cpu-roi-events-real --event-header models/cpu-roi-events-sharp --out {{out}}
+
 CR := "../shared/data/commonroad"
 # Real maps with forks and merges that no test set uses (the exiD maps are the test set of real geometry)
 REAL_EVENT_MAPS := "--map " + CR + "/mona/DEU_MONAEast-2.xml --map " + CR + "/mona/DEU_MONAWest-2.xml --map " + CR + "/mona/DEU_MONAMerge-2.xml --map " + CR + "/commonroad-io/DEU_A9-3_1_T-1.xml --map " + CR + "/commonroad-io/USA_US101-3_3_T-1.xml --map " + CR + "/commonroad-io/USA_US101-4_1_T-1.xml --map " + CR + "/interaction/DEU_Merging-1.xml --map " + CR + "/interaction/CHN_Merging-1.xml --map " + CR + "/route-planner/ZAM_Merge-1_1_T-1.xml --map " + CR + "/route-planner/USA_US101-22_2_T-1.xml --map " + CR + "/route-planner/USA_US101-24_2_T-1.xml --map " + CR + "/route-planner/USA_US101-14_4_T-1.xml --map " + CR + "/route-planner/USA_US101-9_2_T-1.xml --map " + CR + "/route-planner/USA_US101-33_1_T-1.xml --map " + CR + "/route-planner/USA_US101-10_2_T-1.xml --map " + CR + "/route-planner/USA_US101-27_2_T-1.xml"

@@ -86,6 +86,12 @@ pub struct NetConfig {
     /// inside the RoI should survive the pooling). Needs `state`.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub state_max_pool: bool,
+    /// More event headers beside the first (ours; issue 19, session 29): `event2.*`,
+    /// `event3.*`, ..., each trained on its own data and put beside the first by `dagmap
+    /// ensemble`. The event maps are their pixelwise maximum: a point is a fork or a merge
+    /// where any of them says so. Default 0. Needs `events`; not trained as such.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub extra_event_heads: usize,
 }
 
 impl Default for NetConfig {
@@ -107,6 +113,7 @@ impl Default for NetConfig {
             events: false,
             state_events: false,
             state_max_pool: false,
+            extra_event_heads: 0,
         }
     }
 }
@@ -138,6 +145,15 @@ impl NetConfig {
                 "net.state_events",
                 "the state header reads the event maps: needs events = true and state = true",
             ));
+        }
+        if self.extra_event_heads > 0 && !self.events {
+            return Err(err(
+                "net.extra_event_heads",
+                "more event headers beside the first: needs events = true",
+            ));
+        }
+        if self.extra_event_heads > 7 {
+            return Err(err("net.extra_event_heads", "must be 0..=7"));
         }
         if self.state_max_pool && !self.state {
             return Err(err(

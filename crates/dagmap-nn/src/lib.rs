@@ -10,6 +10,7 @@
 //!   concat(F, D) ([`bilinear_sample`], differentiable in the features and the points);
 //! - [`EventHeader`] (ours): a dense fork and merge map on concat(F, D), trained on a frozen
 //!   model ([`train_event_step`]); its peaks anchor the decoder's attachment of branches;
+//!   several such headers on one tracer make an ensemble ([`write_event_ensemble`]);
 //! - [`DtNet`]: the paper's DT baseline, the backbone with upsampling and residual layers
 //!   predicting the DT at full resolution ([`train_dt_step`]);
 //! - fast CPU ops as candle custom ops with one-op backwards: the banded im2col convolution
@@ -33,6 +34,7 @@ mod config;
 mod conv;
 mod drive;
 mod dtnet;
+mod ensemble;
 mod error;
 mod events;
 mod fused;
@@ -60,6 +62,7 @@ pub use drive::{DriveCropMap, DriveMap, DriveMapOptions, DriveProgress, cut_to_r
 pub use dtnet::{
     DtNet, FULL_RES_DT_PEAK, FULL_RES_DT_THRESHOLD_PX, dt_net, full_res_dt_target, train_dt_step,
 };
+pub use ensemble::write_event_ensemble;
 pub use error::{NnError, Result};
 pub use events::{EVENT_CHANNELS, EventHeader, event_header, weighted_bce};
 pub use fused::{add_relu, conv_in_relu, res_block_fused, upsample2};
@@ -73,7 +76,7 @@ pub use infer::{
 };
 pub use loaded::{DtModel, MODEL_MAP_CONFIG, Model, downsample, parse_map_config, read_map_config};
 pub use loss::{chamfer, cosine, focal, l2, log_sigmoid};
-pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper};
+pub use model::{DagMapperNet, FEATURE_STRIDE, Features, Hidden, dagmapper, event_header_prefix};
 pub use ops::{
     Conv, bilinear_sample_fused, conv2d_im2col, fast_ops_on, im2col, instance_norm, set_fast_ops,
 };

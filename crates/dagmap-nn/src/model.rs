@@ -25,6 +25,17 @@ pub struct DagMapperNet {
     position: PositionHeader,
     state: Option<StateHeader>,
     event: Option<EventHeader>,
+    /// `[net] extra_event_heads` more event headers (`event2.*`, ...).
+    extra_events: Vec<EventHeader>,
+}
+
+/// The variable prefix of event header `k` (0-based): `event`, then `event2`, `event3`, ...
+pub fn event_header_prefix(k: usize) -> String {
+    if k == 0 {
+        "event".to_string()
+    } else {
+        format!("event{}", k + 1)
+    }
 }
 
 /// The hidden states of the three ConvRNNs along one boundary.
@@ -73,7 +84,8 @@ impl Features {
 }
 
 /// Build the network under `vb` (names: `backbone.*`, `dt.*`, `direction.*`, `position.*`,
-/// `state.*`, and `event.*` with `[net] events`; no `state.*` with the ablation's S off, no
+/// `state.*`, and `event.*` with `[net] events` (and `event2.*`, ... with `[net]
+/// extra_event_heads`); no `state.*` with the ablation's S off, no
 /// `*.rnn.wh` with M off).
 pub fn dagmapper(config: &NetConfig, vb: VarBuilder<'_>) -> Result<DagMapperNet> {
     Ok(DagMapperNet {
@@ -92,6 +104,9 @@ pub fn dagmapper(config: &NetConfig, vb: VarBuilder<'_>) -> Result<DagMapperNet>
         } else {
             None
         },
+        extra_events: (1..=config.extra_event_heads)
+            .map(|k| event_header(config, vb.pp(event_header_prefix(k))))
+            .collect::<Result<_>>()?,
     })
 }
 
@@ -125,7 +140,16 @@ impl DagMapperNet {
             Tensor::cat(&[&mean, &max], 1)?.detach() // [1, 2, H/4, W/4]
         };
         let events = match self.event.as_ref().filter(|_| with_events) {
-            Some(e) => Some(candle_nn::ops::sigmoid(&e.forward(&fd.detach())?)?.detach()), // [1, 2, H/4, W/4]
+            Some(e) => {
+                let fd = fd.detach();
+                let mut z = e.forward(&fd)?; // [1, 2, H/4, W/4]
+                // An ensemble: the pixelwise maximum of the logits is that of the
+                // probabilities (the sigmoid is monotone).
+                for extra in &self.extra_events {
+                    z = z.maximum(&extra.forward(&fd)?)?; // [1, 2, H/4, W/4]
+                }
+                Some(candle_nn::ops::sigmoid(&z)?.detach()) // [1, 2, H/4, W/4]
+            }
             None => None,
         };
         Ok(Features { f, d, fd, events })

@@ -821,3 +821,93 @@ fn a_state_header_widened_for_the_event_maps_and_the_max_pool_starts_as_it_was()
         assert!((x - y).abs() < 1e-5, "{a:?} against {b:?}");
     }
 }
+
+#[test]
+fn an_event_ensemble_takes_the_pixelwise_maximum_and_refuses_another_tracer() {
+    let small = Config {
+        net: NetConfig {
+            width: 4,
+            feature_channels: 4,
+            rnn_hidden: 4,
+            events: true,
+            state_labels: StateLabels::Roi,
+            ..NetConfig::default()
+        },
+        ..Config::default()
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    // A model, then the same tracer with its event header redrawn (as a second events_only
+    // run would leave it), then a model with a tracer of its own.
+    let vm = VarMap::new();
+    dagmapper(&small.net, VarBuilder::from_varmap(&vm, DType::F32, &cpu())).unwrap();
+    let opt = AmsGrad::new(sorted_vars(&vm), AmsGradConfig::default()).unwrap();
+    let save = |name: &str, vm: &VarMap| {
+        let dir = tmp.path().join(name);
+        save_checkpoint(&dir, vm, &opt, &small, 1).unwrap();
+        dir
+    };
+    let a = save("a", &vm);
+    for (name, var) in vm.data().lock().unwrap().iter() {
+        if name.starts_with("event.") {
+            let t = var.as_tensor();
+            var.set(&(t.affine(-3.0, 0.1).unwrap())).unwrap();
+        }
+    }
+    let b = save("b", &vm);
+    let vm_other = VarMap::new();
+    dagmapper(
+        &small.net,
+        VarBuilder::from_varmap(&vm_other, DType::F32, &cpu()),
+    )
+    .unwrap();
+    let other = save("other", &vm_other);
+
+    let files = |d: &std::path::Path| ModelFiles::read_dir(d).unwrap();
+    let out = tmp.path().join("ab");
+    write_event_ensemble(&files(&a), &[files(&b)], &out).unwrap();
+    let cfg = files(&out).config().unwrap();
+    assert_eq!(cfg.net.extra_event_heads, 1);
+    let sources = std::fs::read_to_string(out.join("ensemble.json")).unwrap();
+    assert!(sources.contains("event2") && sources.contains(&files(&b).sha256()));
+    let img = image_tensor(&two_line_image(128, 64), 128, 64, &cpu()).unwrap();
+    let events = |d: &std::path::Path| -> Vec<f32> {
+        let m = Model::load(d, &cpu()).unwrap();
+        let e = m.net.features(&img).unwrap().events.unwrap();
+        e.flatten_all().unwrap().to_vec1().unwrap()
+    };
+    let (ea, eb, eab) = (events(&a), events(&b), events(&out));
+    assert!(ea.iter().zip(&eb).any(|(x, y)| (x - y).abs() > 1e-3));
+    for ((x, y), m) in ea.iter().zip(&eb).zip(&eab) {
+        assert!((x.max(*y) - m).abs() < 1e-6, "max({x}, {y}) = {m}");
+    }
+
+    // Another tracer is refused, naming a tensor outside the event header and the model.
+    let e = write_event_ensemble(&files(&a), &[files(&other)], &tmp.path().join("ao"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("differs from the base") && e.contains("other"),
+        "{e}"
+    );
+    assert!(!e.contains("tensor event."), "{e}");
+    assert!(!tmp.path().join("ao").exists());
+    // So is an existing folder, and an ensemble as a base.
+    let e = write_event_ensemble(&files(&a), &[files(&b)], &out)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("already exists"), "{e}");
+    let e = write_event_ensemble(&files(&out), &[files(&b)], &tmp.path().join("x"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("one event header"), "{e}");
+    // Validation: extra heads need the event header.
+    let e = NetConfig {
+        events: false,
+        extra_event_heads: 1,
+        ..NetConfig::default()
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("net.extra_event_heads"), "{e}");
+}

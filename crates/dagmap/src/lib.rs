@@ -16,6 +16,7 @@
 //! - `dagmap map`, `dagmap demo`: inference on one input ([`map`], [`demo`]);
 //! - `dagmap eval`, `dagmap ablation`: the paper's Tables 1 and 2 ([`eval`], [`ablation`]);
 //! - `dagmap calibrate`: a model's inference settings fitted on its training crops ([`calibrate`]);
+//! - `dagmap ensemble`: event headers trained on one tracer joined into one model ([`ensemble`]);
 //! - `dagmap tile`: one cloud cut into a survey's square LAZ tiles ([`tile`]);
 //! - `dagmap plan`, `map-crop`, `map-region`, `merge`: a survey planned into crops, mapped
 //!   crop by crop (on a batch scheduler or locally) and joined ([`plan`], [`map_crop`],
@@ -34,6 +35,7 @@ pub mod calibrate;
 pub mod datasets;
 pub mod demo;
 pub mod device;
+pub mod ensemble;
 pub mod eval;
 pub mod map;
 pub mod map_crop;

@@ -40,6 +40,9 @@ enum Command {
     /// Fit a model's inference settings (how far vertices move towards D's ridge) on crops
     /// with ground truth, its training crops; `--write` stores them in the model's map.json.
     Calibrate(dagmap::calibrate::Args),
+    /// One model from several event headers trained on the same frozen tracer: its event
+    /// maps are their pixelwise maximum.
+    Ensemble(dagmap::ensemble::Args),
     /// Synthesize one highway crop with a fork and a merge, map it with the bundled model, and
     /// write the overlay, GeoJSON, Lanelet2 and scores to ./dagmap-demo/.
     Demo(dagmap::demo::Args),
@@ -163,6 +166,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Eval(args) => dagmap::eval::run(&args).map(|_| ()),
         Command::Ablation(args) => dagmap::ablation::run(&args).map(|_| ()),
         Command::Calibrate(args) => dagmap::calibrate::run(&args),
+        Command::Ensemble(args) => dagmap::ensemble::run(&args),
         Command::Demo(args) => dagmap::demo::run(&args),
         Command::Tile(args) => dagmap::tile::run(&args),
         Command::Plan(args) => dagmap::plan::run(&args),

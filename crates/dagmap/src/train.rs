@@ -275,6 +275,12 @@ fn load_all_crops(args: &Args, cfg: &mut Config) -> Result<Vec<Crop>> {
 /// `[train] events_only` needs a DAGMapper network with the event header and a model to
 /// start from (or a run to resume); `[train] state_only` one with the state header.
 fn check_stage(args: &Args, cfg: &Config) -> Result<()> {
+    if cfg.net.extra_event_heads > 0 {
+        bail!(
+            "{}: [net] extra_event_heads: an event-header ensemble is not trained; train each header on its own (events_only) and join them with `dagmap ensemble`",
+            args.config.display()
+        );
+    }
     if cfg.train.state_only {
         if cfg.train.events_only || !cfg.net.state || cfg.net.kind != NetKind::Dagmapper {
             bail!(
