@@ -11,7 +11,7 @@ FROM debian:bookworm-slim
 RUN useradd --create-home --uid 10001 dagmap
 COPY --from=build /opt/dagmap/bin/dagmap /usr/local/bin/dagmap
 COPY models /opt/dagmap/models
-ENV DAGMAP_MODEL=/opt/dagmap/models/cpu-roi-events-real
+ENV DAGMAP_MODEL=/opt/dagmap/models/cpu-roi-events-ens
 USER dagmap
 ENTRYPOINT []
 CMD ["dagmap", "--help"]

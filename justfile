@@ -45,10 +45,10 @@ map input out="map.geojson" model="models/cpu-s0":
 EXID := "../shared/data/commonroad/exiD"
 EXID_MAPS := "--map " + EXID + "/DEU_AachenBrand-1.xml --map " + EXID + "/DEU_AachenLaurensberg-1.xml --map " + EXID + "/DEU_BergheimRoemer-1.xml --map " + EXID + "/DEU_CologneButzweiler-1.xml --map " + EXID + "/DEU_CologneFortiib-1.xml"
 
-# Evaluate the default model like the paper into docs/results.md's "The default model" sections: Table 1 on split 0's test part of synth-r0, the three-split mean (each split's model on its own test part), the 24 unseen procedural areas, the crops of every exiD fork/merge area; each beside the separately trained DT network (synthetic data; score once, settings come from the dev sets)
-eval model="models/cpu-roi-events-real" dt="models/dt-baseline/r0" cv="models/cv-roi/s1 models/cv-roi/s2" cvdt="models/dt-baseline/r1 models/dt-baseline/r2": datasets-roi
+# Evaluate the default model like the paper into docs/results.md's "The default model" sections: Table 1 on split 0's test part of synth-r0, the three-split mean (each split's model on its own test part; split 0 is cvmodel, the session-25 recipe, as the cross-validation models have no ensemble), the 24 unseen procedural areas, the crops of every exiD fork/merge area; each beside the separately trained DT network (synthetic data; score once, settings come from the dev sets)
+eval model="models/cpu-roi-events-ens" dt="models/dt-baseline/r0" cvmodel="models/cpu-roi-events-real" cv="models/cv-roi/s1 models/cv-roi/s2" cvdt="models/dt-baseline/r1 models/dt-baseline/r2": datasets-roi
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-r0 --split 0 --part test --results docs/results.md --section now-r0-test --json runs/eval/now-r0-test.json --overlays runs/eval/now-r0-test
-    cargo run --release -- eval --model {{model}} --cv {{cv}} --dt-model {{dt}} {{cvdt}} --data datasets/synth-r0 --part test --results docs/results.md --section now-cv --json runs/eval/now-cv.json
+    cargo run --release -- eval --model {{cvmodel}} --cv {{cv}} --dt-model {{dt}} {{cvdt}} --data datasets/synth-r0 --part test --results docs/results.md --section now-cv --json runs/eval/now-cv.json
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-u24 --part all --results docs/results.md --section now-u24 --json runs/eval/now-u24.json --overlays runs/eval/now-u24
     cargo run --release -- eval --model {{model}} --dt-model {{dt}} --data datasets/synth-exid-events --part all --results docs/results.md --section now-exid --json runs/eval/now-exid.json --overlays runs/eval/now-exid
 
@@ -202,7 +202,7 @@ eval-cv-roi s1="models/cv-roi/s1" s2="models/cv-roi/s2" dt="models/dt-baseline/r
     cargo run --release -- eval --model models/cpu-roi-events-real --cv {{s1}} {{s2}} --dt-model {{dt}} --data datasets/synth-r0 --part test --results docs/results.md --section s24-cv --json runs/eval/s24-cv.json
 
 # The development sets of issue 19 (choose models and settings here, never on the test sets): the two procedural dev sets, the four real roads held out of synth-real-events (its split-0 val and test parts), and the sharp-event procedural dev set (session 28); tables in runs/eval/dev-*.txt
-eval-dev model="models/cpu-roi-events-real": datasets-events datasets-dev2 datasets-sharp
+eval-dev model="models/cpu-roi-events-ens": datasets-events datasets-dev2 datasets-sharp
     mkdir -p runs/eval
     cargo run --release -- eval --model {{model}} --data datasets/synth-dev --part all --json runs/eval/dev-procedural.json > runs/eval/dev-procedural.txt
     cargo run --release -- eval --model {{model}} --data datasets/synth-dev2 --part all --json runs/eval/dev2-procedural.json > runs/eval/dev2-procedural.txt
@@ -270,7 +270,7 @@ eval-drives model="models/cpu-roi-sweeps" *flags="": datasets-drives-dev
     bash tools/eval_drives.sh {{model}} datasets/synth-drives-dev runs/eval/drives {{flags}}
 
 # Map both real Argoverse 2 logs (../shared/data) with a model and score them on the observed ground truth: with the evidence rule and the road surface, with the evidence rule only, with neither (issue 24; docs/results.md)
-eval-av2 model="models/cpu-roi-events-real":
+eval-av2 model="models/cpu-roi-events-ens":
     mkdir -p runs/av2
     python3 -c 'import json; m = json.load(open("{{model}}/map.json")); m["road_surface"] = None; json.dump(m, open("runs/av2/no-road.json", "w")); m["evidence"] = None; json.dump(m, open("runs/av2/no-evidence.json", "w"))'
     for log in adcf7d18-0510-35b0-a2fa-b4cea13a6d76 7fab2350-7eaf-3b7e-a39d-6937a4c1bede; do \

@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::Command;
 
 fn repo_model() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-roi-events-real")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/cpu-roi-events-ens")
 }
 
 /// `dagmap` run in `cwd` with `$DAGMAP_MODEL` set to `env_model` (or removed).
@@ -28,7 +28,7 @@ fn version_names_the_commit_and_the_default_models_hash() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     let said = text(&o.stdout);
     let hash = dagmap_nn::ModelFiles::read_dir(&repo_model())
-        .expect("models/cpu-roi-events-real")
+        .expect("models/cpu-roi-events-ens")
         .sha256();
     assert_eq!(hash.len(), 64);
     assert!(
@@ -36,7 +36,7 @@ fn version_names_the_commit_and_the_default_models_hash() {
         "{said}"
     );
     assert!(
-        said.contains(&format!("default model cpu-roi-events-real, sha256 {hash}")),
+        said.contains(&format!("default model cpu-roi-events-ens, sha256 {hash}")),
         "{said}"
     );
 }
@@ -78,13 +78,13 @@ fn the_embedded_model_maps_from_any_folder_like_the_folder_model() {
     let fc: serde_json::Value = serde_json::from_slice(&embedded.0).unwrap();
     let hash = dagmap_nn::ModelFiles::read_dir(&model).unwrap().sha256();
     assert_eq!(
-        fc["dagmap"]["model"], "cpu-roi-events-real",
+        fc["dagmap"]["model"], "cpu-roi-events-ens",
         "{}",
         fc["dagmap"]
     );
     assert_eq!(fc["dagmap"]["model_sha256"], hash.as_str());
     assert_eq!(fc["dagmap"]["frame"], "local_metric");
-    assert!(text(&embedded.1).contains(&format!("model cpu-roi-events-real sha256 {hash}")));
+    assert!(text(&embedded.1).contains(&format!("model cpu-roi-events-ens sha256 {hash}")));
     // A $DAGMAP_MODEL that names no model is an error naming the variable, not a fallback.
     let o = dagmap_in(
         &empty,

@@ -23,6 +23,6 @@ fn main() {
             println!("cargo:rerun-if-changed={dir}/{r}");
         }
     }
-    println!("cargo:rerun-if-changed=../../models/cpu-roi-events-real");
+    println!("cargo:rerun-if-changed=../../models/cpu-roi-events-ens");
     println!("cargo:rerun-if-changed=build.rs");
 }

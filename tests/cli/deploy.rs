@@ -71,7 +71,7 @@ fn the_dockerfile_builds_the_binary_and_carries_the_model() {
     assert!(text.contains("cargo install --path crates/dagmap --locked"));
     assert!(text.contains("COPY models "));
     assert!(repo("crates/dagmap/Cargo.toml").is_file());
-    assert!(repo("models/cpu-roi-events-real/weights.safetensors").is_file());
+    assert!(repo("models/cpu-roi-events-ens/weights.safetensors").is_file());
     let env_model = text
         .lines()
         .find_map(|l| l.strip_prefix("ENV DAGMAP_MODEL=/opt/dagmap/"))

@@ -4,7 +4,9 @@
 //! the model's 10 cm/px included), with the model's own `map.json`, on a rayon worker as the
 //! CLI runs it.
 //!
-//! `cargo bench -p dagmap --bench map` (needs `models/cpu-s0`, the bundled model).
+//! `cargo bench -p dagmap --bench map` (needs `models/cpu-s0`, the bundled model). A second
+//! group maps the same crop with `models/cpu-roi-events-real` and `models/cpu-roi-events-ens`
+//! (one event header against two).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use dagmap::models::{load_model, map_raster, model_map_config};
@@ -68,6 +70,22 @@ fn bench(c: &mut Criterion) {
     g.bench_function("400m_x_60m_crop_5cm_no_coast_no_paint", |b| {
         b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &before, what)).expect("map"))
     });
+    g.finish();
+
+    // Side by side (session 29): the default model's one event header against the
+    // ensemble's two on the same tracer (models/cpu-roi-events-ens), each with its map.json.
+    let mut g = c.benchmark_group("map_event_headers");
+    g.sample_size(10);
+    for name in ["cpu-roi-events-real", "cpu-roi-events-ens"] {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../models")
+            .join(name);
+        let model = load_model(&dir, &dev).expect("model");
+        let cfg = model_map_config(None, &model).expect("the model's map.json");
+        g.bench_function(name, |b| {
+            b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &cfg, what)).expect("map"))
+        });
+    }
     g.finish();
 }
 

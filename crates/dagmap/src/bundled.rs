@@ -1,4 +1,4 @@
-//! The default model, embedded in the binary at build time (`models/cpu-roi-events-real`'s files), and
+//! The default model, embedded in the binary at build time (`models/cpu-roi-events-ens`'s files), and
 //! how a command picks its model: `--model DIR`, else `$DAGMAP_MODEL`, else the embedded one.
 //! So an installed `dagmap` maps from any folder, and every output can name the model (and
 //! its content hash) that made it.
@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// The embedded default model's name (its folder under `models/`).
-pub const DEFAULT_MODEL: &str = "cpu-roi-events-real";
+pub const DEFAULT_MODEL: &str = "cpu-roi-events-ens";
 
 /// The environment variable naming a model folder to use instead of the embedded default.
 pub const MODEL_ENV: &str = "DAGMAP_MODEL";
@@ -21,7 +21,7 @@ macro_rules! model_file {
     ($f:literal) => {
         concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../models/cpu-roi-events-real/",
+            "/../../models/cpu-roi-events-ens/",
             $f
         )
     };

@@ -19,7 +19,7 @@ pub struct Args {
     #[arg(long, default_value = "dagmap-demo")]
     pub out: PathBuf,
     /// The model (a checkpoint directory). Default: `$DAGMAP_MODEL`, else the model embedded
-    /// in the binary (`models/cpu-roi-events-real`).
+    /// in the binary (`models/cpu-roi-events-ens`).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Seed of the synthetic highway (a dataset's areas get 64-bit seeds drawn from the

@@ -21,7 +21,7 @@ pub mod drive;
 pub struct Args {
     /// The model: a checkpoint directory (`weights.safetensors`, `config.toml`, ...), for
     /// example a run's `checkpoint/`. Default: `$DAGMAP_MODEL`, else the model embedded in the
-    /// binary (`models/cpu-roi-events-real`).
+    /// binary (`models/cpu-roi-events-ens`).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// A BEV intensity PNG with its `.json` sidecar (from `dagmap rasterize` or a synthetic

@@ -22,7 +22,7 @@ pub struct Args {
     /// Map it again even when it is done.
     #[arg(long)]
     pub force: bool,
-    /// The model folder. Default: `$DAGMAP_MODEL`, else the embedded `models/cpu-roi-events-real`.
+    /// The model folder. Default: `$DAGMAP_MODEL`, else the embedded `models/cpu-roi-events-ens`.
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Inference settings as JSON (`MapConfig`), replacing the model's `map.json`.
