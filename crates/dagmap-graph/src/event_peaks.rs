@@ -27,14 +27,49 @@ pub struct EventMaps {
     pub fork: Raster<f32>,
     /// Merge probabilities.
     pub merge: Raster<f32>,
+    /// With several event headers (an ensemble), each header's own pair, the first header's
+    /// first; `fork` and `merge` are then their pixelwise maximum. Empty for one header.
+    pub by_head: Vec<(Raster<f32>, Raster<f32>)>,
 }
 
 impl EventMaps {
-    /// Both maps' peaks, forks first.
+    /// One header's pair.
+    pub fn new(fork: Raster<f32>, merge: Raster<f32>) -> Self {
+        Self {
+            fork,
+            merge,
+            by_head: Vec::new(),
+        }
+    }
+
+    /// Both maps' peaks, forks first. With several headers and
+    /// [`EventPeakConfig::priority_m`], each kind's peaks are the first header's, then each
+    /// later header's that lie at least `priority_m` from every peak already kept
+    /// ([`priority_union`]); otherwise the peaks of the maximum.
     pub fn peaks(&self, cfg: &EventPeakConfig) -> Vec<EventPoint> {
-        let mut out = event_peaks(&self.fork, EventKind::Fork, cfg);
-        out.extend(event_peaks(&self.merge, EventKind::Merge, cfg));
-        out
+        match cfg.priority_m {
+            Some(r) if !self.by_head.is_empty() => {
+                let per_kind = |kind: EventKind| {
+                    let lists: Vec<Vec<EventPoint>> = self
+                        .by_head
+                        .iter()
+                        .map(|(f, m)| {
+                            let map = if kind == EventKind::Fork { f } else { m };
+                            event_peaks(map, kind, cfg)
+                        })
+                        .collect();
+                    priority_union(&lists, r)
+                };
+                let mut out = per_kind(EventKind::Fork);
+                out.extend(per_kind(EventKind::Merge));
+                out
+            }
+            _ => {
+                let mut out = event_peaks(&self.fork, EventKind::Fork, cfg);
+                out.extend(event_peaks(&self.merge, EventKind::Merge, cfg));
+                out
+            }
+        }
     }
 
     /// The largest fork or merge probability over the pixels whose centres lie in the box
@@ -102,6 +137,11 @@ pub struct EventPeakConfig {
     pub min_probability: f32,
     /// Of two peaks of one kind closer than this (metres), only the more probable is kept.
     pub suppress_m: f64,
+    /// With several event headers: keep the first header's peaks, and a later header's only
+    /// farther than this (metres) from every peak already kept, whatever their probabilities
+    /// (ours, session 29). `None` (default): the peaks of the headers' pixelwise maximum.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub priority_m: Option<f64>,
 }
 
 impl Default for EventPeakConfig {
@@ -109,8 +149,28 @@ impl Default for EventPeakConfig {
         Self {
             min_probability: 0.5,
             suppress_m: 6.0,
+            priority_m: None,
         }
     }
+}
+
+/// Peak lists of one kind, one per event header in order of priority, joined: every peak of
+/// the first list, then each later list's peaks that lie at least `radius_m` from every peak
+/// kept so far. A later header adds events only where the earlier ones saw none.
+pub fn priority_union(lists: &[Vec<EventPoint>], radius_m: f64) -> Vec<EventPoint> {
+    let mut kept: Vec<EventPoint> = Vec::new();
+    for list in lists {
+        let before = kept.len();
+        for p in list {
+            if kept[..before]
+                .iter()
+                .all(|k| (k.position_in_world - p.position_in_world).norm() >= radius_m)
+            {
+                kept.push(p.clone());
+            }
+        }
+    }
+    kept
 }
 
 /// The peaks of `map` (probabilities on its grid), most probable first: pixels at least
@@ -227,7 +287,7 @@ mod tests {
         // A fork blob at pixel (20, 10), nothing on the merge map.
         let fork = map_with(&[(20, 10, 0.9)]);
         let merge = Raster::new(*fork.grid(), 0.0f32).unwrap();
-        let maps = EventMaps { fork, merge };
+        let maps = EventMaps::new(fork, merge);
         let at = maps.fork.grid().world_from_pixel_centre(20, 10);
         let u = maps.fork.grid().u_axis_in_world();
         let heading = u.y.atan2(u.x);
@@ -248,5 +308,58 @@ mod tests {
         let m = Raster::new(grid, 0.8f32).unwrap();
         let got = event_peaks(&m, EventKind::Fork, &EventPeakConfig::default());
         assert_eq!(got.len(), 1);
+    }
+
+    #[test]
+    fn a_later_header_adds_peaks_only_where_the_first_has_none() {
+        let p = |x: f64, prob: f32| EventPoint {
+            kind: EventKind::Fork,
+            position_in_world: Point2::new(x, 0.0),
+            probability: prob,
+        };
+        // The first header's peak at 0 m; the second's, stronger, 8 m on (the same fork seen
+        // where the lines part) and at 40 m (a fork the first missed).
+        let got = priority_union(&[vec![p(0.0, 0.6)], vec![p(8.0, 0.9), p(40.0, 0.8)]], 10.0);
+        let xs: Vec<f64> = got.iter().map(|e| e.position_in_world.x).collect();
+        assert_eq!(xs, vec![0.0, 40.0]);
+        // A smaller radius keeps both of the second's.
+        assert_eq!(
+            priority_union(&[vec![p(0.0, 0.6)], vec![p(8.0, 0.9), p(40.0, 0.8)]], 5.0).len(),
+            3
+        );
+        // Within one list nothing is dropped (its own suppression already ran).
+        assert_eq!(
+            priority_union(&[vec![p(0.0, 0.6), p(1.0, 0.5)]], 10.0).len(),
+            2
+        );
+    }
+
+    #[test]
+    fn peaks_of_an_ensemble_follow_priority_or_the_maximum() {
+        // Header 1 sees a fork at pixel 20; header 2 sees it at 40 (8 m on), stronger.
+        let a = map_with(&[(20, 10, 0.6)]);
+        let b = map_with(&[(40, 10, 0.9)]);
+        let zero = Raster::new(*a.grid(), 0.0f32).unwrap();
+        let max: Vec<f32> = a
+            .data()
+            .iter()
+            .zip(b.data())
+            .map(|(x, y)| x.max(*y))
+            .collect();
+        let maps = EventMaps {
+            fork: Raster::from_vec(*a.grid(), max).unwrap(),
+            merge: zero.clone(),
+            by_head: vec![(a.clone(), zero.clone()), (b, zero)],
+        };
+        let cfg = EventPeakConfig::default();
+        assert_eq!(maps.peaks(&cfg).len(), 2, "the maximum keeps both");
+        let pri = EventPeakConfig {
+            priority_m: Some(10.0),
+            ..cfg
+        };
+        let got = maps.peaks(&pri);
+        assert_eq!(got.len(), 1, "{got:?}");
+        let expect = a.grid().world_from_pixel_centre(20, 10);
+        assert!((got[0].position_in_world - expect).norm() < 1e-9);
     }
 }

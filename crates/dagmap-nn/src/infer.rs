@@ -480,14 +480,18 @@ pub fn event_maps(feats: &Features, grid: &BevGrid) -> Result<Option<EventMaps>>
         return Ok(None);
     };
     let coarse = feature_grid(feats, grid)?;
-    let channel = |c: usize| -> Result<Raster<f32>> {
-        let v: Vec<f32> = e.narrow(1, c, 1)?.flatten_all()?.to_vec1()?;
+    let channel = |t: &Tensor, c: usize| -> Result<Raster<f32>> {
+        let v: Vec<f32> = t.narrow(1, c, 1)?.flatten_all()?.to_vec1()?;
         Ok(Raster::from_vec(coarse, v)?)
     };
-    Ok(Some(EventMaps {
-        fork: channel(0)?,
-        merge: channel(1)?,
-    }))
+    let mut maps = EventMaps::new(channel(e, 0)?, channel(e, 1)?);
+    if let Some(all) = &feats.events_by_head {
+        let k = all.dims4()?.1 / 2;
+        maps.by_head = (0..k)
+            .map(|h| Ok((channel(all, 2 * h)?, channel(all, 2 * h + 1)?)))
+            .collect::<Result<_>>()?;
+    }
+    Ok(Some(maps))
 }
 
 /// D (at H/4 on `grid.downsampled(4)`) bilinearly upsampled to `grid`.

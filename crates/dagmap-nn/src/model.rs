@@ -66,8 +66,12 @@ pub struct Features {
     /// concat(F, D): `[1, C + 1, H/4, W/4]`, what the headers sample; with the ablation's G
     /// off, the image's mean and maximum over each 4 x 4 block instead, `[1, 2, H/4, W/4]`.
     pub fd: Tensor,
-    /// With the event header: its probabilities, fork and merge, `[1, 2, H/4, W/4]`.
+    /// With the event header: its probabilities, fork and merge, `[1, 2, H/4, W/4]` (with
+    /// several headers, their pixelwise maximum).
     pub events: Option<Tensor>,
+    /// With several event headers: each header's probabilities, `[1, 2 K, H/4, W/4]` (fork and
+    /// merge of the first header, then of the second, ...); `None` with one.
+    pub events_by_head: Option<Tensor>,
 }
 
 impl Features {
@@ -79,6 +83,7 @@ impl Features {
             d: self.d.detach(),
             fd: self.fd.detach(),
             events: self.events.as_ref().map(Tensor::detach),
+            events_by_head: self.events_by_head.as_ref().map(Tensor::detach),
         }
     }
 }
@@ -139,20 +144,35 @@ impl DagMapperNet {
             let max = image.max_pool2d(s)?; // [1, 1, H/4, W/4]
             Tensor::cat(&[&mean, &max], 1)?.detach() // [1, 2, H/4, W/4]
         };
-        let events = match self.event.as_ref().filter(|_| with_events) {
+        let (events, events_by_head) = match self.event.as_ref().filter(|_| with_events) {
             Some(e) => {
                 let fd = fd.detach();
                 let mut z = e.forward(&fd)?; // [1, 2, H/4, W/4]
+                let mut heads = vec![z.clone()];
                 // An ensemble: the pixelwise maximum of the logits is that of the
                 // probabilities (the sigmoid is monotone).
                 for extra in &self.extra_events {
-                    z = z.maximum(&extra.forward(&fd)?)?; // [1, 2, H/4, W/4]
+                    let zk = extra.forward(&fd)?; // [1, 2, H/4, W/4]
+                    z = z.maximum(&zk)?;
+                    heads.push(zk);
                 }
-                Some(candle_nn::ops::sigmoid(&z)?.detach()) // [1, 2, H/4, W/4]
+                let by_head = if heads.len() > 1 {
+                    let all = Tensor::cat(&heads, 1)?; // [1, 2 K, H/4, W/4]
+                    Some(candle_nn::ops::sigmoid(&all)?.detach())
+                } else {
+                    None
+                };
+                (Some(candle_nn::ops::sigmoid(&z)?.detach()), by_head) // [1, 2, H/4, W/4]
             }
-            None => None,
+            None => (None, None),
         };
-        Ok(Features { f, d, fd, events })
+        Ok(Features {
+            f,
+            d,
+            fd,
+            events,
+            events_by_head,
+        })
     }
 
     /// The event header's logits on concat(F, D) (`[1, C + 1, H/4, W/4]`): `[1, 2, H/4, W/4]`,
