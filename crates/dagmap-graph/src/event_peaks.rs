@@ -166,7 +166,7 @@ pub fn priority_union(lists: &[Vec<EventPoint>], radius_m: f64) -> Vec<EventPoin
                 .iter()
                 .all(|k| (k.position_in_world - p.position_in_world).norm() >= radius_m)
             {
-                kept.push(p.clone());
+                kept.push(*p);
             }
         }
     }

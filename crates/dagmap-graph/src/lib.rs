@@ -66,7 +66,9 @@ pub use decoder::{
 };
 pub use dedupe::DuplicateConfig;
 pub use error::{GraphError, Result};
-pub use event_peaks::{EventKind, EventMaps, EventPeakConfig, EventPoint, event_peaks};
+pub use event_peaks::{
+    EventKind, EventMaps, EventPeakConfig, EventPoint, event_peaks, priority_union,
+};
 pub use evidence::{
     BoundaryEvidence, Evidence, EvidenceConfig, MIN_GT_PIECE_M, ObservedRoadConfig, observed_cells,
     observed_gt, observed_gt_with,
