@@ -283,7 +283,15 @@ impl LaneGraph {
         )?;
         // The clip rebuilds vertices from the polylines; give each its nearest original
         // vertex's confidence (cut points lie on a segment of the original).
-        let original: Vec<(Point2, f32)> = self
+        cut.take_confidences_of(self);
+        Ok(cut)
+    }
+
+    /// Give every vertex the confidence of `original`'s nearest vertex (within a few metres):
+    /// for graphs rebuilt from `original`'s boundaries, whose vertices lie on its segments.
+    pub(crate) fn take_confidences_of(&mut self, original: &LaneGraph) {
+        let cut = self;
+        let original: Vec<(Point2, f32)> = original
             .vertices()
             .iter()
             .map(|v| (v.position, v.confidence))
@@ -311,7 +319,47 @@ impl LaneGraph {
             }
             cut.set_confidence(id, best.1);
         }
-        Ok(cut)
+    }
+
+    /// This graph without *hops*: boundaries shorter than `max_m` that both fork from a
+    /// boundary and merge into one, the same or another (ours, session 29). No lane line
+    /// leaves one line and ends on another (or back on the same) within tens of metres; on
+    /// real roads' crops such a boundary is a trace that wandered across a lane
+    /// (`docs/inference.md`). Boundaries that forked from or merged into a dropped one become
+    /// loose there. Vertices keep their confidences.
+    pub fn without_hops(&self, max_m: f64) -> Result<LaneGraph> {
+        let boundaries = self.to_boundaries();
+        let dropped: std::collections::HashSet<crate::BoundaryId> = boundaries
+            .iter()
+            .filter(|b| {
+                b.parent.is_some() && b.merges_into.is_some() && b.polyline.length() < max_m
+            })
+            .map(|b| b.id)
+            .collect();
+        if dropped.is_empty() {
+            return Ok(self.clone());
+        }
+        let kept: Vec<crate::LaneBoundary> = boundaries
+            .into_iter()
+            .filter(|b| !dropped.contains(&b.id))
+            .map(|mut b| {
+                if b.parent.is_some_and(|p| dropped.contains(&p)) {
+                    b.parent = None;
+                }
+                if b.merges_into.is_some_and(|m| dropped.contains(&m)) {
+                    b.merges_into = None;
+                }
+                b
+            })
+            .collect();
+        let mut out = LaneGraph::from_boundaries(
+            &kept,
+            &crate::AttachOptions {
+                tolerance_m: f64::MAX,
+            },
+        )?;
+        out.take_confidences_of(self);
+        Ok(out)
     }
 }
 

@@ -75,6 +75,11 @@ pub struct ExtractConfig {
     /// highway paint runs (ours, issue 19: the trace follows whichever line it happens to,
     /// [`LaneGraph::with_through_lines`], docs/inference.md); `None` keeps the traces' choice.
     pub through: Option<ThroughConfig>,
+    /// After that, drop boundaries shorter than this (metres) that both fork from a boundary
+    /// and merge into one ([`LaneGraph::without_hops`]; session 29); `None` (default) keeps
+    /// them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hop_max_m: Option<f64>,
     /// Last, move every vertex across its boundary towards D's ridge (ours: D's level sets
     /// locate a line to a fraction of its H/4 cell). Off by default: it helps a model whose
     /// position header is less precise than its D and hurts one whose header is more precise,
@@ -110,6 +115,7 @@ impl Default for ExtractConfig {
             attach: Some(AttachLooseConfig::default()),
             events: Some(EventPeakConfig::default()),
             through: Some(ThroughConfig::default()),
+            hop_max_m: None,
             ridge: None,
         }
     }
@@ -368,6 +374,9 @@ fn cleaned(
     }
     if let Some(th) = &cfg.through {
         graph = graph.with_through_lines(th)?;
+    }
+    if let Some(m) = cfg.hop_max_m {
+        graph = graph.without_hops(m)?;
     }
     // The decoder merges traces ending within `merge_tolerance_m` of another boundary; readers
     // of the output want the end on it (the ridge step lands them itself).

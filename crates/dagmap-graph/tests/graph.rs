@@ -1058,3 +1058,41 @@ fn vertices_move_onto_the_painted_stripe_and_stay_in_its_gaps() {
     };
     assert!(line_every_2_m().snapped_to_paint(&img, &bad).is_err());
 }
+
+#[test]
+fn short_hops_go_and_long_links_stay() {
+    // Two lines 500 m long, 3.5 m apart. A 31 m trace that leaves the first and comes back
+    // (a bubble), a 36 m trace from the first onto the second (a hop across the lane), a
+    // 360 m auxiliary line that leaves the first and comes back (kept), a spur off the bubble.
+    let main = LaneBoundary::new(0, line(&[(0.0, 0.0), (500.0, 0.0)]));
+    let second = LaneBoundary::new(5, line(&[(0.0, 3.5), (500.0, 3.5)]));
+    let mut bubble = LaneBoundary::new(1, line(&[(50.0, 0.0), (65.0, -2.0), (80.0, 0.0)]));
+    bubble.parent = Some(BoundaryId(0));
+    bubble.merges_into = Some(BoundaryId(0));
+    let mut aux = LaneBoundary::new(
+        2,
+        line(&[(100.0, 0.0), (130.0, -3.5), (420.0, -3.5), (450.0, 0.0)]),
+    );
+    aux.parent = Some(BoundaryId(0));
+    aux.merges_into = Some(BoundaryId(0));
+    let mut spur = LaneBoundary::new(3, line(&[(65.0, -2.0), (90.0, -6.0)]));
+    spur.parent = Some(BoundaryId(1));
+    let mut hop = LaneBoundary::new(4, line(&[(200.0, 0.0), (215.0, 1.75), (230.0, 3.5)]));
+    hop.parent = Some(BoundaryId(0));
+    hop.merges_into = Some(BoundaryId(5));
+    let g = LaneGraph::from_boundaries(
+        &[main, bubble, aux, spur, hop, second],
+        &AttachOptions::default(),
+    )
+    .expect("graph");
+    assert_eq!((g.forks().count(), g.merges().count()), (4, 3));
+    let out = g.without_hops(60.0).expect("valid");
+    let kept = out.to_boundaries();
+    let ids: Vec<u32> = kept.iter().map(|b| b.id.0).collect();
+    assert_eq!(ids, vec![0, 2, 3, 5]);
+    // The long line keeps its fork and merge; the spur is loose now.
+    assert_eq!((out.forks().count(), out.merges().count()), (1, 1));
+    assert!(kept[2].parent.is_none());
+    // Below every hop's length, nothing changes.
+    assert_eq!(g.without_hops(10.0).expect("valid"), g);
+}
