@@ -156,7 +156,8 @@ impl Default for EventPeakConfig {
 
 /// Peak lists of one kind, one per event header in order of priority, joined: every peak of
 /// the first list, then each later list's peaks that lie at least `radius_m` from every peak
-/// kept so far. A later header adds events only where the earlier ones saw none.
+/// kept from the lists before it (a list's own peaks are not compared: its suppression
+/// already ran). A later header adds events only where the earlier ones saw none.
 pub fn priority_union(lists: &[Vec<EventPoint>], radius_m: f64) -> Vec<EventPoint> {
     let mut kept: Vec<EventPoint> = Vec::new();
     for list in lists {

@@ -290,7 +290,6 @@ impl LaneGraph {
     /// Give every vertex the confidence of `original`'s nearest vertex (within a few metres):
     /// for graphs rebuilt from `original`'s boundaries, whose vertices lie on its segments.
     pub(crate) fn take_confidences_of(&mut self, original: &LaneGraph) {
-        let cut = self;
         let original: Vec<(Point2, f32)> = original
             .vertices()
             .iter()
@@ -303,8 +302,8 @@ impl LaneGraph {
         for (i, (p, _)) in original.iter().enumerate() {
             buckets.entry(key(*p)).or_default().push(i);
         }
-        for id in 0..cut.num_vertices() {
-            let p = cut.vertex(id).position;
+        for id in 0..self.num_vertices() {
+            let p = self.vertex(id).position;
             let (kx, ky) = key(p);
             let mut best = (f64::INFINITY, 1.0f32);
             for dx in -1..=1 {
@@ -317,7 +316,7 @@ impl LaneGraph {
                     }
                 }
             }
-            cut.set_confidence(id, best.1);
+            self.set_confidence(id, best.1);
         }
     }
 

@@ -20,7 +20,7 @@ pub struct CheckpointState {
     pub optimizer_step: u64,
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> NnError + '_ {
+pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> NnError + '_ {
     move |source| NnError::Io {
         path: path.to_path_buf(),
         source,
@@ -35,6 +35,18 @@ pub fn save_checkpoint(
     config: &Config,
     step: u64,
 ) -> Result<()> {
+    write_folder_atomically(dir, |tmp| {
+        write_checkpoint_files(tmp, varmap, opt, config, step)
+    })
+}
+
+/// Fill a temporary folder beside `dir` with `fill`, then rename it to `dir` (replacing an
+/// older `dir` atomically). A failed `fill` (a full disk, a bad write) leaves `dir` as it was,
+/// and no debris.
+pub(crate) fn write_folder_atomically(
+    dir: &Path,
+    fill: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
     let parent = dir.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(io(parent))?;
     let name = dir
@@ -44,9 +56,8 @@ pub fn save_checkpoint(
     let tmp = parent.join(format!(".{name}.tmp"));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    let written = write_checkpoint_files(&tmp, varmap, opt, config, step);
+    let written = fill(&tmp);
     if written.is_err() {
-        // A full disk or a failed write leaves the last complete checkpoint, and no debris.
         let _ = std::fs::remove_dir_all(&tmp);
     }
     written?;

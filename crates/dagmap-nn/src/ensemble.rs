@@ -4,10 +4,10 @@
 //!
 //! Session 28 found that one header trained on both kinds of exit (40-60 m gore tapers, and
 //! sharp ones whose lines part at once) trades one for the other. Two headers, each trained on
-//! its own mix, are put side by side here instead ([`event_ensemble`]); the network reads them
+//! its own mix, are put side by side here instead ([`write_event_ensemble`]); the network reads them
 //! through `[net] extra_event_heads` ([`crate::DagMapperNet::features`]).
 
-use crate::checkpoint::ModelFiles;
+use crate::checkpoint::{ModelFiles, io, write_folder_atomically};
 use crate::config::NetKind;
 use crate::error::{NnError, Result};
 use crate::model::event_header_prefix;
@@ -37,8 +37,8 @@ fn same(a: &Tensor, b: &Tensor) -> Result<bool> {
 }
 
 /// Write to the new folder `out` a model whose event maps are the pixelwise maximum of
-/// `base`'s event header and those of `others`: `base`'s files with `[net] extra_event_heads = others.len()` in its
-/// `config.toml` and each other's `event.*` tensors as `event2.*`, `event3.*`, ... in its
+/// `base`'s event header and those of `others`: `base`'s files with `[net]
+/// extra_event_heads = others.len()` in its `config.toml` and each other's `event.*` tensors as `event2.*`, `event3.*`, ... in its
 /// weights. `state.json` and `map.json` are `base`'s; `ensemble.json` names every source
 /// with its content hash ([`ModelFiles::sha256`]). Written into a temporary folder beside
 /// `out` and renamed, so a failure leaves no model half written; an existing `out` is refused.
@@ -66,10 +66,9 @@ pub fn write_event_ensemble(base: &ModelFiles, others: &[ModelFiles], out: &Path
         return Err(bad(base, "an ensemble needs a second event header".into()));
     }
     let base_tensors = tensors(base)?;
-    let mut out_tensors: HashMap<String, Tensor> = base_tensors
-        .iter()
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
+    let mut out_tensors = base_tensors.clone();
+    let mut names: Vec<&String> = base_tensors.keys().collect();
+    names.sort();
     for (i, other) in others.iter().enumerate() {
         let net = other.config()?.net;
         if net != config.net {
@@ -82,9 +81,7 @@ pub fn write_event_ensemble(base: &ModelFiles, others: &[ModelFiles], out: &Path
             ));
         }
         let theirs = tensors(other)?;
-        let mut names: Vec<&String> = base_tensors.keys().collect();
-        names.sort();
-        for name in names {
+        for &name in &names {
             let mine = &base_tensors[name];
             match (name.strip_prefix("event."), theirs.get(name)) {
                 (_, None) => {
@@ -133,19 +130,7 @@ pub fn write_event_ensemble(base: &ModelFiles, others: &[ModelFiles], out: &Path
             reason: "already exists: an ensemble is written to a new folder".into(),
         });
     }
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| NnError::Io { path, source }
-    };
-    let parent = out.parent().unwrap_or(Path::new("."));
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "ensemble".into());
-    let tmp = parent.join(format!(".{name}.tmp"));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    let written = (|| -> Result<()> {
+    write_folder_atomically(out, |tmp| {
         let weights = tmp.join("weights.safetensors");
         candle_core::safetensors::save(&out_tensors, &weights).map_err(|e| {
             NnError::Checkpoint {
@@ -172,11 +157,5 @@ pub fn write_event_ensemble(base: &ModelFiles, others: &[ModelFiles], out: &Path
             std::fs::write(&path, text).map_err(io(&path))?;
         }
         Ok(())
-    })();
-    if written.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
-    written?;
-    std::fs::rename(&tmp, out).map_err(io(out))?;
-    Ok(())
+    })
 }

@@ -742,16 +742,21 @@ fn the_state_header_reads_the_event_maps_only_with_both_headers() {
     assert!(e.to_string().contains("state_events"), "{e}");
 }
 
-#[test]
-fn a_state_header_widened_for_the_event_maps_and_the_max_pool_starts_as_it_was() {
-    let small = NetConfig {
+/// A network small enough for a test, with the event header and the paper's RoI labels.
+fn small_event_net() -> NetConfig {
+    NetConfig {
         width: 4,
         feature_channels: 4,
         rnn_hidden: 4,
         events: true,
         state_labels: StateLabels::Roi,
         ..NetConfig::default()
-    };
+    }
+}
+
+#[test]
+fn a_state_header_widened_for_the_event_maps_and_the_max_pool_starts_as_it_was() {
+    let small = small_event_net();
     let e = NetConfig {
         state_max_pool: true,
         state: false,
@@ -825,14 +830,7 @@ fn a_state_header_widened_for_the_event_maps_and_the_max_pool_starts_as_it_was()
 #[test]
 fn an_event_ensemble_takes_the_pixelwise_maximum_and_refuses_another_tracer() {
     let small = Config {
-        net: NetConfig {
-            width: 4,
-            feature_channels: 4,
-            rnn_hidden: 4,
-            events: true,
-            state_labels: StateLabels::Roi,
-            ..NetConfig::default()
-        },
+        net: small_event_net(),
         ..Config::default()
     };
     let tmp = tempfile::tempdir().unwrap();
