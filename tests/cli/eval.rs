@@ -77,7 +77,9 @@ fn ablation_and_dt_baseline_models_train_and_evaluate() {
     );
     let e: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    assert_eq!(e["reports"].as_array().unwrap().len(), 5);
+    // The DT network's row, and the same with our paint step.
+    assert_eq!(e["reports"].as_array().unwrap().len(), 6);
+    assert!(text(&o.stdout).contains("with our paint step"));
     // Cross-validation: a second model scored as split 1 (every crop here: `--part all`).
     let o = dagmap(&[
         "eval",

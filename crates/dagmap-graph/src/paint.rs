@@ -4,7 +4,9 @@
 //! across its boundary to the centroid of the intensity above the local asphalt, where the
 //! stripe stands out. In a dash gap or on a worn stretch it takes the move of the snapped
 //! vertices around it on its line, when both are near ([`PaintSnapConfig::gap_fill_m`]);
-//! beyond that, and off the road, it stays.
+//! beyond that, and off the road, it stays. The profile across the line is averaged over a
+//! short window along it ([`PaintSnapConfig::along_m`]), so worn paint stands out of the
+//! asphalt's noise.
 
 use crate::error::Result;
 use crate::{LaneGraph, VertexId};
@@ -31,6 +33,20 @@ pub struct PaintSnapConfig {
     /// changes slowly along a line, and on a dashed line a third of the vertices or more lie
     /// in gaps. 0: such vertices stay.
     pub gap_fill_m: f64,
+    /// The profile at a vertex is the mean of the profiles across the line at every
+    /// `along_step_m` within this distance before and after it along the line, each sample
+    /// over those with a return (ours, session 30). Worn paint that is too faint in one
+    /// profile stands out of the asphalt's noise in the mean, and a vertex near a dash's end
+    /// still sees the dash. 0: one profile, at the vertex (sessions 22-29).
+    pub along_m: f64,
+    /// Spacing of the profiles averaged along the line.
+    pub along_step_m: f64,
+    /// How many times the whole step runs, each from the last one's vertices (ours, session
+    /// 30). The stripe's middle is the centroid within `search_m` of the vertex, so a stripe
+    /// near the window's edge is partly cut off and the first move falls short; the next
+    /// pass, its window centred nearer the stripe and its normals from moved neighbours,
+    /// finishes it. Each pass moves a vertex by at most `max_shift_m`. At least 1.
+    pub passes: u32,
     /// Profile sample spacing.
     pub step_m: f64,
 }
@@ -40,9 +56,12 @@ impl Default for PaintSnapConfig {
         Self {
             search_m: 0.25,
             background_to_m: 0.8,
-            min_contrast: 12.0,
+            min_contrast: 4.0,
             max_shift_m: 0.25,
             gap_fill_m: 6.0,
+            along_m: 1.0,
+            along_step_m: 0.2,
+            passes: 2,
             step_m: 0.01,
         }
     }
@@ -73,6 +92,21 @@ impl PaintSnapConfig {
         }
         if !(self.gap_fill_m.is_finite() && self.gap_fill_m >= 0.0) {
             return Err(bad("paint.gap_fill_m", "must be a finite number >= 0"));
+        }
+        if !(self.along_m.is_finite() && self.along_m >= 0.0) {
+            return Err(bad("paint.along_m", "must be a finite number >= 0"));
+        }
+        if !pos(self.along_step_m) {
+            return Err(bad("paint.along_step_m", "must be a finite number > 0"));
+        }
+        if self.along_m / self.along_step_m > 1000.0 {
+            return Err(bad(
+                "paint.along_step_m",
+                "must be at least along_m / 1000 (at most 2001 profiles a vertex)",
+            ));
+        }
+        if !(1..=10).contains(&self.passes) {
+            return Err(bad("paint.passes", "must be 1 to 10"));
         }
         if !(pos(self.step_m) && self.step_m <= self.search_m) {
             return Err(bad("paint.step_m", "must be finite, > 0 and <= search_m"));
@@ -146,14 +180,27 @@ impl LaneGraph {
     /// Every vertex moved across its boundary to the middle of the painted stripe under it
     /// on `img` (the input raster at its own resolution, 0 where no return landed): see
     /// [`PaintSnapConfig`]. Vertices where no stripe stands out within `search_m`, or whose
-    /// move would exceed `max_shift_m`, stay. Topology, states and confidences are unchanged;
-    /// directions are recomputed; merges land on their targets again.
+    /// move would exceed `max_shift_m`, stay (or take their neighbours' move, `gap_fill_m`).
+    /// With `passes` above 1 the step runs again from its own result. Topology, states and
+    /// confidences are unchanged; directions are recomputed; merges land on their targets
+    /// again.
     pub fn snapped_to_paint(&self, img: &Raster<u8>, cfg: &PaintSnapConfig) -> Result<LaneGraph> {
         cfg.validate()?;
+        let mut graph = self.snapped_once(img, cfg)?;
+        for _ in 1..cfg.passes {
+            graph = graph.snapped_once(img, cfg)?;
+        }
+        Ok(graph)
+    }
+
+    /// One pass of [`LaneGraph::snapped_to_paint`].
+    fn snapped_once(&self, img: &Raster<u8>, cfg: &PaintSnapConfig) -> Result<LaneGraph> {
         let grid = img.grid();
         let step = cfg.step_m;
         let half = (cfg.background_to_m / step).round() as usize;
+        let along = (cfg.along_m / cfg.along_step_m).floor() as i64;
         let mut profile = vec![0f32; 2 * half + 1];
+        let mut returns = vec![0u32; 2 * half + 1];
         // Each vertex's normal and the stripe's offset along it, where one stands out.
         let found: Vec<(Vector2, Option<f64>)> = (0..self.num_vertices())
             .map(|id: VertexId| {
@@ -166,10 +213,26 @@ impl LaneGraph {
                     (None, Some(b)) if (b - v.position).norm() > 1e-6 => heading_of(b - v.position),
                     _ => v.direction,
                 };
+                let tangent = Vector2::new(heading.cos(), heading.sin());
                 let normal = Vector2::new(-heading.sin(), heading.cos());
-                for (k, s) in profile.iter_mut().enumerate() {
-                    let t = (k as f64 - half as f64) * step;
-                    *s = sample_u8(img, grid.pixel_from_world(v.position + normal * t));
+                profile.fill(0.0);
+                returns.fill(0);
+                for j in -along..=along {
+                    let at = v.position + tangent * (j as f64 * cfg.along_step_m);
+                    for (k, (sum, n)) in profile.iter_mut().zip(returns.iter_mut()).enumerate() {
+                        let t = (k as f64 - half as f64) * step;
+                        let s = sample_u8(img, grid.pixel_from_world(at + normal * t));
+                        if s > 0.0 {
+                            *sum += s;
+                            *n += 1;
+                        }
+                    }
+                }
+                // The mean over the profiles with a return; 0 (no return) where none has.
+                for (s, &n) in profile.iter_mut().zip(&returns) {
+                    if n > 0 {
+                        *s /= n as f32;
+                    }
                 }
                 let offset =
                     stripe_offset(&profile, step, cfg).filter(|s| s.abs() <= cfg.max_shift_m);
@@ -253,8 +316,8 @@ mod tests {
         check(&profile(0.0, 200.0), Some(0.0));
         check(&profile(0.13, 200.0), Some(0.13));
         check(&profile(-0.2, 120.0), Some(-0.2));
-        // Too faint (worn paint, a dash gap): no move.
-        check(&profile(0.1, 28.0), None);
+        // Too faint (a dash gap, worn away): no move.
+        check(&profile(0.1, 23.0), None);
         // Outside the search window: the asphalt's noise is all there is.
         check(&profile(0.5, 200.0), None);
         // No returns around (the profile's ring mostly empty): no move.

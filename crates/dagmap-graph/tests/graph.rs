@@ -1021,24 +1021,127 @@ fn check_snapped(
     }
 }
 
+/// The paint step with one profile per vertex (`along_m` 0, sessions 22-29).
+fn single_profile() -> PaintSnapConfig {
+    PaintSnapConfig {
+        along_m: 0.0,
+        ..PaintSnapConfig::default()
+    }
+}
+
 #[test]
 fn vertices_in_a_dash_gap_take_the_move_of_the_painted_vertices_around_them() {
     // A 4 m gap (x = 20-24 m): its vertices at 21 and 23 m lie within `gap_fill_m` (6 m) of
     // snapped vertices on both sides, so they move as those did. With the fill off they stay.
+    // One profile per vertex, so that the gap's vertices see no paint of their own (averaged
+    // along the line they would see the dashes' ends, 1 m away).
+    let single = single_profile();
     let img = painted_raster_with_gap(20.0..24.0);
-    check_snapped(&img, &PaintSnapConfig::default(), 20.0..24.0, 0.12);
+    check_snapped(&img, &single, 20.0..24.0, 0.12);
     let no_fill = PaintSnapConfig {
         gap_fill_m: 0.0,
-        ..PaintSnapConfig::default()
+        ..single
     };
     check_snapped(&img, &no_fill, 20.0..24.0, 0.0);
+    // Averaged along the line (the default), they find the paint at the dashes' ends.
+    check_snapped(&img, &PaintSnapConfig::default(), 20.0..24.0, 0.12);
+}
+
+/// A worn stripe: asphalt at 30 with per-pixel noise of +-12, the stripe (y = 0.12 m, 12 cm
+/// wide) 14 brighter. A deterministic generator, so the test is too.
+fn worn_noisy_raster() -> dagmap_geom::Raster<u8> {
+    let grid =
+        dagmap_geom::BevGrid::oriented(Point2::new(30.0, 0.0), 0.0, 60.0, 6.0, 0.05).unwrap();
+    let mut img = dagmap_geom::Raster::<u8>::new(grid, 0).unwrap();
+    let mut state = 0x2545_f491_u32;
+    for row in 0..img.height() {
+        for col in 0..img.width() {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            let noise = (state % 25) as i32 - 12;
+            let p = grid.world_from_pixel_centre(col, row);
+            let paint = if (p.y - 0.12).abs() <= 0.06 { 14 } else { 0 };
+            *img.get_mut(col, row).unwrap() = (30 + paint + noise) as u8;
+        }
+    }
+    img
+}
+
+/// The largest distance of a vertex of `g` from y = 0.12 m (the stripe's middle).
+fn worst_off_stripe(g: &LaneGraph) -> f64 {
+    g.vertices()
+        .iter()
+        .map(|v| (v.position.y - 0.12).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn worn_paint_is_found_in_the_mean_of_profiles_along_the_line() {
+    let img = worn_noisy_raster();
+    // Averaged over +-1 m along the line (the default), the stripe stands out of the noise
+    // and every vertex lands on its middle.
+    let averaged = line_every_2_m()
+        .snapped_to_paint(&img, &PaintSnapConfig::default())
+        .unwrap();
+    assert!(worst_off_stripe(&averaged) < 0.02, "{}", worst_off_stripe(&averaged));
+    // One profile per vertex (sessions 22-29): the noise pulls some vertices off the stripe.
+    let one = line_every_2_m()
+        .snapped_to_paint(&img, &single_profile())
+        .unwrap();
+    assert!(worst_off_stripe(&one) > 0.03, "{}", worst_off_stripe(&one));
+}
+
+#[test]
+fn a_second_pass_finishes_a_move_the_window_cut_short() {
+    // The stripe (y = 0.06-0.18 m) seen from a line at y = -0.14 m lies 0.20-0.32 m from it,
+    // mostly outside the 0.25 m window, so one pass stops short of its middle; a second one,
+    // its window centred nearer, reaches it.
+    let img = painted_raster_with_gap(100.0..100.0);
+    let xs: Vec<(f64, f64)> = (0..29).map(|k| (1.0 + 2.0 * f64::from(k), -0.14)).collect();
+    let off = LaneGraph::from_boundaries(
+        &[LaneBoundary::new(0, line(&xs))],
+        &AttachOptions::default(),
+    )
+    .unwrap();
+    let one = PaintSnapConfig {
+        passes: 1,
+        ..PaintSnapConfig::default()
+    };
+    let once = off.snapped_to_paint(&img, &one).unwrap();
+    assert!(worst_off_stripe(&once) > 0.02, "{}", worst_off_stripe(&once));
+    let twice = PaintSnapConfig {
+        passes: 2,
+        ..PaintSnapConfig::default()
+    };
+    let done = off.snapped_to_paint(&img, &twice).unwrap();
+    assert!(worst_off_stripe(&done) < 0.01, "{}", worst_off_stripe(&done));
+    let bad = PaintSnapConfig {
+        passes: 0,
+        ..PaintSnapConfig::default()
+    };
+    assert!(off.snapped_to_paint(&img, &bad).is_err());
 }
 
 #[test]
 fn vertices_move_onto_the_painted_stripe_and_stay_in_its_gaps() {
     let img = painted_raster();
-    // The 20 m gap is wider than `gap_fill_m` allows: its vertices stay.
-    check_snapped(&img, &PaintSnapConfig::default(), 20.0..40.0, 0.0);
+    // The 20 m gap is wider than `gap_fill_m` allows: its vertices stay, but for the two
+    // 1 m from the stripe's ends (x = 21 and 39 m), whose mean profile along the line (+-1 m)
+    // reaches the paint: they move towards it, not past it.
+    let snapped = line_every_2_m()
+        .snapped_to_paint(&img, &PaintSnapConfig::default())
+        .unwrap();
+    for v in snapped.vertices() {
+        let (x, y) = (v.position.x, v.position.y);
+        if (x - 21.0).abs() < 0.5 || (x - 39.0).abs() < 0.5 {
+            assert!((0.0..0.13).contains(&y), "vertex at x = {x}: y = {y}");
+        } else {
+            let expect = if (20.0..40.0).contains(&x) { 0.0 } else { 0.12 };
+            assert!((y - expect).abs() < 0.01, "vertex at x = {x}: y = {y}");
+        }
+    }
+    check_snapped(&img, &single_profile(), 20.0..40.0, 0.0);
     // A line off the paint by more than the search window, and a line with no returns
     // around it, stay where they are.
     for y in [0.6, 3.0] {

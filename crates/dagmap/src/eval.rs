@@ -50,13 +50,15 @@ pub struct Args {
     #[arg(long, num_args = 1..)]
     pub cv: Vec<PathBuf>,
     /// A separately trained DT-baseline model (`configs/dt-baseline.toml`, the paper's DT
-    /// baseline at full resolution): adds its row to the tables. With `--cv`, one per split, in
-    /// split order (`--model`'s split first).
+    /// baseline at full resolution): adds its row to the tables, and a second row of the same
+    /// lines moved onto the paint by our paint step. With `--cv`, one per split, in split
+    /// order (`--model`'s split first).
     #[arg(long, num_args = 1..)]
     pub dt_model: Vec<PathBuf>,
     /// Write every crop's evaluated ground truth and the four predictions as GeoJSON here
     /// (`<crop>_gt.geojson`, `<crop>_dt.geojson`, `<crop>_hran.geojson`, `<crop>_ours_no_r.geojson`,
-    /// `<crop>_ours.geojson`, and `<crop>_dtnet.geojson` with `--dt-model`; world frame,
+    /// `<crop>_ours.geojson`, and `<crop>_dtnet.geojson` and `<crop>_dtnet_paint.geojson` with
+    /// `--dt-model`; world frame,
     /// metres), and for a model with the event header its map peaks as
     /// `<crop>_event_peaks.json` (kind, world position, probability).
     #[arg(long)]
@@ -87,8 +89,12 @@ const OURS: usize = 3;
 /// The row of a separately trained DT-baseline model (`--dt-model`).
 const DT_NET: &str = "DT baseline (separately trained, full resolution)";
 
+/// The same DT network's lines moved onto the paint by our paint step (`MapConfig::paint`),
+/// as ours are: how much of ours' lead at 2 and 3 px is that step's (session 30).
+const DT_NET_PAINT: &str = "DT baseline (separately trained), with our paint step";
+
 /// File tags of the predictions (`--predictions`), in table order.
-const TAGS: [&str; 5] = ["dt", "hran", "ours_no_r", "ours", "dtnet"];
+const TAGS: [&str; 6] = ["dt", "hran", "ours_no_r", "ours", "dtnet", "dtnet_paint"];
 
 #[derive(Serialize)]
 struct Output {
@@ -378,6 +384,12 @@ fn crop_predictions(
     for k in [OURS_NO_R, OURS] {
         preds[k] = paint_snapped(&preds[k], img, base)?;
     }
+    // And the DT network's row once more, with the same paint step (its own row stays as it
+    // is, the paper's baseline).
+    if dt_model.is_some() {
+        let dt_painted = paint_snapped(&preds[OURS + 1], img, base)?;
+        preds.push(dt_painted);
+    }
     Ok((preds, maps))
 }
 
@@ -454,6 +466,7 @@ fn score_crops(
     let mut origins = EventsByOrigin::default();
     if dt_model.is_some() {
         methods.push(DT_NET);
+        methods.push(DT_NET_PAINT);
     }
     let metrics = MetricsConfig {
         metres_per_pixel: crops[0].grid.metres_per_pixel,
