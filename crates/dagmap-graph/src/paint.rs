@@ -228,11 +228,15 @@ impl LaneGraph {
                         }
                     }
                 }
-                // The mean over the profiles with a return; 0 (no return) where none has.
+                // The mean over the profiles with a return where at least half of them have
+                // one; 0 (no return) elsewhere, so a sparse scan counts as sparse as before.
+                let profiles = (2 * along + 1) as u32;
                 for (s, &n) in profile.iter_mut().zip(&returns) {
-                    if n > 0 {
-                        *s /= n as f32;
-                    }
+                    *s = if 2 * n >= profiles {
+                        *s / n as f32
+                    } else {
+                        0.0
+                    };
                 }
                 let offset =
                     stripe_offset(&profile, step, cfg).filter(|s| s.abs() <= cfg.max_shift_m);
