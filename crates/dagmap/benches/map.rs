@@ -70,6 +70,20 @@ fn bench(c: &mut Criterion) {
     g.bench_function("400m_x_60m_crop_5cm_no_coast_no_paint", |b| {
         b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &before, what)).expect("map"))
     });
+    // And session 30's paint step (11 profiles along the line, two passes) against the one
+    // profile, one pass of sessions 22-29.
+    let single = dagmap_nn::MapConfig {
+        paint: cfg.paint.map(|p| dagmap_graph::PaintSnapConfig {
+            along_m: 0.0,
+            min_contrast: 12.0,
+            passes: 1,
+            ..p
+        }),
+        ..cfg.clone()
+    };
+    g.bench_function("400m_x_60m_crop_5cm_single_profile_paint", |b| {
+        b.iter(|| in_rayon_pool(|| map_raster(&model, &img, &single, what)).expect("map"))
+    });
     g.finish();
 
     // Side by side (session 29): the default model's one event header against the
