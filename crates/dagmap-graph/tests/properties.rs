@@ -290,3 +290,66 @@ proptest! {
         }
     }
 }
+
+/// A 210 m x 40 m raster at 5 cm around [`random_boundaries`]: asphalt at 30 with per-pixel
+/// noise of +-`noise`, and a stripe 12 cm wide `offset_m` beside each parallel boundary
+/// (y = 3.5 k + `offset_m`), 60 brighter. Forks and ramps have no paint of their own.
+fn striped_raster(seed: u64, noise: u32, offset_m: f64) -> dagmap_geom::Raster<u8> {
+    let grid = dagmap_geom::BevGrid::oriented(Point2::new(100.0, 2.0), 0.0, 210.0, 40.0, 0.05)
+        .expect("grid");
+    let mut img = dagmap_geom::Raster::<u8>::new(grid, 0).expect("raster");
+    let mut state = seed | 1;
+    for row in 0..img.height() {
+        for col in 0..img.width() {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let n = (state % u64::from(2 * noise + 1)) as i32 - noise as i32;
+            let p = grid.world_from_pixel_centre(col, row);
+            let k = ((p.y - offset_m) / 3.5).round();
+            let paint = (0.0..5.0).contains(&k) && (p.y - offset_m - 3.5 * k).abs() <= 0.06;
+            *img.get_mut(col, row).expect("in the grid") =
+                (30 + if paint { 60 } else { 0 } + n) as u8;
+        }
+    }
+    img
+}
+
+proptest! {
+    // Each case fills a 4200 x 800 px raster: few cases.
+    #![proptest_config(ProptestConfig { cases: 16, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn the_paint_step_keeps_the_graph_and_bounds_each_move(
+        bs in random_boundaries(),
+        seed in any::<u64>(),
+        noise in 0u32..25,
+        offset in -0.3..0.3f64,
+        passes in 1u32..4,
+        along_m in prop::sample::select(vec![0.0, 1.0, 2.0]),
+    ) {
+        let g = LaneGraph::from_boundaries(&bs, &AttachOptions::default()).expect("valid by construction");
+        let img = striped_raster(seed, noise, offset);
+        let cfg = PaintSnapConfig { passes, along_m, ..PaintSnapConfig::default() };
+        let s = g.snapped_to_paint(&img, &cfg).expect("a valid graph");
+        prop_assert!(s.validate().is_ok());
+        prop_assert_eq!(s.num_vertices(), g.num_vertices());
+        prop_assert_eq!(s.forks().count(), g.forks().count());
+        prop_assert_eq!(s.merges().count(), g.merges().count());
+        // Every vertex moves by at most max_shift_m a pass, but a merge's last vertex, which
+        // lands on its target again.
+        let landed: Vec<VertexId> = s.merges().collect();
+        for v in (0..g.num_vertices()).filter(|v| !landed.contains(v)) {
+            let moved = (s.vertex(v).position - g.vertex(v).position).norm();
+            prop_assert!(moved <= f64::from(passes) * cfg.max_shift_m + 1e-9, "vertex {} moved {}", v, moved);
+        }
+        // And it does move them: the parallel boundaries' middle vertices (x = 100 m) reach
+        // a clear stripe within the window.
+        if noise < 10 && (0.05..0.2).contains(&offset.abs()) {
+            for v in (0..g.num_vertices()).filter(|&v| (g.vertex(v).position.x - 100.0).abs() < 1e-9 && g.vertex(v).position.y >= -1e-9) {
+                let dy = s.vertex(v).position.y - g.vertex(v).position.y;
+                prop_assert!((dy - offset).abs() < 0.02, "vertex {} moved {} towards {}", v, dy, offset);
+            }
+        }
+    }
+}
