@@ -218,10 +218,14 @@ impl LaneGraph {
                 profile.fill(0.0);
                 returns.fill(0);
                 for j in -along..=along {
+                    // The pixel frame is affine in the world's: the profile's first sample
+                    // and its step, once per profile.
                     let at = v.position + tangent * (j as f64 * cfg.along_step_m);
+                    let first = grid.pixel_from_world(at - normal * (half as f64 * step));
+                    let along_profile =
+                        grid.pixel_from_world(at + normal * step) - grid.pixel_from_world(at);
                     for (k, (sum, n)) in profile.iter_mut().zip(returns.iter_mut()).enumerate() {
-                        let t = (k as f64 - half as f64) * step;
-                        let s = sample_u8(img, grid.pixel_from_world(at + normal * t));
+                        let s = sample_u8(img, first + along_profile * k as f64);
                         if s > 0.0 {
                             *sum += s;
                             *n += 1;
