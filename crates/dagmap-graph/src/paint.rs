@@ -199,6 +199,7 @@ impl LaneGraph {
         let step = cfg.step_m;
         let half = (cfg.background_to_m / step).round() as usize;
         let along = (cfg.along_m / cfg.along_step_m).floor() as i64;
+        let profiles = (2 * along + 1) as u32;
         let mut profile = vec![0f32; 2 * half + 1];
         let mut returns = vec![0u32; 2 * half + 1];
         // Each vertex's normal and the stripe's offset along it, where one stands out.
@@ -234,7 +235,6 @@ impl LaneGraph {
                 }
                 // The mean over the profiles with a return where at least half of them have
                 // one; 0 (no return) elsewhere, so a sparse scan counts as sparse as before.
-                let profiles = (2 * along + 1) as u32;
                 for (s, &n) in profile.iter_mut().zip(&returns) {
                     *s = if 2 * n >= profiles {
                         *s / n as f32

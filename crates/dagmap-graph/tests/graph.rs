@@ -1084,16 +1084,14 @@ fn worn_paint_is_found_in_the_mean_of_profiles_along_the_line() {
     let averaged = line_every_2_m()
         .snapped_to_paint(&img, &PaintSnapConfig::default())
         .unwrap();
-    assert!(
-        worst_off_stripe(&averaged) < 0.02,
-        "{}",
-        worst_off_stripe(&averaged)
-    );
+    let worst = worst_off_stripe(&averaged);
+    assert!(worst < 0.02, "{worst}");
     // One profile per vertex (sessions 22-29): the noise pulls some vertices off the stripe.
     let one = line_every_2_m()
         .snapped_to_paint(&img, &single_profile())
         .unwrap();
-    assert!(worst_off_stripe(&one) > 0.03, "{}", worst_off_stripe(&one));
+    let worst = worst_off_stripe(&one);
+    assert!(worst > 0.03, "{worst}");
 }
 
 #[test]
@@ -1113,21 +1111,15 @@ fn a_second_pass_finishes_a_move_the_window_cut_short() {
         ..PaintSnapConfig::default()
     };
     let once = off.snapped_to_paint(&img, &one).unwrap();
-    assert!(
-        worst_off_stripe(&once) > 0.02,
-        "{}",
-        worst_off_stripe(&once)
-    );
+    let worst = worst_off_stripe(&once);
+    assert!(worst > 0.02, "{worst}");
     let twice = PaintSnapConfig {
         passes: 2,
         ..PaintSnapConfig::default()
     };
     let done = off.snapped_to_paint(&img, &twice).unwrap();
-    assert!(
-        worst_off_stripe(&done) < 0.01,
-        "{}",
-        worst_off_stripe(&done)
-    );
+    let worst = worst_off_stripe(&done);
+    assert!(worst < 0.01, "{worst}");
     let bad = PaintSnapConfig {
         passes: 0,
         ..PaintSnapConfig::default()

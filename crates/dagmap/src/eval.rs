@@ -55,11 +55,11 @@ pub struct Args {
     /// order (`--model`'s split first).
     #[arg(long, num_args = 1..)]
     pub dt_model: Vec<PathBuf>,
-    /// Write every crop's evaluated ground truth and the four predictions as GeoJSON here
+    /// Write every crop's evaluated ground truth and every method's prediction as GeoJSON here
     /// (`<crop>_gt.geojson`, `<crop>_dt.geojson`, `<crop>_hran.geojson`, `<crop>_ours_no_r.geojson`,
-    /// `<crop>_ours.geojson`, and `<crop>_dtnet.geojson` and `<crop>_dtnet_paint.geojson` with
-    /// `--dt-model`; world frame,
-    /// metres), and for a model with the event header its map peaks as
+    /// `<crop>_ours.geojson`, and with `--dt-model` `<crop>_dtnet.geojson` and
+    /// `<crop>_dtnet_paint.geojson`; world frame, metres), and for a model with the event
+    /// header its map peaks as
     /// `<crop>_event_peaks.json` (kind, world position, probability).
     #[arg(long)]
     pub predictions: Option<PathBuf>,
@@ -86,7 +86,9 @@ const OURS_NO_R: usize = 2;
 /// See [`OURS_NO_R`].
 const OURS: usize = 3;
 
-/// The row of a separately trained DT-baseline model (`--dt-model`).
+/// The row of a separately trained DT-baseline model (`--dt-model`), after [`METHODS`].
+const DT_NET_ROW: usize = METHODS.len();
+/// See [`DT_NET_ROW`].
 const DT_NET: &str = "DT baseline (separately trained, full resolution)";
 
 /// The same DT network's lines moved onto the paint by our paint step (`MapConfig::paint`),
@@ -387,7 +389,7 @@ fn crop_predictions(
     // And the DT network's row once more, with the same paint step (its own row stays as it
     // is, the paper's baseline).
     if dt_model.is_some() {
-        let dt_painted = paint_snapped(&preds[OURS + 1], img, base)?;
+        let dt_painted = paint_snapped(&preds[DT_NET_ROW], img, base)?;
         preds.push(dt_painted);
     }
     Ok((preds, maps))
@@ -491,13 +493,17 @@ fn score_crops(
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
         }
-        signal.add(&preds[3], &gt);
-        origins.add(&events_by_origin(&preds[3], &gt, EventsByOrigin::RADIUS_M));
+        signal.add(&preds[OURS], &gt);
+        origins.add(&events_by_origin(
+            &preds[OURS],
+            &gt,
+            EventsByOrigin::RADIUS_M,
+        ));
         if let Some((maps, _)) = &maps {
             event_signal
                 .get_or_insert_default()
-                .add_scored(&preds[3], &gt, |v| {
-                    f64::from(roi_event_probability(maps, &preds[3], v))
+                .add_scored(&preds[OURS], &gt, |v| {
+                    f64::from(roi_event_probability(maps, &preds[OURS], v))
                 });
         }
         if let Some(dir) = &args.predictions {
@@ -507,7 +513,7 @@ fn score_crops(
         if let Some(dir) = &args.overlays {
             write_overlay(
                 &img,
-                &preds[3],
+                &preds[OURS],
                 Some(&gt),
                 &dir.join(format!("{}.png", c.id)),
             )?;
