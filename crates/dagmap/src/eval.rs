@@ -493,17 +493,14 @@ fn score_crops(
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
         }
-        signal.add(&preds[OURS], &gt);
-        origins.add(&events_by_origin(
-            &preds[OURS],
-            &gt,
-            EventsByOrigin::RADIUS_M,
-        ));
+        let ours = &preds[OURS];
+        signal.add(ours, &gt);
+        origins.add(&events_by_origin(ours, &gt, EventsByOrigin::RADIUS_M));
         if let Some((maps, _)) = &maps {
             event_signal
                 .get_or_insert_default()
-                .add_scored(&preds[OURS], &gt, |v| {
-                    f64::from(roi_event_probability(maps, &preds[OURS], v))
+                .add_scored(ours, &gt, |v| {
+                    f64::from(roi_event_probability(maps, ours, v))
                 });
         }
         if let Some(dir) = &args.predictions {
@@ -511,12 +508,7 @@ fn score_crops(
             write_predictions(dir, &c.id, &gt, &preds, peaks, &made_by)?;
         }
         if let Some(dir) = &args.overlays {
-            write_overlay(
-                &img,
-                &preds[OURS],
-                Some(&gt),
-                &dir.join(format!("{}.png", c.id)),
-            )?;
+            write_overlay(&img, ours, Some(&gt), &dir.join(format!("{}.png", c.id)))?;
         }
         bar.inc(1);
     }
