@@ -326,6 +326,11 @@ pub struct AttachLooseConfig {
     pub extend_m: f64,
     /// Length (metres) of the loose end's first (last) stretch the departure is fitted to.
     pub fit_m: f64,
+    /// Fit a departure at an angle too (the offset growing with the distance, not with its
+    /// square) and keep the model closer to the end's offsets (ours, session 31): the real
+    /// maps' exits leave their line at an angle, where the tangential model puts the meeting
+    /// point tens of metres too far back, beyond `extend_m`, and the end stays loose.
+    pub angled_fit: bool,
     /// A loose end up to this far (metres) from another boundary attaches when its fitted
     /// departure meets that boundary within `extend_m` (further than `tolerance_m`: a parallel
     /// neighbour never meets).
@@ -351,6 +356,7 @@ impl Default for AttachLooseConfig {
             heading_chord_m: 4.0,
             extend_m: 60.0,
             fit_m: 30.0,
+            angled_fit: true,
             max_offset_m: 3.5,
             event_reach_m: 40.0,
             event_snap_m: 2.0,
@@ -384,11 +390,27 @@ fn end_heading(line: &Polyline, at_start: bool, cfg: &AttachLooseConfig) -> f64 
     heading_of(b - a)
 }
 
+/// A straight line `y = slope * x + intercept` fitted to `(xs, ys)` by least squares; `None`
+/// when the xs do not spread.
+fn line_fit(xs: &[f64], ys: &[f64]) -> Option<(f64, f64)> {
+    let k = xs.len() as f64;
+    let (mx, my) = (xs.iter().sum::<f64>() / k, ys.iter().sum::<f64>() / k);
+    let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+    let sxy: f64 = xs.iter().zip(ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+    (sxx > 0.0).then(|| {
+        let slope = sxy / sxx;
+        (slope, my - slope * mx)
+    })
+}
+
 /// Where the loose end of `branch` (its start when `at_start`, else its end) meets `other`,
 /// as an arc length along `other`: the offset d from `other` is sampled every metre over the
 /// end's first `fit_m`, and sqrt(d) fitted by least squares as a line in the arc along `other`
 /// (a tangential departure: d grows with the square of the distance from the meeting point),
-/// whose zero is the meeting point. `None` when the end does not converge on `other` within
+/// whose zero is the meeting point. With [`AttachLooseConfig::angled_fit`], d itself is also
+/// fitted as a line (a line leaving at an angle, as the real maps' exits and tapers do: d
+/// grows with the distance), and the model whose offsets are closer to the samples (sum of
+/// squares) gives the meeting point. `None` when the end does not converge on `other` within
 /// `extend_m`.
 fn meeting_arc(
     branch: &Polyline,
@@ -414,22 +436,32 @@ fn meeting_arc(
     if xs.len() < 5 {
         return None;
     }
-    let k = xs.len() as f64;
-    let (mx, my) = (xs.iter().sum::<f64>() / k, ys.iter().sum::<f64>() / k);
-    let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
-    let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
     let span =
         xs.iter().cloned().fold(f64::MIN, f64::max) - xs.iter().cloned().fold(f64::MAX, f64::min);
-    if span < 5.0 || sxx <= 0.0 {
+    if span < 5.0 {
         return None;
     }
-    let slope = sxy / sxx;
+    let (slope, intercept) = line_fit(&xs, &ys)?;
     // Departing along +arc at a start, converging along +arc at an end.
     let slope_out = if at_start { slope } else { -slope };
     if slope_out < MIN_DEPARTURE_SLOPE {
         return None;
     }
-    let meet = mx - my / slope;
+    let mut meet = -intercept / slope;
+    if cfg.angled_fit {
+        // The same samples as offsets: which model is closer to them, in metres.
+        let ds: Vec<f64> = ys.iter().map(|y| y * y).collect();
+        let rss = |f: &dyn Fn(f64) -> f64| -> f64 {
+            xs.iter().zip(&ds).map(|(&x, d)| (f(x) - d).powi(2)).sum()
+        };
+        let tangential = rss(&|x| (slope * x + intercept).max(0.0).powi(2));
+        if let Some((k, b)) = line_fit(&xs, &ds)
+            && (if at_start { k } else { -k }) > 0.0
+            && rss(&|x| k * x + b) < tangential
+        {
+            meet = -b / k;
+        }
+    }
     let end_arc = xs[0];
     let back = if at_start {
         end_arc - meet

@@ -651,6 +651,65 @@ fn loose_ends_are_extended_to_where_they_meet_their_parent() {
     assert_eq!((plain.forks().count(), plain.merges().count()), (0, 0));
 }
 
+#[test]
+fn a_loose_end_beside_a_line_that_left_at_an_angle_meets_it_where_it_left() {
+    // As on the real maps' exits: a trace follows y = 0 to x = 100 m and then takes the exit,
+    // which leaves at 0.1 rad; the line's own continuation is traced again only from x = 124
+    // m, 2.4 m off (beyond the nearest-point tolerance), and it must fork from the trace
+    // where the trace left the line. The tangential model (sqrt of the offset linear in the
+    // arc) puts the meeting point 30 m or more too far back, or past `extend_m`; the offset
+    // grows linearly, and the line fitted to it meets the trace where it left.
+    let exit_xy: Vec<(f64, f64)> = (0..=100)
+        .step_by(2)
+        .map(|x| (f64::from(x), 0.0))
+        .chain((1..=40).map(|k| {
+            let t = 2.0 * f64::from(k);
+            (100.0 + t * 0.1f64.cos(), -t * 0.1f64.sin())
+        }))
+        .collect();
+    let went_on: Vec<(f64, f64)> = (124..=300)
+        .step_by(2)
+        .map(|x| (f64::from(x), 0.0))
+        .collect();
+    let loose = LaneGraph::from_boundaries(
+        &[
+            LaneBoundary::new(0, line(&exit_xy)),
+            LaneBoundary::new(1, line(&went_on)),
+        ],
+        &AttachOptions::default(),
+    )
+    .unwrap();
+    let g = loose.attached(&AttachLooseConfig::default()).unwrap();
+    let fork = g.forks().next().map(|v| g.vertex(v).position);
+    assert!(
+        fork.is_some_and(|p| (p - Point2::new(100.0, 0.0)).norm() < 3.0),
+        "fork at {fork:?}, where the trace left the line: (100, 0)"
+    );
+    let metas = g.boundary_metas();
+    assert_eq!(
+        metas
+            .iter()
+            .find(|m| m.id == BoundaryId(1))
+            .map(|m| m.parent),
+        Some(Some(BoundaryId(0)))
+    );
+    // The tangential model alone puts it tens of metres too far back (or leaves it loose).
+    let tangential = loose
+        .attached(&AttachLooseConfig {
+            angled_fit: false,
+            ..AttachLooseConfig::default()
+        })
+        .unwrap();
+    let far_back = tangential
+        .forks()
+        .next()
+        .map(|v| tangential.vertex(v).position);
+    assert!(
+        far_back.is_none_or(|p| p.x < 80.0),
+        "tangential fork at {far_back:?}"
+    );
+}
+
 /// Data-driven: attach the exit and the entry of
 /// `loose_ends_are_extended_to_where_they_meet_their_parent` (the geometric extension off)
 /// with `events`, and check where the fork and the merge land (`None`: no such event).
