@@ -148,6 +148,11 @@ event-visibility: datasets-events datasets-dev2
 train-real-slow: datasets-events
     cargo run --release -- train --config configs/cpu-roi-real-slow.toml --data datasets/synth-r0 --also-data datasets/synth-real-events --init models/cpu-roi --out runs/cpu-roi-real-slow --no-calibrate --steps 12000 {{ if path_exists("runs/cpu-roi-real-slow/checkpoint") == "true" { "--resume" } else { "" } }}
 
+# Issues 19 and 24, session 32 (docs/training.md): models/cpu-roi fine-tuned at 2e-4 on synth-r0 with 30% of the windows turned by up to 90 degrees (configs/cpu-roi-rot.toml), for at most `minutes` of this run, a copy of the weights every 1000 steps under runs/cpu-roi-rot/snapshots/ (resumes)
+train-rot minutes="55":
+    test -f datasets/synth-r0/manifest.json || cargo run --release -- synth --out datasets/synth-r0 --areas 86 --seed 20
+    cargo run --release -- train --config configs/cpu-roi-rot.toml --data datasets/synth-r0 --init models/cpu-roi --out runs/cpu-roi-rot --no-calibrate --max-minutes {{minutes}} {{ if path_exists("runs/cpu-roi-rot/checkpoint") == "true" { "--resume" } else { "" } }}
+
 # A tracer (a checkpoint or snapshot) with the default model's event header and inference settings, unchanged (20 steps at learning rate 0), into OUT/checkpoint: for scoring a snapshot on the dev sets before its event header is trained
 with-default-events tracer out:
     test -f datasets/synth-r0/manifest.json || cargo run --release -- synth --out datasets/synth-r0 --areas 86 --seed 20

@@ -228,6 +228,19 @@ pub struct TrainConfig {
     /// and the state header then learns Normal everywhere (docs/results.md). The paper trains
     /// on whole crops, where every rollout passes its events.
     pub event_share: f64,
+    /// Share of training windows cut at an angle to the crop (ours, session 32): the window
+    /// keeps its size and centre and turns by an angle drawn uniformly within
+    /// `rotate_max_deg` either way, the image resampled bilinearly (zero outside the crop)
+    /// and the ground truth clipped to it. Crops are cut along the drive, so without it the
+    /// network sees lines within a few degrees of its columns only, and on real interchanges
+    /// D misses ramps that leave the road at a steep angle (docs/training.md). 0 (default)
+    /// draws nothing, so older runs replay the same windows.
+    #[serde(skip_serializing_if = "is_zero_f64")]
+    pub rotate_share: f64,
+    /// See `rotate_share` (degrees; 90, the default, lets a window's columns run across the
+    /// crop).
+    #[serde(skip_serializing_if = "is_ninety")]
+    pub rotate_max_deg: f64,
     /// Train the event header alone on the frozen weights of a trained model (`dagmap train
     /// --init`): the second stage of a model with `[net] events` ([`crate::train_event_step`]).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
@@ -299,6 +312,16 @@ fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 
+/// The same for shares.
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
+}
+
+/// Serde's skip test for `rotate_max_deg` at its default.
+fn is_ninety(x: &f64) -> bool {
+    *x == 90.0
+}
+
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
@@ -315,6 +338,8 @@ impl Default for TrainConfig {
             focal_gamma: 2.0,
             roi_weight: 1.0,
             event_share: 0.0,
+            rotate_share: 0.0,
+            rotate_max_deg: 90.0,
             events_only: false,
             state_only: false,
             event_radius_m: 2.0,

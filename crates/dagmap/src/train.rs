@@ -65,7 +65,7 @@ pub struct Args {
 /// A training crop in memory, at the configured resolution.
 struct Crop {
     grid: BevGrid,
-    pixels: Vec<f32>,
+    pixels: Raster<f32>,
     world: LaneGraph,
 }
 
@@ -91,7 +91,7 @@ fn load_crops(data: &Path, manifest: &Manifest, split: usize, mpp: f64) -> Resul
             .with_context(|| format!("parsing {}", gt_path.display()))?;
         out.push(Crop {
             grid,
-            pixels,
+            pixels: Raster::from_vec(grid, pixels)?,
             world: gt.world_from_grid_pixels(&c.grid)?,
         });
     }
@@ -128,11 +128,22 @@ fn window(crops: &[Crop], cfg: &Config, step: usize, dev: &Device) -> Result<Sam
             r0 = place(e.y, h, crop.grid.height, rng.f64());
         }
     }
-    let mut px = Vec::with_capacity(w * h);
-    for r in r0..r0 + h {
-        px.extend_from_slice(&crop.pixels[r * crop.grid.width + c0..r * crop.grid.width + c0 + w]);
-    }
-    let grid = crop.grid.sub_grid(c0, r0, w, h);
+    let mut grid = crop.grid.sub_grid(c0, r0, w, h);
+    // With `rotate_share`, the same window turned about its centre: no draw when it is 0.
+    let px = if cfg.train.rotate_share > 0.0 && rng.f64() < cfg.train.rotate_share {
+        let angle = (2.0 * rng.f64() - 1.0) * cfg.train.rotate_max_deg.to_radians();
+        let centre = grid.world_from_pixel(Point2::new(w as f64 / 2.0, h as f64 / 2.0));
+        let mpp = crop.grid.metres_per_pixel;
+        let (length_m, width_m) = (w as f64 * mpp, h as f64 * mpp);
+        grid = BevGrid::oriented(centre, crop.grid.yaw + angle, length_m, width_m, mpp)?;
+        crop.pixels.resample_to(&grid)?.into_vec()
+    } else {
+        let mut px = Vec::with_capacity(w * h);
+        for r in r0..r0 + h {
+            px.extend_from_slice(&crop.pixels.row(r)[c0..c0 + w]);
+        }
+        px
+    };
     Ok(Sample {
         image: image_tensor(&px, w, h, dev)?,
         graph: crop.world.clipped_to_grid(&grid)?,
@@ -497,7 +508,7 @@ mod tests {
         let world = LaneGraph::from_boundaries(&[main, exit], &AttachOptions::default()).unwrap();
         let crops = vec![Crop {
             grid,
-            pixels: vec![0.0; 4000 * 400],
+            pixels: Raster::new(grid, 0.0).unwrap(),
             world,
         }];
         let mut cfg = Config::default();
@@ -523,5 +534,63 @@ mod tests {
             })
             .count();
         assert!(hits < 10, "{hits} of 20 uniform windows hold the fork");
+    }
+
+    #[test]
+    fn rotated_windows_keep_the_image_and_the_ground_truth_registered() {
+        // A 200 m x 40 m crop at 10 cm/px with one painted line along it at y = 20 m.
+        let grid = BevGrid::new(Point2::new(0.0, 40.0), 0.1, 2000, 400).unwrap();
+        let mut pixels = Raster::new(grid, 0.0f32).unwrap();
+        for col in 0..2000 {
+            for row in 198..202 {
+                *pixels.get_mut(col, row).unwrap() = 255.0;
+            }
+        }
+        let main = LaneBoundary::new(0, Polyline::from_xy(&[(0.0, 20.0), (200.0, 20.0)]).unwrap());
+        let world = LaneGraph::from_boundaries(&[main], &AttachOptions::default()).unwrap();
+        let crops = vec![Crop {
+            grid,
+            pixels,
+            world,
+        }];
+        let mut cfg = Config::default();
+        cfg.train.window = [256, 512];
+        cfg.train.rotate_share = 1.0;
+        let mut steep = 0;
+        for step in 0..30 {
+            let s = window(&crops, &cfg, step, &Device::Cpu).unwrap();
+            let img = s.image.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            for b in s.graph.to_boundaries() {
+                let line = &b.polyline;
+                let d = line.end() - line.start();
+                let angle = d.y.atan2(d.x).abs().to_degrees();
+                assert!(
+                    angle <= 90.5,
+                    "step {step}: the line runs at {angle} degrees"
+                );
+                if angle > 30.0 {
+                    steep += 1;
+                }
+                // Every ground-truth point away from the window's edge lies on the paint.
+                for k in 1..10 {
+                    let p = line.point_at(line.length() * f64::from(k) / 10.0);
+                    let (c, r) = (p.x as usize, p.y as usize);
+                    if c < 2 || r < 2 || c + 2 >= 512 || r + 2 >= 256 {
+                        continue;
+                    }
+                    assert!(img[r * 512 + c] > 0.5, "step {step}: no paint under {p:?}");
+                }
+            }
+        }
+        assert!(steep >= 5, "{steep} of 30 windows run the line steeply");
+        // Without the share, the line runs along the columns.
+        cfg.train.rotate_share = 0.0;
+        for step in 0..10 {
+            let s = window(&crops, &cfg, step, &Device::Cpu).unwrap();
+            for b in s.graph.to_boundaries() {
+                let d = b.polyline.end() - b.polyline.start();
+                assert!(d.y.abs() < 1e-6 * d.x.abs().max(1.0), "step {step}");
+            }
+        }
     }
 }
