@@ -16,6 +16,9 @@
 //! ([`Evaluator`]); [`Report`] turns them into scores and renders the paper's Table 1 layout as
 //! markdown, or serializes to JSON.
 //!
+//! [`steep_counts`] (ours) scores recall on the ground truth that runs at a steep angle to the
+//! image's columns alone: ramps leaving at a right angle, loops.
+//!
 //! [`seam_counts`] (ours) says whether a region mapped crop by crop carries each ground-truth
 //! boundary across the seams between the crops' cores.
 //!
@@ -45,6 +48,7 @@ mod index;
 mod report;
 mod score;
 mod seams;
+mod steep;
 
 pub use counts::{Counts, ThresholdCounts};
 pub use error::{MetricsError, Result};
@@ -61,3 +65,4 @@ pub use score::{
     score_pair, score_polylines,
 };
 pub use seams::{SeamConfig, SeamCounts, seam_counts};
+pub use steep::{steep_counts, steep_pieces};

@@ -10,8 +10,8 @@ use dagmap_geom::{BevGrid, Raster, heading_of, write_atomically};
 use dagmap_graph::{EventMaps, EventPoint, ExtractConfig, dt_baseline};
 use dagmap_graph::{LaneGraph, Vertex, VertexState};
 use dagmap_metrics::{
-    Evaluator, EventsByOrigin, MetricsConfig, Report, StateSignal, events_by_origin,
-    table1_markdown,
+    Counts, Evaluator, EventsByOrigin, MetricsConfig, Report, StateSignal, events_by_origin,
+    steep_counts, table1_markdown,
 };
 use dagmap_nn::candle_core::Device;
 use dagmap_nn::{MapConfig, image_features, map_features, observed_road_cut, paint_snapped};
@@ -111,7 +111,15 @@ struct Output {
     seconds_per_crop: f64,
     /// Ours' forks and merges by what placed them, matched within 5 m.
     events_by_origin: EventsByOrigin,
+    /// Per method, in `reports`' order, recall counts on the ground truth running more than
+    /// [`STEEP_DEG`] off the crops' columns, pooled over every crop (`gt_length_m` and each
+    /// threshold's `gt_matched_m`; [`dagmap_metrics::steep_counts`]).
+    steep: Vec<(String, Counts)>,
 }
+
+/// The angle to the crop's columns beyond which a stretch of ground truth is steep (a ramp
+/// leaving at a right angle, a loop): its recall is reported on its own.
+const STEEP_DEG: f64 = 30.0;
 
 /// `cfg` for crops whose ground truth is cut by `rule`: the observed-road cut
 /// ([`MapConfig::observed_road`]) is the dense rule's, and off for sparse crops, as on a
@@ -177,6 +185,8 @@ struct Scores {
     event_signal: Option<StateSignal>,
     /// Ours' forks and merges by what placed them, matched within 5 m.
     origins: EventsByOrigin,
+    /// Per method, recall counts on the steep ground truth ([`STEEP_DEG`]), every split pooled.
+    steep: Vec<(String, Counts)>,
 }
 
 /// Score each (split, model) of `models` on its split's crops.
@@ -194,6 +204,7 @@ fn score_splits(
         signal: StateSignal::default(),
         event_signal: None,
         origins: EventsByOrigin::default(),
+        steep: Vec::new(),
     };
     let mut secs_total = 0.0;
     for (k, (split, path)) in models.iter().enumerate() {
@@ -219,6 +230,15 @@ fn score_splits(
             out.event_signal.get_or_insert_default().merge(&e);
         }
         out.origins.add(&scored.origins);
+        if out.steep.is_empty() {
+            out.steep = reports
+                .iter()
+                .map(|(m, _)| (m.clone(), Counts::default()))
+                .collect();
+        }
+        for ((_, acc), c) in out.steep.iter_mut().zip(&scored.steep) {
+            acc.add(c)?;
+        }
         out.crops += crops.len();
         secs_total += secs * crops.len() as f64;
         out.per_split.push(reports);
@@ -288,6 +308,7 @@ fn write_json(
         reports: reports.to_vec(),
         seconds_per_crop: scores.secs_per_crop,
         events_by_origin: scores.origins.clone(),
+        steep: scores.steep.clone(),
     };
     let json = serde_json::to_vec_pretty(&out)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -328,6 +349,7 @@ pub fn run(args: &Args) -> Result<Vec<(String, Report)>> {
         EventsByOrigin::RADIUS_M,
         scores.origins.counts()
     ));
+    md.push_str(&steep_markdown(&scores.steep));
     if scores.per_split.len() > 1 {
         md.push_str(&per_split_markdown(&reports, &scores.per_split));
     }
@@ -354,6 +376,8 @@ struct Scored {
     event_signal: Option<StateSignal>,
     /// Ours' forks and merges by what placed them, matched within [`EventsByOrigin::RADIUS_M`].
     origins: EventsByOrigin,
+    /// Per method, in table order: recall counts on the steep ground truth ([`STEEP_DEG`]).
+    steep: Vec<Counts>,
 }
 
 /// Ours' event maps and their peaks (a model with the event header).
@@ -478,6 +502,7 @@ fn score_crops(
         .iter()
         .map(|_| Evaluator::new(metrics.clone()))
         .collect::<std::result::Result<_, _>>()?;
+    let mut steep = vec![Counts::default(); methods.len()];
     let bar = crate::progress_bar(crops.len(), "crops");
     // Hashed once, when predictions are written: the provenance in every prediction file.
     let made_by = args
@@ -492,6 +517,9 @@ fn score_crops(
         let (preds, maps) = crop_predictions(model, dt_model, &img, &gt, base, dev)?;
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
+        }
+        for (acc, p) in steep.iter_mut().zip(&preds) {
+            acc.add(&steep_counts(p, &gt, c.grid.yaw, STEEP_DEG, &metrics)?)?;
         }
         let ours = &preds[OURS];
         signal.add(ours, &gt);
@@ -525,7 +553,38 @@ fn score_crops(
         signal,
         event_signal,
         origins,
+        steep,
     })
+}
+
+/// The line under the tables: each method's recall at 3 and 10 px on the ground truth
+/// running more than [`STEEP_DEG`] off the crops' columns.
+fn steep_markdown(steep: &[(String, Counts)]) -> String {
+    let Some((_, first)) = steep.first() else {
+        return String::new();
+    };
+    let total = first.gt_length_m;
+    if total <= 0.0 {
+        return format!(
+            "\nNo ground truth runs more than {STEEP_DEG} degrees off the crops' columns.\n"
+        );
+    }
+    let at = |c: &Counts, px: f64| {
+        c.thresholds
+            .iter()
+            .find(|t| t.threshold_px == px)
+            .map_or("-".to_string(), |t| {
+                format!("{:.1}", 100.0 * t.gt_matched_m / c.gt_length_m)
+            })
+    };
+    let rows: Vec<String> = steep
+        .iter()
+        .map(|(m, c)| format!("{m} {} / {}", at(c, 3.0), at(c, 10.0)))
+        .collect();
+    format!(
+        "\nGround truth running more than {STEEP_DEG} degrees off the crops' columns ({total:.0} m; `dagmap_metrics::steep_counts`), recall at 3 / 10 px: {}.\n",
+        rows.join("; ")
+    )
 }
 
 /// What to tell the user about the data a model was trained on against the dataset it is
