@@ -153,6 +153,11 @@ train-rot minutes="55":
     test -f datasets/synth-r0/manifest.json || cargo run --release -- synth --out datasets/synth-r0 --areas 86 --seed 20
     cargo run --release -- train --config configs/cpu-roi-rot.toml --data datasets/synth-r0 --init models/cpu-roi --out runs/cpu-roi-rot --no-calibrate --max-minutes {{minutes}} {{ if path_exists("runs/cpu-roi-rot/checkpoint") == "true" { "--resume" } else { "" } }}
 
+# The same at 1e-4 with 15% of the windows turned (configs/cpu-roi-rot-gentle.toml), into runs/cpu-roi-rot-gentle/ (resumes)
+train-rot-gentle minutes="55":
+    test -f datasets/synth-r0/manifest.json || cargo run --release -- synth --out datasets/synth-r0 --areas 86 --seed 20
+    cargo run --release -- train --config configs/cpu-roi-rot-gentle.toml --data datasets/synth-r0 --init models/cpu-roi --out runs/cpu-roi-rot-gentle --no-calibrate --max-minutes {{minutes}} {{ if path_exists("runs/cpu-roi-rot-gentle/checkpoint") == "true" { "--resume" } else { "" } }}
+
 # A tracer (a checkpoint or snapshot) with the default model's event header and inference settings, unchanged (20 steps at learning rate 0), into OUT/checkpoint: for scoring a snapshot on the dev sets before its event header is trained
 with-default-events tracer out:
     test -f datasets/synth-r0/manifest.json || cargo run --release -- synth --out datasets/synth-r0 --areas 86 --seed 20
