@@ -66,3 +66,16 @@ pub use score::{
 };
 pub use seams::{SeamConfig, SeamCounts, seam_counts};
 pub use steep::{steep_counts, steep_pieces};
+
+/// A graph of one boundary per line (ids in order, no topology), for the unit tests.
+#[cfg(test)]
+fn test_graph(lines: &[&[(f64, f64)]]) -> dagmap_graph::LaneGraph {
+    let b: Vec<dagmap_graph::LaneBoundary> = lines
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            dagmap_graph::LaneBoundary::new(k as u32, dagmap_geom::Polyline::from_xy(l).unwrap())
+        })
+        .collect();
+    dagmap_graph::LaneGraph::from_boundaries(&b, &dagmap_graph::AttachOptions::default()).unwrap()
+}

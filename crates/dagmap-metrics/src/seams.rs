@@ -128,17 +128,7 @@ pub fn seam_counts(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dagmap_geom::Polyline;
-    use dagmap_graph::{AttachOptions, LaneBoundary};
-
-    fn graph(lines: &[&[(f64, f64)]]) -> LaneGraph {
-        let b: Vec<LaneBoundary> = lines
-            .iter()
-            .enumerate()
-            .map(|(k, l)| LaneBoundary::new(k as u32, Polyline::from_xy(l).unwrap()))
-            .collect();
-        LaneGraph::from_boundaries(&b, &AttachOptions::default()).unwrap()
-    }
+    use crate::test_graph as graph;
 
     fn check(pred: &[&[(f64, f64)]], expect: SeamCounts) {
         // Two cores side by side along x, the seam at x = 100; two GT lines crossing it.

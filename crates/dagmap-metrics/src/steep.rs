@@ -40,59 +40,56 @@ pub fn steep_pieces(lines: &[&Polyline], columns_heading: f64, min_off_rad: f64)
     out
 }
 
-/// `pred` scored against the steep part of `gt` ([`steep_pieces`]): the recall lengths of the
-/// returned counts (`gt_length_m`, each threshold's `gt_matched_m`) are those of the ground
-/// truth running more than `min_off_deg` off the image's columns (`columns_heading`, world
-/// radians: a grid's `yaw`). Precision and topology in them mean nothing and are zeroed.
+/// Each of `preds` scored against the steep part of `gt` ([`steep_pieces`], cut once for
+/// all of them): the recall lengths of the returned counts (`gt_length_m`, each threshold's
+/// `gt_matched_m`) are those of the ground truth running more than `min_off_deg` off the
+/// image's columns (`columns_heading`, world radians: a grid's `yaw`). Precision and topology
+/// in them mean nothing and are zeroed.
 pub fn steep_counts(
-    pred: &LaneGraph,
+    preds: &[LaneGraph],
     gt: &LaneGraph,
     columns_heading: f64,
     min_off_deg: f64,
     config: &MetricsConfig,
-) -> Result<Counts> {
+) -> Result<Vec<Counts>> {
     let gt_b = gt.to_boundaries();
     let gl: Vec<&Polyline> = gt_b.iter().map(|b| &b.polyline).collect();
     let steep = steep_pieces(&gl, columns_heading, min_off_deg.to_radians());
-    let pred_b = pred.to_boundaries();
-    let pl: Vec<&Polyline> = pred_b.iter().map(|b| &b.polyline).collect();
     let sl: Vec<&Polyline> = steep.iter().collect();
-    let mut c = score_polylines(&pl, &sl, config)?;
-    c.pred_length_m = 0.0;
-    for t in &mut c.thresholds {
-        t.pred_matched_m = 0.0;
-    }
-    c.gt_boundaries = 0;
-    c.gt_topology_correct = 0;
-    c.pred_unassigned = 0;
-    Ok(c)
+    preds
+        .iter()
+        .map(|pred| {
+            let pred_b = pred.to_boundaries();
+            let pl: Vec<&Polyline> = pred_b.iter().map(|b| &b.polyline).collect();
+            let mut c = score_polylines(&pl, &sl, config)?;
+            c.pred_length_m = 0.0;
+            for t in &mut c.thresholds {
+                t.pred_matched_m = 0.0;
+            }
+            c.gt_boundaries = 0;
+            c.gt_topology_correct = 0;
+            c.pred_unassigned = 0;
+            Ok(c)
+        })
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dagmap_graph::{AttachOptions, LaneBoundary};
-
-    fn graph(lines: &[&[(f64, f64)]]) -> LaneGraph {
-        let b: Vec<LaneBoundary> = lines
-            .iter()
-            .enumerate()
-            .map(|(i, xy)| LaneBoundary::new(i as u32, Polyline::from_xy(xy).unwrap()))
-            .collect();
-        LaneGraph::from_boundaries(&b, &AttachOptions::default()).unwrap()
-    }
+    use crate::test_graph as graph;
 
     /// (steep ground-truth length, its length matched at 10 px) for `pred` against `gt`,
     /// columns along +x, 30 degrees.
     fn check(pred: &[&[(f64, f64)]], gt: &[&[(f64, f64)]], expect: (f64, f64)) {
-        let c = steep_counts(
-            &graph(pred),
+        let c = &steep_counts(
+            &[graph(pred)],
             &graph(gt),
             0.0,
             30.0,
             &MetricsConfig::default(),
         )
-        .unwrap();
+        .unwrap()[0];
         let at10 = c
             .thresholds
             .iter()

@@ -518,8 +518,9 @@ fn score_crops(
         for (ev, p) in evs.iter_mut().zip(&preds) {
             ev.add(p, &gt)?;
         }
-        for (acc, p) in steep.iter_mut().zip(&preds) {
-            acc.add(&steep_counts(p, &gt, c.grid.yaw, STEEP_DEG, &metrics)?)?;
+        let steep_here = steep_counts(&preds, &gt, c.grid.yaw, STEEP_DEG, &metrics)?;
+        for (acc, sc) in steep.iter_mut().zip(&steep_here) {
+            acc.add(sc)?;
         }
         let ours = &preds[OURS];
         signal.add(ours, &gt);

@@ -64,7 +64,7 @@ pub struct Args {
 
 /// A training crop in memory, at the configured resolution.
 struct Crop {
-    grid: BevGrid,
+    /// The image on its grid.
     pixels: Raster<f32>,
     world: LaneGraph,
 }
@@ -90,7 +90,6 @@ fn load_crops(data: &Path, manifest: &Manifest, split: usize, mpp: f64) -> Resul
         let gt: LaneGraph = serde_json::from_str(&text)
             .with_context(|| format!("parsing {}", gt_path.display()))?;
         out.push(Crop {
-            grid,
             pixels: Raster::from_vec(grid, pixels)?,
             world: gt.world_from_grid_pixels(&c.grid)?,
         });
@@ -103,10 +102,11 @@ fn load_crops(data: &Path, manifest: &Manifest, split: usize, mpp: f64) -> Resul
 fn window(crops: &[Crop], cfg: &Config, step: usize, dev: &Device) -> Result<Sample> {
     let mut rng = Rng::new(cfg.train.seed).derive(60, step as u64);
     let crop = &crops[(rng.next_u64() % crops.len() as u64) as usize];
+    let crop_grid = *crop.pixels.grid();
     let [rows, cols] = cfg.train.window;
-    let (w, h) = (cols.min(crop.grid.width), rows.min(crop.grid.height));
-    let mut c0 = (rng.f64() * (crop.grid.width - w) as f64) as usize;
-    let mut r0 = (rng.f64() * (crop.grid.height - h) as f64) as usize;
+    let (w, h) = (cols.min(crop_grid.width), rows.min(crop_grid.height));
+    let mut c0 = (rng.f64() * (crop_grid.width - w) as f64) as usize;
+    let mut r0 = (rng.f64() * (crop_grid.height - h) as f64) as usize;
     // With `event_share`, centre the window (within its middle half) on a random fork or merge
     // of the crop, if it has one. No draw at all when it is 0, so older runs replay the same.
     if cfg.train.event_share > 0.0 && rng.f64() < cfg.train.event_share {
@@ -114,9 +114,9 @@ fn window(crops: &[Crop], cfg: &Config, step: usize, dev: &Device) -> Result<Sam
             .world
             .forks()
             .chain(crop.world.merges())
-            .map(|v| crop.grid.pixel_from_world(crop.world.vertex(v).position))
+            .map(|v| crop_grid.pixel_from_world(crop.world.vertex(v).position))
             .filter(|p| p.x >= 0.0 && p.y >= 0.0)
-            .filter(|p| p.x < crop.grid.width as f64 && p.y < crop.grid.height as f64)
+            .filter(|p| p.x < crop_grid.width as f64 && p.y < crop_grid.height as f64)
             .collect();
         if !events.is_empty() {
             let e = events[(rng.next_u64() % events.len() as u64) as usize];
@@ -124,18 +124,18 @@ fn window(crops: &[Crop], cfg: &Config, step: usize, dev: &Device) -> Result<Sam
                 let at_in_window = size as f64 * (0.25 + 0.5 * u);
                 (at - at_in_window).clamp(0.0, (total - size) as f64) as usize
             };
-            c0 = place(e.x, w, crop.grid.width, rng.f64());
-            r0 = place(e.y, h, crop.grid.height, rng.f64());
+            c0 = place(e.x, w, crop_grid.width, rng.f64());
+            r0 = place(e.y, h, crop_grid.height, rng.f64());
         }
     }
-    let mut grid = crop.grid.sub_grid(c0, r0, w, h);
+    let mut grid = crop_grid.sub_grid(c0, r0, w, h);
     // With `rotate_share`, the same window turned about its centre: no draw when it is 0.
     let px = if cfg.train.rotate_share > 0.0 && rng.f64() < cfg.train.rotate_share {
         let angle = (2.0 * rng.f64() - 1.0) * cfg.train.rotate_max_deg.to_radians();
         let centre = grid.world_from_pixel(Point2::new(w as f64 / 2.0, h as f64 / 2.0));
-        let mpp = crop.grid.metres_per_pixel;
+        let mpp = crop_grid.metres_per_pixel;
         let (length_m, width_m) = (w as f64 * mpp, h as f64 * mpp);
-        grid = BevGrid::oriented(centre, crop.grid.yaw + angle, length_m, width_m, mpp)?;
+        grid = BevGrid::oriented(centre, crop_grid.yaw + angle, length_m, width_m, mpp)?;
         crop.pixels.resample_to(&grid)?.into_vec()
     } else {
         let mut px = Vec::with_capacity(w * h);
@@ -507,7 +507,6 @@ mod tests {
         exit.parent = Some(BoundaryId(0));
         let world = LaneGraph::from_boundaries(&[main, exit], &AttachOptions::default()).unwrap();
         let crops = vec![Crop {
-            grid,
             pixels: Raster::new(grid, 0.0).unwrap(),
             world,
         }];
@@ -548,11 +547,7 @@ mod tests {
         }
         let main = LaneBoundary::new(0, Polyline::from_xy(&[(0.0, 20.0), (200.0, 20.0)]).unwrap());
         let world = LaneGraph::from_boundaries(&[main], &AttachOptions::default()).unwrap();
-        let crops = vec![Crop {
-            grid,
-            pixels,
-            world,
-        }];
+        let crops = vec![Crop { pixels, world }];
         let mut cfg = Config::default();
         cfg.train.window = [256, 512];
         cfg.train.rotate_share = 1.0;
